@@ -1,0 +1,201 @@
+"""The contract every method, dataset and metric in bench speaks.
+
+Frames and conventions
+----------------------
+* ``T_tgt_src`` (4x4) maps points of the *source* frame into the *target* frame:
+  ``x_tgt = R @ x_src + t``.
+* Correspondences are always stored as a dense source-by-target adjacency
+  ``(B, N, M)`` (``adj[b, i, j]`` is True when source point ``i`` and target point
+  ``j`` correspond), whatever direction the nearest-neighbour search ran in.
+* Masks are boolean, ``True`` for a real point, ``False`` for padding.
+
+Nothing here imports open3d, mlflow or any model: ``import bench`` stays light.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import torch
+
+Tensor = torch.Tensor
+
+
+class BenchError(Exception):
+    """A user's mistake (bad input, bad config, unknown name). The CLI prints the
+    message and exits with code 2, without a traceback."""
+
+
+class InputError(BenchError, ValueError):
+    """A point cloud, file or tensor that cannot be registered as given."""
+
+
+@dataclass(frozen=True)
+class PairBatch:
+    """A batch of registration problems, padded to fixed sizes.
+
+    Attributes:
+        src: ``(B, N, 3)`` source points.
+        tgt: ``(B, M, 3)`` target points.
+        src_mask: ``(B, N)`` bool, True for real source points (None: all real).
+        tgt_mask: ``(B, M)`` bool, True for real target points (None: all real).
+        src_feat: ``(B, N, F)`` optional node features (semantic one-hot, embeddings).
+        tgt_feat: ``(B, M, F)`` optional node features.
+        T_gt: ``(B, 4, 4)`` optional ground-truth ``T_tgt_src``.
+        adj_gt: ``(B, N, M)`` optional ground-truth correspondences (bool).
+        ids: one string id per pair.
+    """
+
+    src: Tensor
+    tgt: Tensor
+    src_mask: Tensor | None = None
+    tgt_mask: Tensor | None = None
+    src_feat: Tensor | None = None
+    tgt_feat: Tensor | None = None
+    T_gt: Tensor | None = None
+    adj_gt: Tensor | None = None
+    ids: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.src.dim() != 3 or self.src.shape[-1] != 3:
+            raise InputError(f"PairBatch.src must be (B, N, 3), got {tuple(self.src.shape)}")
+        if self.tgt.dim() != 3 or self.tgt.shape[-1] != 3:
+            raise InputError(f"PairBatch.tgt must be (B, M, 3), got {tuple(self.tgt.shape)}")
+        if self.src.shape[0] != self.tgt.shape[0]:
+            raise InputError(
+                f"PairBatch: src has {self.src.shape[0]} pairs but tgt has {self.tgt.shape[0]}"
+            )
+        B, N, M = self.src.shape[0], self.src.shape[1], self.tgt.shape[1]
+        for name, value, shape in (
+            ("src_mask", self.src_mask, (B, N)),
+            ("tgt_mask", self.tgt_mask, (B, M)),
+            ("T_gt", self.T_gt, (B, 4, 4)),
+            ("adj_gt", self.adj_gt, (B, N, M)),
+        ):
+            if value is not None and tuple(value.shape) != shape:
+                raise InputError(f"PairBatch.{name} must be {shape}, got {tuple(value.shape)}")
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.src.shape[0])
+
+    @property
+    def device(self) -> torch.device:
+        return self.src.device
+
+    def masks(self) -> tuple[Tensor, Tensor]:
+        """Both masks, filled with True where none was given: ``(B, N)``, ``(B, M)``."""
+        B, N, M = self.src.shape[0], self.src.shape[1], self.tgt.shape[1]
+        sm = self.src_mask if self.src_mask is not None else torch.ones(B, N, dtype=torch.bool, device=self.device)
+        tm = self.tgt_mask if self.tgt_mask is not None else torch.ones(B, M, dtype=torch.bool, device=self.device)
+        return sm, tm
+
+    def to(self, device: torch.device | str) -> "PairBatch":
+        moved = {
+            k: (v.to(device) if isinstance(v, Tensor) else v)
+            for k, v in self.__dict__.items()
+        }
+        return PairBatch(**moved)
+
+    def select(self, index: Sequence[int] | Tensor) -> "PairBatch":
+        """The pairs at ``index``, as a new batch."""
+        idx = torch.as_tensor(index, dtype=torch.long)
+        out = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, Tensor):
+                out[k] = v[idx.to(v.device)]
+            elif k == "ids" and v:
+                out[k] = tuple(v[i] for i in idx.tolist())
+            else:
+                out[k] = v
+        return PairBatch(**out)
+
+    def replace(self, **changes: Any) -> "PairBatch":
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Registration:
+    """What a method returns for a batch.
+
+    Attributes:
+        T_tgt_src: ``(B, 4, 4)`` estimated transforms (source into target).
+        ok: ``(B,)`` bool, False for pairs the method could not register
+            (the runner counts them as not registered, never as a crash).
+        src_final: ``(B, N, 3)`` optional predicted moved source (NAR models).
+        adj: ``(B, N, M)`` optional final correspondences (bool or probability).
+        steps: ``(B,)`` optional iterations / processor steps taken per pair.
+        trace: optional per-step predicted moved source, ``(B, T, N, 3)``, with
+            ``steps`` giving the valid length of each pair.
+        seconds: wall-clock seconds the method spent on the whole batch.
+        info: free-form diagnostics (never used by metrics).
+    """
+
+    T_tgt_src: Tensor
+    ok: Tensor | None = None
+    src_final: Tensor | None = None
+    adj: Tensor | None = None
+    steps: Tensor | None = None
+    trace: Tensor | None = None
+    seconds: float | None = None
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.T_tgt_src.dim() != 3 or tuple(self.T_tgt_src.shape[1:]) != (4, 4):
+            raise ValueError(f"Registration.T_tgt_src must be (B, 4, 4), got {tuple(self.T_tgt_src.shape)}")
+
+    @property
+    def ok_mask(self) -> Tensor:
+        if self.ok is not None:
+            return self.ok
+        return torch.ones(self.T_tgt_src.shape[0], dtype=torch.bool, device=self.T_tgt_src.device)
+
+
+class Method(ABC):
+    """A registration method. Subclasses set ``name`` and ``kind`` and implement
+    :meth:`register`. Constructor keyword arguments are the method's config
+    (the hydra group ``method/<name>.yaml``)."""
+
+    name: str = "method"
+    #: one of "floor", "classical", "teacher", "learned"
+    kind: str = "classical"
+    #: how the method prepares large clouds, shown by ``bench list`` and in the report
+    prepares: str = "as given"
+
+    @abstractmethod
+    def register(self, batch: PairBatch) -> Registration:
+        """Register every pair of ``batch``; never raise for one bad pair (set ``ok``)."""
+
+    def num_parameters(self) -> int:
+        return 0
+
+    def to(self, device: torch.device | str) -> "Method":
+        return self
+
+
+LogFn = Callable[[Mapping[str, float], int], None]
+
+
+class Trainable(Method):
+    """A method with parameters that must be fitted before it registers."""
+
+    kind = "learned"
+
+    @abstractmethod
+    def fit(self, train: Any, val: Any, cfg: Mapping[str, Any], log: LogFn | None = None,
+            checkpoint_dir: str | None = None) -> Mapping[str, float]:
+        """Train on ``train`` (a :class:`bench.data.PairSet`), validate on ``val``.
+        ``log(metrics, step)`` records training curves; ``checkpoint_dir`` is where
+        resumable checkpoints go. Returns final training figures."""
+
+    @abstractmethod
+    def state_dict(self) -> dict[str, Any]: ...
+
+    @abstractmethod
+    def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
+
+
+def iter_batches(n: int, batch_size: int) -> Iterator[slice]:
+    for start in range(0, n, batch_size):
+        yield slice(start, min(n, start + batch_size))

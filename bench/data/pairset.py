@@ -1,0 +1,93 @@
+"""``PairSet``: a split of registration pairs held as fixed-size tensors.
+
+Every dataset builder (synthetic, SemanticKITTI objects, street simulator) returns
+``PairSet`` objects; the runner batches them into :class:`bench.api.PairBatch`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterator
+
+import torch
+
+from ..api import PairBatch
+
+Tensor = torch.Tensor
+
+
+@dataclass(frozen=True)
+class PairSet:
+    """``P`` pairs padded to ``N`` source and ``M`` target nodes.
+
+    Attributes:
+        src: ``(P, N, 3)``; tgt: ``(P, M, 3)``.
+        src_mask: ``(P, N)`` bool; tgt_mask: ``(P, M)`` bool (True = real node).
+        T_gt: ``(P, 4, 4)`` ground-truth ``T_tgt_src``.
+        adj_gt: ``(P, N, M)`` bool ground-truth correspondences, or None.
+        src_feat / tgt_feat: ``(P, N, F)`` / ``(P, M, F)`` node features, or None.
+        ids: one id per pair.
+        meta: what built it (dataset name, config hash, band, ...), JSON-able.
+    """
+
+    src: Tensor
+    tgt: Tensor
+    src_mask: Tensor
+    tgt_mask: Tensor
+    T_gt: Tensor
+    adj_gt: Tensor | None = None
+    src_feat: Tensor | None = None
+    tgt_feat: Tensor | None = None
+    ids: tuple[str, ...] = ()
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.src.shape[0])
+
+    @property
+    def num_src(self) -> int:
+        return int(self.src.shape[1])
+
+    @property
+    def num_tgt(self) -> int:
+        return int(self.tgt.shape[1])
+
+    def batch(self, index: slice | Tensor | list[int]) -> PairBatch:
+        def take(v):
+            return None if v is None else v[index]
+
+        if isinstance(index, slice):
+            ids = self.ids[index]
+        else:
+            ids = tuple(self.ids[i] for i in torch.as_tensor(index).tolist()) if self.ids else ()
+        return PairBatch(
+            src=self.src[index], tgt=self.tgt[index],
+            src_mask=self.src_mask[index], tgt_mask=self.tgt_mask[index],
+            src_feat=take(self.src_feat), tgt_feat=take(self.tgt_feat),
+            T_gt=self.T_gt[index], adj_gt=take(self.adj_gt), ids=tuple(ids),
+        )
+
+    def batches(self, batch_size: int) -> Iterator[PairBatch]:
+        for s in range(0, len(self), batch_size):
+            yield self.batch(slice(s, min(len(self), s + batch_size)))
+
+    def subset(self, index: slice | list[int] | Tensor) -> "PairSet":
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Tensor):
+                out[f.name] = v[index]
+            elif f.name == "ids":
+                out[f.name] = tuple(v[index]) if isinstance(index, slice) else tuple(v[i] for i in torch.as_tensor(index).tolist())
+            else:
+                out[f.name] = v
+        return PairSet(**out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain tensors/lists only: safe for ``torch.save`` / ``torch.load(weights_only=True)``."""
+        return {f.name: (list(getattr(self, f.name)) if f.name == "ids" else getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "PairSet":
+        d = dict(d)
+        d["ids"] = tuple(d.get("ids", ()))
+        return cls(**d)

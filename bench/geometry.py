@@ -1,0 +1,360 @@
+"""Rigid geometry, batched, in torch, on the device of its inputs.
+
+Every method and every metric calls these: one Procrustes, one nearest-neighbour
+search, one normal and one covariance estimator for the whole benchmark, so that
+no baseline wins or loses by carrying its own kernels.
+
+Shapes: ``B`` pairs, ``N``/``M`` points, ``K`` neighbours. ``T`` is ``(B, 4, 4)``.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+
+Tensor = torch.Tensor
+
+#: relative singular-value ratio under which a Procrustes problem is flagged degenerate
+DEGENERATE_RATIO = 1e-6
+
+
+# ----------------------------------------------------------------------------- transforms
+
+
+def make_transform(R: Tensor, t: Tensor) -> Tensor:
+    """``(B, 3, 3)``, ``(B, 3)`` -> ``(B, 4, 4)``."""
+    T = torch.zeros(*R.shape[:-2], 4, 4, dtype=R.dtype, device=R.device)
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def identity(B: int, dtype: torch.dtype = torch.float32, device: torch.device | str | None = None) -> Tensor:
+    """``(B, 4, 4)`` identities."""
+    return torch.eye(4, dtype=dtype, device=device).expand(B, 4, 4).clone()
+
+
+def apply_transform(T: Tensor, x: Tensor) -> Tensor:
+    """Move points: ``T (B, 4, 4)``, ``x (B, N, 3)`` -> ``(B, N, 3)``."""
+    return x @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
+
+
+def compose(A: Tensor, B: Tensor) -> Tensor:
+    """``A @ B``: first ``B``, then ``A``. ``(B, 4, 4)`` each."""
+    return A @ B
+
+
+def invert(T: Tensor) -> Tensor:
+    """Inverse of rigid transforms ``(B, 4, 4)`` without a general matrix inverse."""
+    R = T[..., :3, :3]
+    t = T[..., :3, 3]
+    Rt = R.transpose(-1, -2)
+    return make_transform(Rt, -(Rt @ t[..., None])[..., 0])
+
+
+def rotation_angle_deg(R: Tensor) -> Tensor:
+    """Angle of rotations ``(B, 3, 3)`` in degrees, ``(B,)``, numerically clamped."""
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    cos = ((tr - 1.0) / 2.0).clamp(-1.0, 1.0)
+    return torch.rad2deg(torch.arccos(cos))
+
+
+def axis_angle_to_matrix(axis: Tensor, angle: Tensor) -> Tensor:
+    """Rodrigues: unit ``axis (B, 3)``, ``angle (B,)`` in radians -> ``(B, 3, 3)``."""
+    axis = axis / axis.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    x, y, z = axis.unbind(-1)
+    zero = torch.zeros_like(x)
+    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*axis.shape[:-1], 3, 3)
+    s = torch.sin(angle)[..., None, None]
+    c = torch.cos(angle)[..., None, None]
+    eye = torch.eye(3, dtype=axis.dtype, device=axis.device).expand_as(K)
+    return eye + s * K + (1 - c) * (K @ K)
+
+
+def random_rotation(
+    B: int,
+    max_angle_deg: float | None = None,
+    generator: torch.Generator | None = None,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    """Random rotations ``(B, 3, 3)``.
+
+    ``max_angle_deg=None``: uniform (Haar) on SO(3), from normalised Gaussian
+    quaternions. Otherwise a uniformly random axis and an angle uniform in
+    ``[0, max_angle_deg]``.
+    """
+    if max_angle_deg is None:
+        q = torch.randn(B, 4, generator=generator, dtype=torch.float64)
+        q = q / q.norm(dim=-1, keepdim=True)
+        w, x, y, z = q.unbind(-1)
+        R = torch.stack(
+            [
+                1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+            ],
+            dim=-1,
+        ).reshape(B, 3, 3)
+    else:
+        axis = torch.randn(B, 3, generator=generator, dtype=torch.float64)
+        angle = torch.rand(B, generator=generator, dtype=torch.float64) * math.radians(max_angle_deg)
+        R = axis_angle_to_matrix(axis, angle)
+    return R.to(dtype=dtype, device=device)
+
+
+# ----------------------------------------------------------------------------- Procrustes
+
+
+def procrustes(
+    src: Tensor,
+    tgt: Tensor,
+    weights: Tensor | None = None,
+    eps: float = 1e-12,
+) -> tuple[Tensor, Tensor]:
+    """Weighted Kabsch/Umeyama (no scale): the ``T`` minimising
+    ``sum_i w_i |R src_i + t - tgt_i|^2``.
+
+    Args:
+        src: ``(B, K, 3)`` points to move.
+        tgt: ``(B, K, 3)`` corresponding points.
+        weights: ``(B, K)`` non-negative weights (0 for padding / no match);
+            None means all ones.
+    Returns:
+        ``T (B, 4, 4)`` and ``ok (B,)`` bool. ``ok`` is False where the problem is
+        degenerate (total weight ~0, or all weighted points on a line or a point);
+        there ``T`` is still a proper rotation (det +1, never NaN): the identity
+        when the weights vanish, otherwise the SVD's answer with the reflection fixed.
+    """
+    if weights is None:
+        weights = torch.ones(src.shape[:-1], dtype=src.dtype, device=src.device)
+    w = weights.to(src.dtype).clamp_min(0)
+    wsum = w.sum(-1, keepdim=True)  # (B, 1)
+    has_weight = wsum[..., 0] > eps
+    wn = w / wsum.clamp_min(eps)
+    mu_s = (wn[..., None] * src).sum(-2)  # (B, 3)
+    mu_t = (wn[..., None] * tgt).sum(-2)
+    xs = src - mu_s[..., None, :]
+    xt = tgt - mu_t[..., None, :]
+    H = (xs * wn[..., None]).transpose(-1, -2) @ xt  # (B, 3, 3)
+    H = torch.nan_to_num(H)
+    U, S, Vh = torch.linalg.svd(H)
+    V = Vh.transpose(-1, -2)
+    d = torch.sign(torch.det(V @ U.transpose(-1, -2)))
+    d = torch.where(d == 0, torch.ones_like(d), d)
+    D = torch.ones_like(S)
+    D[..., 2] = d
+    R = V @ (D[..., None] * U.transpose(-1, -2))
+    scale = S[..., 0].clamp_min(eps)
+    # a line (or a point) leaves the rotation about it undetermined: rank < 2
+    nondegenerate = S[..., 1] > DEGENERATE_RATIO * scale
+    ok = has_weight & nondegenerate & (S[..., 0] > eps)
+    eye = torch.eye(3, dtype=src.dtype, device=src.device).expand_as(R)
+    R = torch.where(has_weight[..., None, None], R, eye)
+    t = mu_t - (R @ mu_s[..., None])[..., 0]
+    t = torch.where(has_weight[..., None], t, torch.zeros_like(t))
+    return make_transform(R, t), ok
+
+
+# ----------------------------------------------------------------------------- neighbours
+
+
+def _masked_sqdist(query: Tensor, ref: Tensor, ref_mask: Tensor | None) -> Tensor:
+    d = torch.cdist(query, ref).square()
+    if ref_mask is not None:
+        d = d.masked_fill(~ref_mask[:, None, :], float("inf"))
+    return d
+
+
+def nearest_neighbor(
+    query: Tensor,
+    ref: Tensor,
+    ref_mask: Tensor | None = None,
+    chunk: int = 4096,
+) -> tuple[Tensor, Tensor]:
+    """For each query point its nearest reference point.
+
+    Args:
+        query: ``(B, N, 3)``; ref: ``(B, M, 3)``; ref_mask: ``(B, M)`` bool.
+        chunk: query points per block, bounding memory to ``B * chunk * M``.
+    Returns:
+        squared distances ``(B, N)`` and indices ``(B, N)`` into ``ref``.
+        Ties go to the lowest index (as a k-d tree scanning in order would).
+    """
+    dists, idxs = [], []
+    for s in range(0, query.shape[1], chunk):
+        d = _masked_sqdist(query[:, s : s + chunk], ref, ref_mask)
+        v, i = d.min(-1)
+        dists.append(v)
+        idxs.append(i)
+    if not dists:
+        empty = query.new_zeros(query.shape[0], 0)
+        return empty, empty.long()
+    return torch.cat(dists, 1), torch.cat(idxs, 1)
+
+
+def knn(
+    x: Tensor,
+    k: int,
+    mask: Tensor | None = None,
+    ref: Tensor | None = None,
+    ref_mask: Tensor | None = None,
+    chunk: int = 2048,
+) -> tuple[Tensor, Tensor]:
+    """k nearest neighbours of every point of ``x (B, N, 3)`` in ``ref`` (default: ``x``
+    itself, the point included). Returns squared distances and indices ``(B, N, k)``;
+    where fewer than ``k`` real neighbours exist, the nearest one is repeated.
+    ``mask`` is accepted for symmetry and is the default ``ref_mask``."""
+    if ref is None:
+        ref, ref_mask = x, (ref_mask if ref_mask is not None else mask)
+    k_eff = min(k, ref.shape[1])
+    dists, idxs = [], []
+    for s in range(0, x.shape[1], chunk):
+        d = _masked_sqdist(x[:, s : s + chunk], ref, ref_mask)
+        v, i = d.topk(k_eff, dim=-1, largest=False)
+        dists.append(v)
+        idxs.append(i)
+    d, i = torch.cat(dists, 1), torch.cat(idxs, 1)
+    bad = ~torch.isfinite(d)
+    if bad.any():
+        i = torch.where(bad, i[..., :1].expand_as(i), i)
+        d = torch.where(bad, d[..., :1].expand_as(d), d)
+    if k_eff < k:
+        pad = k - k_eff
+        i = torch.cat([i, i[..., :1].expand(*i.shape[:-1], pad)], -1)
+        d = torch.cat([d, d[..., :1].expand(*d.shape[:-1], pad)], -1)
+    return d, i
+
+
+def gather_points(x: Tensor, idx: Tensor) -> Tensor:
+    """``x (B, N, C)``, ``idx (B, ...)`` -> ``(B, ..., C)``."""
+    B = x.shape[0]
+    flat = idx.reshape(B, -1)
+    out = torch.gather(x, 1, flat[..., None].expand(-1, -1, x.shape[-1]))
+    return out.reshape(*idx.shape, x.shape[-1])
+
+
+# ----------------------------------------------------------------------------- local shape
+
+
+def local_covariances(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
+    """Covariance of each point's ``k`` nearest neighbours (itself included),
+    normalised by the neighbour count as Open3D does: ``(B, N, 3)`` -> ``(B, N, 3, 3)``."""
+    _, idx = knn(x, k, mask=mask)
+    nb = gather_points(x, idx)  # (B, N, k, 3)
+    mu = nb.mean(-2, keepdim=True)
+    d = nb - mu
+    return d.transpose(-1, -2) @ d / nb.shape[-2]
+
+
+def normals(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
+    """Unit normals ``(B, N, 3)`` as the eigenvector of the smallest eigenvalue of the
+    k-NN covariance. Sign: oriented towards the origin-facing side is not defined;
+    we flip each normal so that its largest-magnitude component is positive, which
+    makes the result deterministic (point-to-plane costs are sign-free).
+
+    Fallback: where the neighbourhood is degenerate (all neighbours identical,
+    covariance ~0) the normal is ``(0, 0, 1)``."""
+    C = local_covariances(x, k, mask)
+    evals, evecs = torch.linalg.eigh(C.double())
+    n = evecs[..., :, 0].to(x.dtype)  # smallest eigenvalue's eigenvector
+    degenerate = evals[..., 2] <= 1e-12 * evals[..., 2].new_ones(()).clamp_min(1.0)
+    up = torch.zeros_like(n)
+    up[..., 2] = 1.0
+    n = torch.where(degenerate[..., None], up, n)
+    big = n.abs().argmax(-1, keepdim=True)
+    sign = torch.sign(torch.gather(n, -1, big))
+    sign = torch.where(sign == 0, torch.ones_like(sign), sign)
+    return n * sign
+
+
+def regularized_covariances(
+    x: Tensor, k: int = 20, mask: Tensor | None = None, epsilon: float = 1e-3
+) -> Tensor:
+    """Generalised-ICP covariances (Segal et al.; Open3D): the k-NN covariance with
+    its eigenvalues replaced by ``(1, 1, epsilon)`` so every point is modelled as a
+    small plane patch. ``(B, N, 3)`` -> ``(B, N, 3, 3)``.
+
+    Fallback: a degenerate neighbourhood (zero covariance) keeps the eigenvectors of
+    the zero matrix (the axes), i.e. a plane patch in the x-y plane; flat and
+    collinear neighbourhoods are well defined by construction of the regulariser."""
+    C = local_covariances(x, k, mask)
+    evals, evecs = torch.linalg.eigh(C.double())
+    vals = torch.tensor([epsilon, 1.0, 1.0], dtype=torch.float64, device=x.device)
+    out = evecs @ torch.diag_embed(vals.expand_as(evals)) @ evecs.transpose(-1, -2)
+    return out.to(x.dtype)
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def check_cloud(points: Tensor, name: str = "cloud", min_points: int = 3) -> None:
+    """Raise :class:`bench.api.InputError` for a cloud that cannot be registered:
+    wrong shape, NaN/inf, fewer than ``min_points`` points, all points identical or
+    collinear. ``points`` is ``(N, 3)``."""
+    from .api import InputError
+
+    if points.dim() != 2 or points.shape[-1] != 3:
+        raise InputError(f"{name}: expected an (N, 3) array of points, got shape {tuple(points.shape)}")
+    if points.shape[0] == 0:
+        raise InputError(f"{name}: the cloud is empty")
+    if not torch.isfinite(points).all():
+        bad = int((~torch.isfinite(points)).any(-1).sum())
+        raise InputError(f"{name}: {bad} point(s) have NaN or infinite coordinates")
+    if points.shape[0] < min_points:
+        raise InputError(f"{name}: {points.shape[0]} point(s); registration needs at least {min_points}")
+    p = points.double()
+    c = p - p.mean(0)
+    s = torch.linalg.svdvals(c)
+    scale = max(float(s[0]), 1e-300)
+    if float(s[0]) <= 1e-9 * max(1.0, float(p.abs().max())):
+        raise InputError(f"{name}: all {points.shape[0]} points are identical")
+    if float(s[1]) <= 1e-9 * scale:
+        raise InputError(f"{name}: all points are collinear; the rotation about that line is undetermined")
+
+
+# ----------------------------------------------------------------------------- correspondences
+
+
+def correspondences(
+    src: Tensor,
+    tgt: Tensor,
+    src_mask: Tensor | None = None,
+    tgt_mask: Tensor | None = None,
+    direction: str = "tgt_to_src",
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Nearest-neighbour correspondences between a (moved) source and a target.
+
+    ``direction="tgt_to_src"`` (the paper's): each real target point takes its nearest
+    real source point; ``"src_to_tgt"``: each real source point takes its nearest
+    target point.
+
+    Args: src ``(B, N, 3)``, tgt ``(B, M, 3)``, masks ``(B, N)`` / ``(B, M)``.
+    Returns:
+        ``idx (B, K)`` long (K = M or N: the query side), ``dist (B, K)`` Euclidean
+        distances, and the dense ``adj (B, N, M)`` bool (padding never matched).
+    """
+    B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
+    if direction == "tgt_to_src":
+        d2, idx = nearest_neighbor(tgt, src, ref_mask=src_mask)
+        qmask = tgt_mask
+        adj = torch.zeros(B, M, N, dtype=torch.bool, device=src.device)
+        adj.scatter_(-1, idx[..., None], True)
+        if qmask is not None:
+            adj &= qmask[..., None]
+        adj = adj.transpose(-1, -2)
+    elif direction == "src_to_tgt":
+        d2, idx = nearest_neighbor(src, tgt, ref_mask=tgt_mask)
+        qmask = src_mask
+        adj = torch.zeros(B, N, M, dtype=torch.bool, device=src.device)
+        adj.scatter_(-1, idx[..., None], True)
+        if qmask is not None:
+            adj &= qmask[..., None]
+    else:
+        raise ValueError(f"direction must be 'tgt_to_src' or 'src_to_tgt', got {direction!r}")
+    dist = d2.clamp_min(0).sqrt()
+    if qmask is not None:
+        idx = idx.masked_fill(~qmask, 0)
+        dist = dist.masked_fill(~qmask, 0.0)
+    return idx, dist, adj

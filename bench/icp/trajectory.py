@@ -1,0 +1,120 @@
+"""The recorded hint trajectory of the paper's Algorithm 2, batched and padded.
+
+This dataclass is the contract between the teachers (``bench.icp``) and the
+NAR-*ICP models (``bench.methods.naricp``). Storage is compact: correspondences
+are kept as indices, not as dense ``(N, M)`` masks; :meth:`Trajectory.adj`
+densifies one step on demand.
+
+Correspondence direction (``direction``):
+  * ``"tgt_to_src"`` (the paper's default): every real target point ``j`` is
+    matched to its nearest moved source point; ``corr`` is ``(P, H, M)`` with
+    values in ``[0, N)``.
+  * ``"src_to_tgt"``: every real source point is matched to its nearest target
+    point; ``corr`` is ``(P, H, N)`` with values in ``[0, M)``.
+  Padded query points hold index 0 and are ignored through the masks.
+
+Hint steps (``H`` of them, ``lengths[p]`` valid for pair ``p``) carry every hint
+probe at every step; which algorithmic events become steps depends on the hint
+configuration (``P2``, ``P12``, ``P1I``, ``P1I2``; see ``bench.icp.hints``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import torch
+
+Tensor = torch.Tensor
+
+DIRECTIONS = ("tgt_to_src", "src_to_tgt")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Probes of ``P`` pairs.
+
+    Inputs:
+        src ``(P, N, 3)``, tgt ``(P, M, 3)``, src_mask ``(P, N)``, tgt_mask ``(P, M)``.
+    Hints (time-major after the pair axis, padded to ``H`` steps):
+        src_h ``(P, H, N, 3)``  moved source at each step.
+        corr ``(P, H, K)`` long  correspondence indices (see ``direction``).
+        dist ``(P, H, K)``  Euclidean distance of each correspondence.
+        error ``(P, H)``  raw (unnormalised) error of the algorithm.
+        iter ``(P, H)`` long  iteration counter.
+        phase ``(P, H)`` long  0 = correspondence finding, 1 = transform + error.
+        stop ``(P, H)`` long  1 only at the last valid step.
+        lengths ``(P,)`` long  number of valid hint steps.
+    Outputs:
+        src_final ``(P, N, 3)``, tgt_final ``(P, M, 3)``, corr_final ``(P, K)``,
+        T_final ``(P, 4, 4)`` the teacher's final ``T_tgt_src``.
+        src_final_gt, corr_final_gt: the ground-truth outputs of ``GetGT`` (or None).
+        iterations ``(P,)`` ICP iterations the teacher ran.
+        degenerate ``(P,)`` bool: some step's transform was degenerate (flagged, guarded).
+    """
+
+    src: Tensor
+    tgt: Tensor
+    src_mask: Tensor
+    tgt_mask: Tensor
+    src_h: Tensor
+    corr: Tensor
+    dist: Tensor
+    error: Tensor
+    iter: Tensor
+    phase: Tensor
+    stop: Tensor
+    lengths: Tensor
+    src_final: Tensor
+    tgt_final: Tensor
+    corr_final: Tensor
+    T_final: Tensor
+    iterations: Tensor
+    degenerate: Tensor
+    src_final_gt: Tensor | None = None
+    corr_final_gt: Tensor | None = None
+    direction: str = "tgt_to_src"
+    hints: str = "P12"
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.src.shape[0])
+
+    @property
+    def num_steps(self) -> int:
+        return int(self.src_h.shape[1])
+
+    def adj_from_corr(self, corr: Tensor) -> Tensor:
+        """Dense ``(…, N, M)`` bool adjacency from indices ``corr (…, K)`` over the
+        leading pair axis of this trajectory (masks applied)."""
+        P, N, M = self.src.shape[0], self.src.shape[1], self.tgt.shape[1]
+        lead = corr.shape[:-1]
+        if self.direction == "tgt_to_src":
+            out = torch.zeros(*lead, M, N, dtype=torch.bool, device=corr.device)
+            out.scatter_(-1, corr[..., None], True)
+            valid = self.tgt_mask.reshape(P, *([1] * (len(lead) - 1)), M, 1)
+            out = (out & valid).transpose(-1, -2)
+        else:
+            out = torch.zeros(*lead, N, M, dtype=torch.bool, device=corr.device)
+            out.scatter_(-1, corr[..., None], True)
+            valid = self.src_mask.reshape(P, *([1] * (len(lead) - 1)), N, 1)
+            out = out & valid
+        return out
+
+    def adj(self, step: int) -> Tensor:
+        """Dense ``(P, N, M)`` bool correspondences of hint step ``step``."""
+        return self.adj_from_corr(self.corr[:, step])
+
+    def subset(self, index: slice | Tensor | list[int]) -> "Trajectory":
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v[index] if isinstance(v, Tensor) else v
+        return Trajectory(**out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Tensors, strings and plain containers only (``torch.load(weights_only=True)``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Trajectory":
+        return cls(**d)

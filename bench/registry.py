@@ -1,0 +1,80 @@
+"""Method registry: name -> ``"module:Class"``, imported only when asked for.
+
+A new method is one package under ``bench/methods/`` plus one line in ``BUILTIN``.
+Packages outside bench add methods through the entry-point group ``bench.methods``
+(``[project.entry-points."bench.methods"] mymethod = "mypkg.module:MyMethod"``).
+"""
+from __future__ import annotations
+
+import difflib
+import importlib
+from functools import lru_cache
+from importlib import metadata
+from typing import Any
+
+from .api import BenchError, Method
+
+ENTRY_POINT_GROUP = "bench.methods"
+
+#: name -> "module:Class". Keys equal the method's package / config file name.
+BUILTIN: dict[str, str] = {
+    "identity": "bench.methods.classical.identity:Identity",
+    "o3d_p2p": "bench.methods.classical.open3d_icp:Open3DPointToPoint",
+    "o3d_p2l": "bench.methods.classical.open3d_icp:Open3DPointToPlane",
+    "o3d_gicp": "bench.methods.classical.open3d_icp:Open3DGeneralized",
+    "kiss_icp": "bench.methods.classical.kiss:KissICP",
+}
+
+
+class UnknownMethodError(BenchError, KeyError):
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+@lru_cache(maxsize=1)
+def _entry_points() -> dict[str, str]:
+    out = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        out[ep.name] = ep.value
+    return out
+
+
+def available() -> dict[str, str]:
+    """Every registered name -> target, built-ins first, then plugins."""
+    out = dict(BUILTIN)
+    for name, target in _entry_points().items():
+        out.setdefault(name, target)
+    return out
+
+
+def list_methods() -> list[str]:
+    return sorted(available())
+
+
+def resolve(name: str) -> type[Method]:
+    """The class registered under ``name``; unknown names fail with the closest ones."""
+    table = available()
+    if name not in table:
+        close = difflib.get_close_matches(name, table, n=3, cutoff=0.5)
+        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise UnknownMethodError(
+            f"unknown method {name!r}.{hint} Registered: {', '.join(sorted(table))}"
+        )
+    module, _, attr = table[name].partition(":")
+    cls = getattr(importlib.import_module(module), attr)
+    if not (isinstance(cls, type) and issubclass(cls, Method)):
+        raise BenchError(f"registry entry {name!r} -> {table[name]!r} is not a bench.api.Method")
+    return cls
+
+
+def create(name: str, **cfg: Any) -> Method:
+    """Instantiate method ``name`` with its config keyword arguments."""
+    cls = resolve(name)
+    try:
+        return cls(**cfg)
+    except TypeError as e:
+        raise BenchError(f"method {name!r}: bad config: {e}") from None
+
+
+def kind_of(name: str) -> str:
+    return resolve(name).kind
