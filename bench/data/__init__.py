@@ -1,4 +1,4 @@
 """Datasets: every builder returns :class:`PairSet` splits."""
-from .pairset import PairSet
+from .pairset import PairSet, Splits
 
-__all__ = ["PairSet"]
+__all__ = ["PairSet", "Splits"]

@@ -91,3 +91,15 @@ class PairSet:
         d = dict(d)
         d["ids"] = tuple(d.get("ids", ()))
         return cls(**d)
+
+
+@dataclass(frozen=True)
+class Splits:
+    """The three splits of one dataset variant (``test`` is what the table reports)."""
+
+    train: PairSet
+    val: PairSet
+    test: PairSet
+
+    def items(self):
+        return (("train", self.train), ("val", self.val), ("test", self.test))
