@@ -1,0 +1,18 @@
+"""The teachers of NAR-*ICP: P2P, point-to-plane and Generalised ICP that record the
+paper's hint trajectory (Algorithm 2), batched. Step layout and normalisation:
+:mod:`bench.icp.hints`; the recorded format: :class:`bench.icp.trajectory.Trajectory`."""
+from .hints import HINT_CONFIGS, HintScaler, MinMax, error_sigmoid, error_sigmoid_inverse
+from .teacher import ALGORITHMS, TeacherConfig, batch_problems, run_icp
+from .trajectory import Trajectory
+
+__all__ = [
+    "ALGORITHMS", "HINT_CONFIGS", "HintScaler", "MinMax", "TeacherConfig", "Trajectory",
+    "batch_problems", "error_sigmoid", "error_sigmoid_inverse", "run_icp", "trajectories_for",
+]
+
+
+def trajectories_for(*args, **kwargs):
+    """See :func:`bench.icp.store.trajectories_for` (imported lazily)."""
+    from .store import trajectories_for as f
+
+    return f(*args, **kwargs)

@@ -50,6 +50,11 @@ class Trajectory:
         src_final_gt, corr_final_gt: the ground-truth outputs of ``GetGT`` (or None).
         iterations ``(P,)`` ICP iterations the teacher ran.
         degenerate ``(P,)`` bool: some step's transform was degenerate (flagged, guarded).
+    Added by the teachers (optional, None when absent):
+        T_h ``(P, H, 4, 4)`` accumulated ``T_tgt_src`` of each step: ``src_h[:, t] = T_h[:, t](src)``.
+        degenerate_h ``(P, H)`` bool: the step belongs to an iteration whose transform was degenerate.
+    Step layout (step 0 = initial state, what each phase's step holds, P1I's sub-steps,
+    padding): see ``bench.icp.hints``.
     """
 
     src: Tensor
@@ -75,6 +80,8 @@ class Trajectory:
     direction: str = "tgt_to_src"
     hints: str = "P12"
     meta: dict[str, Any] = field(default_factory=dict)
+    T_h: Tensor | None = None
+    degenerate_h: Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.src.shape[0])

@@ -1,0 +1,362 @@
+"""The teachers: P2P, point-to-plane and Generalised ICP, batched, recording the hint
+trajectory of the paper's Algorithm 2 (step layout: ``bench.icp.hints``).
+
+``run_icp(batch, cfg)`` runs every pair of a padded batch in lock-step: one ICP
+iteration is one nearest-neighbour search (phase 1) and one transform estimate plus
+error (phase 2) for all pairs at once; a pair that has stopped is frozen (identity
+steps) while the others go on. Internally float64; outputs in the input's dtype, on
+its device. Deterministic (no random numbers; ties in the nearest-neighbour search go
+to the lowest index).
+
+Algorithms (phase 2), with the correspondences seen as query -> reference pairs
+(``tgt_to_src``: each target point queries the moved source; ``src_to_tgt``: each
+source point queries the target, as Open3D does):
+
+* ``p2p_icp``: Procrustes (SVD, ``bench.geometry.procrustes``); error = sum of squared
+  distances.
+* ``p2l_icp``: linearised point-to-plane least squares (Open3D's estimator). The plane
+  is the **reference** point's: with the paper's ``tgt_to_src`` the normals are the
+  source's (the paper: "the tangent plane of the corresponding transformed point in
+  P_m"), rotated with the source as it moves; with ``src_to_tgt`` they are the
+  target's (Open3D). Normals: ``bench.geometry.normals`` with ``k_normals`` neighbours,
+  computed once on the input clouds (fallback for a degenerate neighbourhood: +z).
+  Error = sum of squared point-to-plane distances.
+* ``g_icp``: one Gauss-Newton step on SE(3) per iteration, exactly Open3D's
+  ``TransformationEstimationForGeneralizedICP``; covariances
+  ``bench.geometry.regularized_covariances`` (eigenvalues -> ``(eps, 1, 1)``, Segal et
+  al., Open3D), the source's moved with the source. Error = sum of the Mahalanobis
+  distances ``d^T (C_j + R C_i R^T)^-1 d``.
+
+For the linearised solvers the query side is the one moved in the solve (Open3D's
+source); with ``tgt_to_src`` that is the target, and the source's step is the inverse
+of the solved motion. This is exactly Open3D run with source and target swapped.
+
+Termination (Algorithm 2 line 3/9): stop after the iteration whose error is
+``<= tolerance`` or the ``max_iterations``-th iteration. Degenerate steps (a
+rank-deficient Procrustes or normal-equation system: all correspondences onto one
+point, collinear sets, a flat set under point-to-plane) are guarded (Procrustes keeps
+a proper rotation; the linear solvers take the identity, as Open3D does), never NaN,
+and flagged in ``Trajectory.degenerate`` / ``degenerate_h``.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+
+from ..api import InputError, PairBatch
+from ..geometry import (
+    apply_transform,
+    gather_points,
+    identity,
+    invert,
+    nearest_neighbor,
+    normals,
+    regularized_covariances,
+)
+from . import steps
+from .hints import HINT_CONFIGS, steps_per_iteration
+from .trajectory import DIRECTIONS, Trajectory
+
+Tensor = torch.Tensor
+
+ALGORITHMS = ("p2p_icp", "p2l_icp", "g_icp")
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Settings of a teacher run (hashed into the trajectory cache key).
+
+    Attributes:
+        algorithm: one of :data:`ALGORITHMS`.
+        max_iterations: ``T_max``, ICP iterations at most.
+        tolerance: stop once ``error <= tolerance`` (the paper's maximum tolerance 1e-10).
+        direction: ``"tgt_to_src"`` (paper) or ``"src_to_tgt"`` (Open3D), for the teacher's
+            and the ground-truth correspondences alike.
+        hints: ``"P2" | "P12" | "P1I" | "P1I2"`` (see ``bench.icp.hints``).
+        gt_optimisation: require ``T_gt`` and record ``GetGT``'s outputs.
+        k_normals: neighbours for normals (p2l) and covariances (g_icp).
+        gicp_epsilon: the GICP covariance regulariser.
+        p1i_chunks: phase-1 sub-steps per iteration under P1I / P1I2.
+        max_correspondence_distance: metres; correspondences longer than this get zero
+            weight in phase 2 and in the error (they stay in ``corr``). None: no cut-off
+            (the paper's).
+    """
+
+    algorithm: str = "p2p_icp"
+    max_iterations: int = 30
+    tolerance: float = 1e-10
+    direction: str = "tgt_to_src"
+    hints: str = "P12"
+    gt_optimisation: bool = False
+    k_normals: int = 20
+    gicp_epsilon: float = 1e-3
+    p1i_chunks: int = 4
+    max_correspondence_distance: float | None = None
+
+    def __post_init__(self) -> None:
+        from ..api import BenchError
+
+        if self.algorithm not in ALGORITHMS:
+            raise BenchError(f"TeacherConfig.algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        if self.direction not in DIRECTIONS:
+            raise BenchError(f"TeacherConfig.direction must be one of {DIRECTIONS}, got {self.direction!r}")
+        if self.hints not in HINT_CONFIGS:
+            raise BenchError(f"TeacherConfig.hints must be one of {HINT_CONFIGS}, got {self.hints!r}")
+        if int(self.max_iterations) < 1:
+            raise BenchError(f"TeacherConfig.max_iterations must be >= 1, got {self.max_iterations}")
+        if int(self.p1i_chunks) < 1 or int(self.k_normals) < 3:
+            raise BenchError("TeacherConfig: p1i_chunks must be >= 1 and k_normals >= 3")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ----------------------------------------------------------------------------- input checks
+
+
+def batch_problems(batch: PairBatch, min_points: int = 3) -> list[tuple[int, str]]:
+    """``(pair index, message)`` for every pair a teacher cannot register, with the
+    messages of :func:`bench.geometry.check_cloud`: NaN/inf coordinates, fewer than
+    ``min_points`` real points, all points identical or collinear. Batched (one SVD call)."""
+    out: list[tuple[int, str]] = []
+    sm, tm = batch.masks()
+    for name, x, m in (("src", batch.src, sm), ("tgt", batch.tgt, tm)):
+        x = x.double()
+        finite = torch.isfinite(x).all(-1) | ~m
+        count = m.sum(-1)
+        xz = torch.where(m[..., None], torch.nan_to_num(x), torch.zeros_like(x))
+        mu = xz.sum(1) / count.clamp_min(1)[:, None]
+        c = torch.where(m[..., None], xz - mu[:, None], torch.zeros_like(xz))
+        s = torch.linalg.svdvals(c)  # (B, 3)
+        amax = xz.abs().amax((1, 2)).clamp_min(1.0)
+        bad_finite = (~finite.all(-1)).nonzero().flatten().tolist()
+        bad_count = (count < min_points).nonzero().flatten().tolist()
+        same = (s[:, 0] <= 1e-9 * amax).nonzero().flatten().tolist()
+        line = (s[:, 1] <= 1e-9 * s[:, 0].clamp_min(1e-300)).nonzero().flatten().tolist()
+        seen: set[int] = set()
+        for b in bad_finite:
+            n_bad = int((~finite[b]).sum())
+            out.append((b, f"pair {b}: {name}: {n_bad} point(s) have NaN or infinite coordinates"))
+            seen.add(b)
+        for b in bad_count:
+            if b not in seen:
+                n = int(count[b])
+                msg = "the cloud is empty" if n == 0 else f"{n} point(s); registration needs at least {min_points}"
+                out.append((b, f"pair {b}: {name}: {msg}"))
+                seen.add(b)
+        for b in same:
+            if b not in seen:
+                out.append((b, f"pair {b}: {name}: all {int(count[b])} points are identical"))
+                seen.add(b)
+        for b in line:
+            if b not in seen:
+                out.append((b, f"pair {b}: {name}: all points are collinear; the rotation about that line is undetermined"))
+                seen.add(b)
+    return sorted(out)
+
+
+# ----------------------------------------------------------------------------- one ICP run
+
+
+def _running_nn(query: Tensor, ref: Tensor, ref_mask: Tensor, chunks: int) -> list[tuple[Tensor, Tensor]]:
+    """P1I: running nearest neighbour over ``chunks`` index-ordered runs of the real
+    reference points. ``query (B, K, 3)``, ``ref (B, R, 3)`` -> ``chunks`` x (idx, dist) ``(B, K)``."""
+    d2 = torch.cdist(query, ref).square().masked_fill(~ref_mask[:, None, :], float("inf"))
+    count = ref_mask.sum(-1, keepdim=True).clamp_min(1)
+    rank = ref_mask.long().cumsum(-1) - 1
+    run = torch.div(rank * chunks, count, rounding_mode="floor")  # (B, R), 0..chunks-1
+    out = []
+    for c in range(chunks):
+        allowed = ref_mask & (run <= c)
+        v, i = d2.masked_fill(~allowed[:, None, :], float("inf")).min(-1)
+        out.append((i, v.clamp_min(0).sqrt()))
+    return out
+
+
+def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
+    """Run teacher ``cfg.algorithm`` on every pair of ``batch`` and record its trajectory.
+
+    Args:
+        batch: ``src (B, N, 3)``, ``tgt (B, M, 3)``, optional masks, optional ``T_gt``.
+        cfg: the teacher's settings.
+    Returns:
+        a :class:`Trajectory` of ``B`` pairs, ``H = 1 + S * (most iterations run)`` steps
+        (``S`` from :func:`bench.icp.hints.steps_per_iteration`).
+    Raises:
+        InputError for a pair that cannot be registered (see :func:`batch_problems`), or
+        when ``gt_optimisation`` is set and ``batch.T_gt`` is missing.
+    """
+    problems = batch_problems(batch)
+    if problems:
+        raise InputError(problems[0][1] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
+    if cfg.gt_optimisation and batch.T_gt is None:
+        raise InputError("gt_optimisation needs the ground-truth transforms T_gt in the batch")
+    out_dtype = batch.src.dtype if batch.src.is_floating_point() else torch.float32
+    dev = batch.device
+    f64 = torch.float64
+    src0 = batch.src.to(f64)
+    tgt = batch.tgt.to(f64)
+    sm, tm = batch.masks()
+    B, N, M = src0.shape[0], src0.shape[1], tgt.shape[1]
+    t2s = cfg.direction == "tgt_to_src"
+    q_mask = tm if t2s else sm
+    alg = cfg.algorithm
+
+    # per-point geometry, once (moved with the source where it belongs to the source)
+    n_ref0 = C_src0 = C_tgt = None
+    if alg == "p2l_icp":
+        n_ref0 = normals(src0, cfg.k_normals, sm) if t2s else normals(tgt, cfg.k_normals, tm)
+    elif alg == "g_icp":
+        C_src0 = regularized_covariances(src0, cfg.k_normals, sm, cfg.gicp_epsilon)
+        C_tgt = regularized_covariances(tgt, cfg.k_normals, tm, cfg.gicp_epsilon)
+
+    def find(src_h: Tensor) -> tuple[Tensor, Tensor]:
+        if t2s:
+            d2, idx = nearest_neighbor(tgt, src_h, ref_mask=sm)
+        else:
+            d2, idx = nearest_neighbor(src_h, tgt, ref_mask=tm)
+        idx = idx.masked_fill(~q_mask, 0)
+        return idx, d2.clamp_min(0).sqrt().masked_fill(~q_mask, 0.0)
+
+    def pairs_of(src_h: Tensor, idx: Tensor) -> tuple[Tensor, Tensor]:
+        """Aligned (source point, target point) of each correspondence, ``(B, K, 3)`` x2."""
+        return (gather_points(src_h, idx), tgt) if t2s else (src_h, gather_points(tgt, idx))
+
+    S = steps_per_iteration(cfg.hints, cfg.p1i_chunks)
+    p1i = cfg.hints in ("P1I", "P1I2")
+    with_p1 = cfg.hints in ("P12",)
+    with_p2 = cfg.hints in ("P2", "P12", "P1I2")
+
+    src_h = src0
+    T_acc = identity(B, dtype=f64, device=dev)
+    R_acc = T_acc[:, :3, :3]
+    active = torch.ones(B, dtype=torch.bool, device=dev)
+    iterations = torch.zeros(B, dtype=torch.long, device=dev)
+    error = torch.full((B,), float("inf"), dtype=f64, device=dev)
+    deg_any = torch.zeros(B, dtype=torch.bool, device=dev)
+
+    idx0, dist0 = find(src0)
+    # recorded steps: lists of per-step tensors over all pairs (B, ...)
+    rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg = (
+        [src0], [idx0], [dist0], [error.clone()], [torch.zeros(B, dtype=torch.long, device=dev)],
+        [torch.ones(B, dtype=torch.long, device=dev)], [T_acc], [torch.zeros(B, dtype=torch.bool, device=dev)])
+    corr_last = idx0
+
+    def push(s, c, d, e, it, ph, T, dg):
+        rec_src.append(s); rec_corr.append(c); rec_dist.append(d); rec_err.append(e)
+        rec_iter.append(it); rec_phase.append(ph); rec_T.append(T); rec_deg.append(dg)
+
+    zeros_l = torch.zeros(B, dtype=torch.long, device=dev)
+    ones_l = torch.ones(B, dtype=torch.long, device=dev)
+    for k in range(int(cfg.max_iterations)):
+        # ---- phase 1: correspondences
+        if p1i:
+            ref, refm, qry = (src_h, sm, tgt) if t2s else (tgt, tm, src_h)
+            partial = _running_nn(qry, ref, refm, cfg.p1i_chunks)
+            idx, dist = find(src_h)
+            partial[-1] = (idx, dist)
+        else:
+            idx, dist = find(src_h)
+        w = q_mask.to(f64)
+        if cfg.max_correspondence_distance is not None:
+            w = w * (dist <= cfg.max_correspondence_distance).to(f64)
+
+        # ---- phase 2: transform
+        if t2s:
+            q, r = tgt, gather_points(src_h, idx)
+        else:
+            q, r = src_h, gather_points(tgt, idx)
+        if alg == "p2p_icp":
+            U, ok = steps.p2p_transform(q, r, w)
+        elif alg == "p2l_icp":
+            n_cur = n_ref0 @ R_acc.transpose(-1, -2) if t2s else n_ref0  # source normals move with it
+            n_r = gather_points(n_cur, idx)
+            U, ok = steps.p2l_transform(q, r, n_r, w)
+        else:
+            C_src = R_acc[:, None] @ C_src0 @ R_acc[:, None].transpose(-1, -2)
+            C_s = gather_points(C_src.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src
+            C_t = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
+            C_q, C_r = (C_t, C_s) if t2s else (C_s, C_t)
+            U, ok = steps.gicp_transform(q, r, C_q, C_r, w)
+        T_step = invert(U) if t2s else U
+        eye = torch.eye(4, dtype=f64, device=dev).expand(B, 4, 4)
+        T_step = torch.where(active[:, None, None], T_step, eye)
+        src_new = apply_transform(T_step, src_h)
+        T_new = T_step @ T_acc
+        R_new = T_new[:, :3, :3]
+
+        # ---- error e^(t) of the moved source over this iteration's correspondences
+        a_s, a_t = pairs_of(src_new, idx)
+        if alg == "p2p_icp":
+            err = steps.p2p_error(a_s, a_t, w)
+        elif alg == "p2l_icp":
+            n_new = n_ref0 @ R_new.transpose(-1, -2) if t2s else n_ref0
+            err = steps.p2l_error(a_s, a_t, gather_points(n_new, idx), w)
+        else:
+            C_src_new = R_new[:, None] @ C_src0 @ R_new[:, None].transpose(-1, -2)
+            C_i = gather_points(C_src_new.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src_new
+            C_j = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
+            err = steps.gicp_error(a_s, a_t, C_i, C_j, w)
+        err = torch.nan_to_num(err, nan=float("inf"))
+        dist_post = (a_s - a_t).norm(dim=-1).masked_fill(~q_mask, 0.0)
+        deg = active & ~ok
+        deg_any |= deg
+
+        # ---- record this iteration's steps (frozen pairs' values are padding, replaced later)
+        it_k = torch.full((B,), k, dtype=torch.long, device=dev)
+        if p1i:
+            for c_idx, c_dist in partial:
+                push(src_h, c_idx, c_dist, error.clone(), it_k, zeros_l, T_acc, deg)
+        if with_p1:
+            push(src_h, idx, dist, error.clone(), it_k, zeros_l, T_acc, deg)
+        if with_p2:
+            push(src_new, idx, dist_post, err, it_k + 1, ones_l, T_new, deg)
+
+        # ---- termination (Algorithm 2 line 9)
+        stop_now = active & ((err <= cfg.tolerance) | torch.tensor(k + 1 >= cfg.max_iterations, device=dev))
+        iterations = torch.where(active, iterations + 1, iterations)
+        error = torch.where(active, err, error)
+        src_h = torch.where(active[:, None, None], src_new, src_h)
+        T_acc = torch.where(active[:, None, None], T_new, T_acc)
+        R_acc = T_acc[:, :3, :3]
+        corr_last = torch.where(active[:, None], idx, corr_last)
+        active = active & ~stop_now
+        if not bool(active.any()):
+            break
+
+    # ---- assemble: step t of pair p is its own step min(t, length-1)
+    lengths = 1 + S * iterations
+    H = len(rec_src)
+    t_idx = torch.arange(H, device=dev)
+    take = torch.minimum(t_idx[None], (lengths - 1)[:, None])  # (B, H)
+
+    def stack(seq: list[Tensor]) -> Tensor:
+        x = torch.stack(seq, 1)  # (B, H, ...)
+        g = take.reshape(B, H, *([1] * (x.dim() - 2))).expand_as(x)
+        return torch.gather(x, 1, g)
+
+    fl = lambda x: x.to(out_dtype)  # noqa: E731
+    stop = (t_idx[None] == (lengths - 1)[:, None]).long()
+
+    src_final_gt = corr_final_gt = None
+    if batch.T_gt is not None:
+        T_gt = batch.T_gt.to(f64)
+        src_gt = apply_transform(T_gt, src0)
+        corr_final_gt = (nearest_neighbor(tgt, src_gt, ref_mask=sm)[1] if t2s
+                         else nearest_neighbor(src_gt, tgt, ref_mask=tm)[1]).masked_fill(~q_mask, 0)
+        src_final_gt = fl(src_gt)
+
+    meta = {"teacher": cfg.to_dict(), "steps_per_iteration": S, "step0": "initial",
+            "precision": "float64"}
+    return Trajectory(
+        src=batch.src, tgt=batch.tgt, src_mask=sm, tgt_mask=tm,
+        src_h=fl(stack(rec_src)), corr=stack(rec_corr), dist=fl(stack(rec_dist)),
+        error=fl(stack(rec_err)), iter=stack(rec_iter), phase=stack(rec_phase), stop=stop,
+        lengths=lengths,
+        src_final=fl(src_h), tgt_final=batch.tgt, corr_final=corr_last, T_final=fl(T_acc),
+        iterations=iterations, degenerate=deg_any,
+        src_final_gt=src_final_gt, corr_final_gt=corr_final_gt,
+        direction=cfg.direction, hints=cfg.hints, meta=meta,
+        T_h=fl(stack(rec_T)), degenerate_h=stack(rec_deg),
+    )
