@@ -13,7 +13,6 @@ User overrides on the command line: ``+method_overrides.<name>.<key>=value`` and
 """
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -23,7 +22,7 @@ from .api import BenchError
 
 
 def conf_dir() -> Path:
-    return Path(str(resources.files("bench") / "conf"))
+    return Path(__file__).resolve().parent / "conf"
 
 
 def _load_group(group: str, name: str, preset: str, overrides: Mapping[str, Any] | None) -> dict[str, Any]:

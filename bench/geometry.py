@@ -54,10 +54,16 @@ def invert(T: Tensor) -> Tensor:
 
 
 def rotation_angle_deg(R: Tensor) -> Tensor:
-    """Angle of rotations ``(B, 3, 3)`` in degrees, ``(B,)``, numerically clamped."""
+    """Angle of rotations ``(B, 3, 3)`` in degrees, ``(B,)``.
+
+    ``atan2(|sin|, cos)`` from the skew and trace parts: the same angle as
+    ``arccos((tr R - 1) / 2)`` but accurate near 0 deg and 180 deg, where the arccos
+    form loses all precision in float32."""
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    cos = ((tr - 1.0) / 2.0).clamp(-1.0, 1.0)
-    return torch.rad2deg(torch.arccos(cos))
+    cos = (tr - 1.0) / 2.0
+    skew = torch.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    sin = skew.norm(dim=-1) / 2.0
+    return torch.rad2deg(torch.atan2(sin, cos))
 
 
 def axis_angle_to_matrix(axis: Tensor, angle: Tensor) -> Tensor:

@@ -1,0 +1,36 @@
+# The suite. `bench run key=value ...` overrides any of these (hydra syntax).
+defaults:
+  - preset: quick
+  - _self_
+
+# registry names (bench list); each has bench/conf/method/<name>.yaml
+methods: [identity, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp]
+# dataset names; each has bench/conf/data/<name>.yaml
+datasets: [synthetic]
+seed: 0
+device: cpu
+# root of a SemanticKITTI copy (folder holding sequences/), for datasets=[kitti_objects]
+kitti_root: null
+# continue a killed suite: its suite_run_id, or "last"
+resume: null
+# registration recall protocol of the headline `gt/rr` column: paper (RTE<2 m, RRE<0.6 deg)
+# or geotransformer (RTE<2 m, RRE<5 deg); both are always logged as gt/rr_paper, gt/rr_geotransformer
+rr_protocol: paper
+experiment_name: bench
+# where the embedded store (mlflow.db, mlartifacts/) and caches (.bench/) live
+workdir: .
+# MLflow tracking URI; null: $MLFLOW_TRACKING_URI if set, else sqlite:///<workdir>/mlflow.db
+tracking_uri: null
+progress: true
+# per-method / per-dataset config overrides: +method_overrides.o3d_gicp.max_iterations=50
+method_overrides: {}
+data_overrides: {}
+
+hydra:
+  run:
+    dir: ${workdir}/.bench/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${workdir}/.bench/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

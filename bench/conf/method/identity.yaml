@@ -1,0 +1,2 @@
+# The floor row: returns the identity transform.
+{}

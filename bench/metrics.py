@@ -1,0 +1,200 @@
+"""Metrics of the paper (Section "Metrics"), batched, pure.
+
+Per pair (:func:`per_pair`): RTE (m), RRE (deg), MSE per axis of the moved source
+against a reference, correspondence precision / recall / F1 / balanced accuracy.
+Per suite cell (:func:`summarize`): means over all pairs and over registered pairs,
+registration recall under the configured thresholds, and per-step MSE^t statistics.
+
+The same functions serve both references of the paper: ``gt/`` (ground truth from
+the dataset, superscript GT) and ``teacher/`` (the output of the algorithm a model
+was trained on, superscript T). Metric names are stable API: tables depend on them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import torch
+
+from . import geometry as G
+
+Tensor = torch.Tensor
+
+#: RR thresholds: the paper's benchmark table and GeoTransformer's KITTI protocol.
+RR_PROTOCOLS: dict[str, tuple[float, float]] = {
+    "paper": (2.0, 0.6),
+    "geotransformer": (2.0, 5.0),
+}
+
+
+@dataclass(frozen=True)
+class RRThresholds:
+    rte_m: float = 2.0
+    rre_deg: float = 0.6
+    name: str = "paper"
+
+
+def rte_m(T_est: Tensor, T_ref: Tensor) -> Tensor:
+    """Relative translation error ``||t - t_hat||`` in metres: ``(B, 4, 4)`` x2 -> ``(B,)``."""
+    return (T_est[..., :3, 3] - T_ref[..., :3, 3]).norm(dim=-1)
+
+
+def rre_deg(T_est: Tensor, T_ref: Tensor) -> Tensor:
+    """Relative rotation error ``arccos((tr(R_hat^T R) - 1) / 2)`` in degrees, ``(B,)``.
+    Computed in float64 so that tiny errors are not swallowed by the arccos."""
+    Re = T_est[..., :3, :3].double()
+    Rr = T_ref[..., :3, :3].double()
+    return G.rotation_angle_deg(Re.transpose(-1, -2) @ Rr)
+
+
+def mse_per_axis(x: Tensor, ref: Tensor, mask: Tensor | None = None) -> Tensor:
+    """Mean squared error per axis over real points: ``(B, N, 3)`` x2, ``(B, N)`` -> ``(B, 3)``."""
+    d = (x - ref).square()
+    if mask is None:
+        return d.mean(-2)
+    m = mask.to(d.dtype)[..., None]
+    return (d * m).sum(-2) / m.sum(-2).clamp_min(1.0)
+
+
+def correspondence_scores(
+    adj: Tensor, adj_ref: Tensor, src_mask: Tensor | None = None, tgt_mask: Tensor | None = None
+) -> dict[str, Tensor]:
+    """Precision, recall, F1 and balanced accuracy of predicted correspondences
+    ``adj (B, N, M)`` (bool, or probabilities thresholded at 0.5) against
+    ``adj_ref (B, N, M)``, over the real (source, target) entries only. ``(B,)`` each.
+    Undefined ratios (no positives) count as 0, as scikit-learn's ``zero_division=0``."""
+    pred = adj if adj.dtype == torch.bool else adj > 0.5
+    ref = adj_ref.bool()
+    B, N, M = pred.shape
+    valid = torch.ones(B, N, M, dtype=torch.bool, device=pred.device)
+    if src_mask is not None:
+        valid &= src_mask[:, :, None]
+    if tgt_mask is not None:
+        valid &= tgt_mask[:, None, :]
+    f = lambda t: (t & valid).flatten(1).sum(-1).double()  # noqa: E731
+    tp, fp, fn, tn = f(pred & ref), f(pred & ~ref), f(~pred & ref), f(~pred & ~ref)
+    div = lambda a, b: torch.where(b > 0, a / b.clamp_min(1e-300), torch.zeros_like(a))  # noqa: E731
+    precision = div(tp, tp + fp)
+    recall = div(tp, tp + fn)
+    f1 = div(2 * precision * recall, precision + recall)
+    tnr = div(tn, tn + fp)
+    return {"precision": precision, "recall": recall, "f1": f1, "balanced_acc": (recall + tnr) / 2}
+
+
+def per_pair(
+    src: Tensor,
+    tgt: Tensor,
+    src_mask: Tensor,
+    tgt_mask: Tensor,
+    T_est: Tensor,
+    T_ref: Tensor,
+    src_final: Tensor | None = None,
+    adj: Tensor | None = None,
+    src_ref: Tensor | None = None,
+    adj_ref: Tensor | None = None,
+    direction: str = "tgt_to_src",
+) -> dict[str, Tensor]:
+    """Every per-pair metric of one method against one reference.
+
+    The predicted moved source is ``src_final`` when the method gives one (NAR
+    models), else ``T_est(src)``; predicted correspondences are ``adj`` when given,
+    else the nearest neighbours of the moved source (``direction`` as the data).
+    The reference moved source / correspondences default to ``T_ref(src)`` and its
+    nearest neighbours. Returns ``(B,)`` tensors keyed ``rte_m``, ``rre_deg``,
+    ``mse_x``, ``mse_y``, ``mse_z``, ``precision``, ``recall``, ``f1``, ``balanced_acc``.
+    """
+    T_est = T_est.to(src.dtype)
+    T_ref = T_ref.to(src.dtype)
+    moved = src_final if src_final is not None else G.apply_transform(T_est, src)
+    ref_moved = src_ref if src_ref is not None else G.apply_transform(T_ref, src)
+    if adj is None:
+        _, _, adj = G.correspondences(moved, tgt, src_mask, tgt_mask, direction)
+    if adj_ref is None:
+        _, _, adj_ref = G.correspondences(ref_moved, tgt, src_mask, tgt_mask, direction)
+    mse = mse_per_axis(moved, ref_moved, src_mask)
+    out = {
+        "rte_m": rte_m(T_est, T_ref).double(),
+        "rre_deg": rre_deg(T_est, T_ref),
+        "mse_x": mse[:, 0].double(),
+        "mse_y": mse[:, 1].double(),
+        "mse_z": mse[:, 2].double(),
+    }
+    out.update(correspondence_scores(adj, adj_ref, src_mask, tgt_mask))
+    return out
+
+
+def registered(rte: np.ndarray, rre: np.ndarray, ok: np.ndarray, thresholds: tuple[float, float]) -> np.ndarray:
+    """A pair is registered when the method returned it (``ok``) and both errors are
+    under the thresholds ``(rte_m, rre_deg)``."""
+    rte_max, rre_max = thresholds
+    finite = np.isfinite(rte) & np.isfinite(rre)
+    return ok & finite & (rte < rte_max) & (rre < rre_max)
+
+
+def step_mse(
+    trace: Tensor, steps: Tensor, trace_ref: Tensor, steps_ref: Tensor, mask: Tensor | None = None
+) -> list[np.ndarray]:
+    """Per-step MSE^t of a predicted trajectory against the teacher's, step by step.
+
+    ``trace (B, T, N, 3)`` with ``steps (B,)`` valid steps, the same for the
+    reference. Steps are aligned by index up to the shorter of the two. Returns one
+    array per pair of the mean (over real points and axes) squared error per step."""
+    out = []
+    for b in range(trace.shape[0]):
+        n = int(min(int(steps[b]), int(steps_ref[b]), trace.shape[1], trace_ref.shape[1]))
+        d = (trace[b, :n] - trace_ref[b, :n]).square().mean(-1)  # (n, N)
+        if mask is not None:
+            m = mask[b].to(d.dtype)
+            v = (d * m).sum(-1) / m.sum().clamp_min(1.0)
+        else:
+            v = d.mean(-1)
+        out.append(v.double().cpu().numpy())
+    return out
+
+
+def box_stats(values: np.ndarray) -> dict[str, float]:
+    """Median, IQR, outlier count (Tukey's 1.5 IQR rule), mean and count."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"median": float("nan"), "iqr": float("nan"), "outliers": 0.0, "mean": float("nan"), "count": 0.0}
+    q1, med, q3 = np.percentile(v, [25, 50, 75])
+    iqr = q3 - q1
+    outliers = int(((v < q1 - 1.5 * iqr) | (v > q3 + 1.5 * iqr)).sum())
+    return {"median": float(med), "iqr": float(iqr), "outliers": float(outliers), "mean": float(v.mean()), "count": float(v.size)}
+
+
+PAIR_METRICS = ("rte_m", "rre_deg", "mse_x", "mse_y", "mse_z", "precision", "recall", "f1", "balanced_acc")
+
+
+def summarize(
+    table: Mapping[str, np.ndarray],
+    prefix: str,
+    thresholds: RRThresholds = RRThresholds(),
+) -> dict[str, float]:
+    """Cell-level metrics from per-pair columns ``{prefix}{metric}`` and ``ok``.
+
+    ``{prefix}rte_m`` etc. are means over *all* pairs (pairs a method could not
+    register count with their errors; a missing transform counts as NaN and is left
+    out of the mean, and the count of such pairs is ``{prefix}failed``);
+    ``{prefix}rte_m_registered`` etc. are means over the registered pairs only.
+    ``{prefix}rr`` uses ``thresholds``; ``{prefix}rr_paper`` and
+    ``{prefix}rr_geotransformer`` are always both reported. RR is in percent.
+    """
+    ok = np.asarray(table["ok"], dtype=bool)
+    out: dict[str, float] = {}
+    rte = np.asarray(table[f"{prefix}rte_m"], dtype=np.float64)
+    rre = np.asarray(table[f"{prefix}rre_deg"], dtype=np.float64)
+    reg = registered(rte, rre, ok, (thresholds.rte_m, thresholds.rre_deg))
+    for m in PAIR_METRICS:
+        col = np.asarray(table[f"{prefix}{m}"], dtype=np.float64)
+        fin = np.isfinite(col)
+        out[f"{prefix}{m}"] = float(col[fin].mean()) if fin.any() else float("nan")
+        sel = fin & reg
+        out[f"{prefix}{m}_registered"] = float(col[sel].mean()) if sel.any() else float("nan")
+    out[f"{prefix}rr"] = 100.0 * float(reg.mean()) if reg.size else float("nan")
+    for name, thr in RR_PROTOCOLS.items():
+        out[f"{prefix}rr_{name}"] = 100.0 * float(registered(rte, rre, ok, thr).mean()) if reg.size else float("nan")
+    out[f"{prefix}failed"] = float((~ok).sum())
+    return out
