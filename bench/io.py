@@ -72,7 +72,8 @@ def parse_cloud(data: bytes, suffix: str, name: str = "cloud") -> np.ndarray:
     parser = PARSERS.get(suffix.lower())
     if parser is None:
         raise InputError(f"{name}: unknown point-cloud suffix {suffix!r}")
-    points = parser(data, name)
+    with np.errstate(all="ignore"):  # casts of garbage values; NaN/inf are refused by _checked
+        points = parser(data, name)
     return _checked(points, name)
 
 
@@ -332,6 +333,8 @@ def parse_pcd(data: bytes, name: str = "cloud.pcd") -> np.ndarray:
             raise _fail(name, f"corrupt PCD: uncompressed size {usize} != {n} points x {rec_size} bytes")
         if len(data) - body - 8 < csize:
             raise _fail(name, f"truncated: compressed block of {csize} bytes, the file has {len(data) - body - 8}")
+        if usize > 132 * csize + 64:  # LZF expands at most ~132x (a 264-byte run from 2 bytes)
+            raise _fail(name, f"corrupt PCD: {csize} compressed bytes cannot hold {usize} bytes")
         raw = lzf_decompress(data[body + 8: body + 8 + csize], usize, name)
         # binary_compressed stores each field as its own column block (structure of arrays)
         out = []
@@ -444,8 +447,8 @@ def _npy_check_size(data: bytes, name: str) -> None:
             shape, _fortran, dtype = npformat.read_array_header_2_0(f)
         else:
             raise ValueError(f"unknown .npy version {version}")
-    except (ValueError, EOFError, SyntaxError, TypeError, KeyError, OverflowError) as e:
-        raise _fail(name, f"wrong .npy header ({str(e)[:160]})") from None
+    except Exception as e:  # numpy parses the header with tokenize + literal_eval: any error is a bad header
+        raise _fail(name, f"wrong .npy header ({type(e).__name__}: {str(e)[:160]})") from None
     if dtype.hasobject:
         raise _fail(name, "the array holds Python objects (a pickle); refused")
     need = int(np.prod(shape, dtype=object) or 0) * dtype.itemsize
