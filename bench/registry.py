@@ -23,6 +23,15 @@ BUILTIN: dict[str, str] = {
     "o3d_p2l": "bench.methods.classical.open3d_icp:Open3DPointToPlane",
     "o3d_gicp": "bench.methods.classical.open3d_icp:Open3DGeneralized",
     "kiss_icp": "bench.methods.classical.kiss:KissICP",
+    "naricp_p2pv1": "bench.methods.naricp.method:NARP2Pv1",
+    "naricp_p2pv2": "bench.methods.naricp.method:NARP2Pv2",
+    "naricp_p2l": "bench.methods.naricp.method:NARP2L",
+    "naricp_gicp": "bench.methods.naricp.method:NARGICP",
+    "naricp_p2pv1_plus": "bench.methods.naricp.method:NARP2Pv1Plus",
+    "naricp_p2pv2_plus": "bench.methods.naricp.method:NARP2Pv2Plus",
+    "naricp_p2l_plus": "bench.methods.naricp.method:NARP2LPlus",
+    "naricp_gicp_plus": "bench.methods.naricp.method:NARGICPPlus",
+    "nar_clrs": "bench.methods.naricp.method:NARCLRS",
 }
 
 

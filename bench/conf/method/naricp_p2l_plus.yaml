@@ -1,0 +1,30 @@
+# NAR-*ICP variant naricp_p2l_plus (bench.methods.naricp.method). Teacher, model and training keys: see NARICP's docstring.
+max_iterations: 15
+tolerance: 1.0e-10
+direction: tgt_to_src
+hidden: 64
+processor: triplet_mpnn   # triplet_mpnn | mpnn | pgn | gat | gatv2 (the paper's ablation)
+triplet_fts: 8
+use_ln: true
+use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
+adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
+residual_positions: true
+alpha: 1.0
+teacher_forcing: 0.1
+lr: 1.0e-3
+batch_size: 8
+grad_clip: 1.0
+use_features: false
+presets:
+  quick:
+    hidden: 32
+    max_iterations: 10
+    steps: 600
+    val_every: 200
+    checkpoint_every: 200
+  paper:
+    hidden: 256
+    max_iterations: 30
+    steps: 10000
+    val_every: 500
+    checkpoint_every: 500

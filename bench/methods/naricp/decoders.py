@@ -1,0 +1,124 @@
+"""Decoders per probe type for the next step's graph (CLRS conventions).
+
+Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge features
+``e_t = [edge_fts, triplet_edges] (B, N, M, H or 2H)``, graph features
+``[max over real nodes of h_t, graph_fts]``.
+
+* scalar node (moved source, 3D): ``Linear(h_t)``; with ``residual_positions`` the
+  prediction is an offset added to the current moved source.
+* mask edge (correspondences): logits ``l1(h_a) + l2(h_b) + l3(e_ab)``. Decoded as a
+  pointer (``adj_decoder="pointer"``: softmax over source nodes for every target node,
+  the paper's direction, each target has exactly one source) or as independent
+  sigmoids (``"mask"``). Either way the loss is the paper's weighted BCE on the
+  resulting probabilities.
+* scalar edge (correspondence distances), scalar graph (error, iterations),
+  categorical graph (phase, stop; 2 logits each).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from .graph import HintState
+from .processors import NEG
+
+Tensor = torch.Tensor
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """Raw decoder outputs of one step (scaled units, logits where named so)."""
+
+    src: Tensor  # (B, N, 3)
+    adj_logits: Tensor  # (B, N, M)
+    adj_prob: Tensor  # (B, N, M)
+    dist: Tensor  # (B, N, M)
+    error: Tensor  # (B,)
+    iter: Tensor  # (B,)
+    phase_logits: Tensor  # (B, 2)
+    stop_logits: Tensor  # (B, 2)
+
+    def as_state(self) -> HintState:
+        return HintState(
+            src_h=self.src, adj=self.adj_prob, dist=self.dist, error=self.error, iter=self.iter,
+            phase=torch.softmax(self.phase_logits, -1), stop=torch.softmax(self.stop_logits, -1),
+        )
+
+
+def adj_probabilities(logits: Tensor, src_mask: Tensor, tgt_mask: Tensor, mode: str) -> Tensor:
+    """``(B, N, M)`` logits -> probabilities, zero on padding."""
+    emask = src_mask[:, :, None] & tgt_mask[:, None, :]
+    if mode == "pointer":
+        p = torch.softmax(logits.masked_fill(~emask, NEG), 1)
+    elif mode == "mask":
+        p = torch.sigmoid(logits)
+    else:
+        raise ValueError(f"adj_decoder must be 'pointer' or 'mask', got {mode!r}")
+    return p * emask
+
+
+class _EdgeHead(nn.Module):
+    def __init__(self, node_dim: int, edge_dim: int):
+        super().__init__()
+        self.l1, self.l2 = nn.Linear(node_dim, 1), nn.Linear(node_dim, 1)
+        self.l3 = nn.Linear(edge_dim, 1)
+
+    def forward(self, h_src: Tensor, h_tgt: Tensor, e_t: Tensor) -> Tensor:
+        return self.l1(h_src) + self.l2(h_tgt).transpose(1, 2) + self.l3(e_t)[..., 0]
+
+
+class _GraphHead(nn.Module):
+    def __init__(self, node_dim: int, hidden: int, out: int):
+        super().__init__()
+        self.l1, self.l2 = nn.Linear(node_dim, out), nn.Linear(hidden, out)
+
+    def forward(self, pooled: Tensor, graph_fts: Tensor) -> Tensor:
+        return self.l1(pooled) + self.l2(graph_fts)
+
+
+class Decoders(nn.Module):
+    """Hint decoders for the next step, and output decoders (final moved source and
+    final correspondences) used at the terminal and ground-truth steps."""
+
+    def __init__(self, hidden: int, edge_dim: int, adj_decoder: str = "pointer",
+                 residual_positions: bool = True):
+        super().__init__()
+        H = hidden
+        nd = 3 * H
+        self.adj_decoder = adj_decoder
+        self.residual = residual_positions
+        self.src = nn.Linear(nd, 3)
+        self.adj = _EdgeHead(nd, edge_dim)
+        self.dist = _EdgeHead(nd, edge_dim)
+        self.error = _GraphHead(nd, H, 1)
+        self.iter = _GraphHead(nd, H, 1)
+        self.phase = _GraphHead(nd, H, 2)
+        self.stop = _GraphHead(nd, H, 2)
+        self.out_src = nn.Linear(nd, 3)
+        self.out_adj = _EdgeHead(nd, edge_dim)
+
+    def forward(self, h_t: Tensor, e_t: Tensor, graph_fts: Tensor, cur_src: Tensor,
+                src_mask: Tensor, tgt_mask: Tensor) -> tuple[Decoded, Tensor, Tensor, Tensor]:
+        """Returns the decoded next hints, and the outputs ``src_final (B, N, 3)``,
+        ``adj_final`` logits and probabilities ``(B, N, M)``."""
+        N = e_t.shape[1]
+        hs, ht = h_t[:, :N], h_t[:, N:]
+        mask = torch.cat([src_mask, tgt_mask], 1)
+        pooled = h_t.masked_fill(~mask[..., None], NEG).amax(1)
+        base = cur_src if self.residual else torch.zeros_like(cur_src)
+        adj_logits = self.adj(hs, ht, e_t)
+        dec = Decoded(
+            src=base + self.src(hs),
+            adj_logits=adj_logits,
+            adj_prob=adj_probabilities(adj_logits, src_mask, tgt_mask, self.adj_decoder),
+            dist=self.dist(hs, ht, e_t),
+            error=self.error(pooled, graph_fts)[:, 0],
+            iter=self.iter(pooled, graph_fts)[:, 0],
+            phase_logits=self.phase(pooled, graph_fts),
+            stop_logits=self.stop(pooled, graph_fts),
+        )
+        out_logits = self.out_adj(hs, ht, e_t)
+        out_src = base + self.out_src(hs)
+        return dec, out_src, out_logits, adj_probabilities(out_logits, src_mask, tgt_mask, self.adj_decoder)

@@ -1,0 +1,76 @@
+"""Linear encoders, one per probe, summed per location (node, edge, graph), as CLRS.
+
+Node probes: input coordinates (3), node type (source/target, 2), node position
+(index / L, 1; CLRS's ``pos``, optional), optional node features (F), and the hint
+coordinates (moved source / fixed target, 3). Edge probes: correspondence mask
+``adj_h`` (1), correspondence distance ``dist`` (1), Euclidean distance between the
+current node positions (1). Graph probes: error (1), iterations (1), phase (2),
+stop (2). Scalar hint encoders get Xavier initialisation (the paper).
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .graph import HintState, pairwise_dist
+
+Tensor = torch.Tensor
+
+
+def _lin(i: int, o: int, xavier: bool = False) -> nn.Linear:
+    lin = nn.Linear(i, o)
+    if xavier:
+        nn.init.xavier_uniform_(lin.weight)
+        nn.init.zeros_(lin.bias)
+    return lin
+
+
+class Encoders(nn.Module):
+    def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True):
+        super().__init__()
+        H = hidden
+        self.use_pos = use_pos
+        self.feat_dim = feat_dim
+        self.coords_in = _lin(3, H)
+        self.node_type = _lin(2, H)
+        self.pos = _lin(1, H) if use_pos else None
+        self.feat = _lin(feat_dim, H) if feat_dim > 0 else None
+        self.coords_h = _lin(3, H, xavier=True)
+        self.adj = _lin(1, H)
+        self.dist = _lin(1, H, xavier=True)
+        self.pdist = _lin(1, H, xavier=True)
+        self.error = _lin(1, H, xavier=True)
+        self.iter = _lin(1, H, xavier=True)
+        self.phase = _lin(2, H)
+        self.stop = _lin(2, H)
+
+    def static_nodes(self, src_s: Tensor, tgt_s: Tensor, src_feat: Tensor | None,
+                     tgt_feat: Tensor | None) -> Tensor:
+        """Input-probe node embeddings ``(B, L, H)`` (computed once per rollout)."""
+        B, N, M = src_s.shape[0], src_s.shape[1], tgt_s.shape[1]
+        L = N + M
+        x = self.coords_in(torch.cat([src_s, tgt_s], 1))
+        kind = torch.zeros(B, L, 2, dtype=src_s.dtype, device=src_s.device)
+        kind[:, :N, 0] = 1
+        kind[:, N:, 1] = 1
+        x = x + self.node_type(kind)
+        if self.pos is not None:
+            pos = torch.cat([torch.arange(N), torch.arange(M)]).to(src_s) / max(N, M)
+            x = x + self.pos(pos.expand(B, L)[..., None])
+        if self.feat is not None:
+            if src_feat is None or tgt_feat is None:
+                raise ValueError(f"this model was built for {self.feat_dim} node features; the batch has none")
+            x = x + self.feat(torch.cat([src_feat, tgt_feat], 1).to(src_s))
+        return x
+
+    def step(self, static: Tensor, state: HintState, tgt_s: Tensor,
+             edge_mask: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Embeddings of one step: nodes ``(B, L, H)``, edges ``(B, N, M, H)``
+        (zero on pairs touching padding), graph ``(B, H)``."""
+        nodes = static + self.coords_h(torch.cat([state.src_h, tgt_s], 1))
+        pd = pairwise_dist(state.src_h, tgt_s)
+        edges = self.adj(state.adj[..., None]) + self.dist(state.dist[..., None]) + self.pdist(pd[..., None])
+        edges = edges * edge_mask[..., None]
+        graph = (self.error(state.error[:, None]) + self.iter(state.iter[:, None])
+                 + self.phase(state.phase) + self.stop(state.stop))
+        return nodes, edges, graph

@@ -1,0 +1,124 @@
+"""The dynamic bipartite graph of one hint step, in the model's (scaled) units.
+
+Scaling: every coordinate of a pair is min-max scaled with one isotropic factor
+(``x_s = (x - lo) / span``; ``lo (B, 3)`` the per-axis minimum over both clouds'
+real points, ``span (B,)`` the largest per-axis range), so rigid motions stay
+rigid and the transform can be recovered after unscaling. Distances are divided by
+``span``. The error probe uses the paper's sigmoid ``f_e(e) = 1 / (1 + exp(-log e + c))``,
+``c = 5``; the iteration counter is divided by the teacher's ``max_iterations``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import torch
+
+from ...api import PairBatch
+from ...geometry import correspondences
+
+Tensor = torch.Tensor
+
+
+def error_sigmoid(error: Tensor, c: float = 5.0) -> Tensor:
+    """The paper's error normalisation; ``inf -> 1``, ``0 -> 0``."""
+    from ...icp.hints import error_sigmoid as f
+
+    return f(error, c)
+
+
+@dataclass(frozen=True)
+class Scale:
+    lo: Tensor  # (B, 3)
+    span: Tensor  # (B,)
+
+    def fwd(self, x: Tensor) -> Tensor:
+        """``(B, N, 3)`` metres -> scaled."""
+        return (x - self.lo[:, None]) / self.span[:, None, None]
+
+    def inv(self, x: Tensor) -> Tensor:
+        return x * self.span[:, None, None] + self.lo[:, None]
+
+    @staticmethod
+    def of(batch: PairBatch) -> "Scale":
+        sm, tm = batch.masks()
+        big = torch.finfo(batch.src.dtype).max
+        pts = torch.cat([batch.src, batch.tgt], 1)
+        m = torch.cat([sm, tm], 1)[..., None]
+        lo = torch.where(m, pts, torch.full_like(pts, big)).amin(1)
+        hi = torch.where(m, pts, torch.full_like(pts, -big)).amax(1)
+        span = (hi - lo).amax(-1).clamp_min(1e-6)
+        return Scale(lo, span)
+
+
+@dataclass(frozen=True)
+class HintState:
+    """All hint probes of one step, scaled. ``src_h (B, N, 3)``, ``adj (B, N, M)`` in
+    [0, 1], ``dist (B, N, M)`` (correspondence distances, 0 elsewhere), ``error (B,)``
+    (sigmoid space), ``iter (B,)`` (scaled), ``phase (B, 2)``, ``stop (B, 2)`` (probabilities)."""
+
+    src_h: Tensor
+    adj: Tensor
+    dist: Tensor
+    error: Tensor
+    iter: Tensor
+    phase: Tensor
+    stop: Tensor
+
+    def detach(self) -> "HintState":
+        return HintState(*(getattr(self, f).detach() for f in self.__dataclass_fields__))
+
+    def where(self, take_other: Tensor, other: "HintState") -> "HintState":
+        """Per pair (``take_other (B,)`` bool): ``other``'s probes where True."""
+        out = {}
+        for f in self.__dataclass_fields__:
+            a, b = getattr(self, f), getattr(other, f)
+            sel = take_other.reshape(-1, *([1] * (a.dim() - 1)))
+            out[f] = torch.where(sel, b, a)
+        return HintState(**out)
+
+
+def initial_state(batch: PairBatch, scale: Scale, direction: str = "tgt_to_src") -> HintState:
+    """Step 0, computed from the inputs only (identically in training and inference):
+    the source where it is, its nearest-neighbour correspondences, error ``inf``
+    (``f_e = 1``), iteration 0, phase 1 (the state a phase 2 leaves; as the teachers'
+    step 0, ``bench.icp.hints``), stop False."""
+    sm, tm = batch.masks()
+    _, dist, adj = correspondences(batch.src, batch.tgt, sm, tm, direction)
+    B = batch.batch_size
+    dist_e = _dense_dist(adj, dist, direction) / scale.span[:, None, None]
+    z = batch.src.new_zeros(B)
+    return HintState(
+        src_h=scale.fwd(batch.src), adj=adj.to(batch.src.dtype), dist=dist_e,
+        error=torch.ones_like(z), iter=z, phase=_onehot(torch.ones(B, dtype=torch.long), z),
+        stop=_onehot(torch.zeros(B, dtype=torch.long), z),
+    )
+
+
+def _onehot(idx: Tensor, like: Tensor) -> Tensor:
+    return torch.nn.functional.one_hot(idx.long(), 2).to(like.dtype).to(like.device)
+
+
+def _dense_dist(adj: Tensor, dist_q: Tensor, direction: str) -> Tensor:
+    """Per-query distances ``(B, K)`` spread onto the dense ``(B, N, M)`` adjacency."""
+    if direction == "tgt_to_src":
+        return adj.to(dist_q.dtype) * dist_q[:, None, :]
+    return adj.to(dist_q.dtype) * dist_q[:, :, None]
+
+
+def teacher_state(traj, step: int, scale: Scale, max_iterations: int) -> HintState:
+    """Hint step ``step`` of a :class:`bench.icp.Trajectory` (already restricted to the
+    batch's pairs), scaled like the model's inputs."""
+    adj = traj.adj(step)
+    dist = _dense_dist(adj, traj.dist[:, step], traj.direction) / scale.span[:, None, None]
+    like = traj.src
+    return HintState(
+        src_h=scale.fwd(traj.src_h[:, step]), adj=adj.to(like.dtype), dist=dist,
+        error=error_sigmoid(traj.error[:, step].to(like.dtype)),
+        iter=traj.iter[:, step].to(like.dtype) / max(1, max_iterations),
+        phase=_onehot(traj.phase[:, step].clamp(0, 1), like), stop=_onehot(traj.stop[:, step].clamp(0, 1), like),
+    )
+
+
+def pairwise_dist(src_h: Tensor, tgt: Tensor) -> Tensor:
+    """``(B, N, 3)``, ``(B, M, 3)`` -> ``(B, N, M)`` Euclidean distances (scaled units)."""
+    return torch.cdist(src_h, tgt)

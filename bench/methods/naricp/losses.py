@@ -1,0 +1,42 @@
+"""The paper's losses, per pair (``(B,)``), so callers can mask steps and pairs.
+
+* scalar: ``alpha * mean (y - y_hat)^2`` over the real elements;
+* mask: weighted BCE with ``w_pos = sum(1 - y) / (sum(y) + eps)`` (per step, over the
+  batch's real entries), on probabilities;
+* categorical: cross entropy.
+"""
+from __future__ import annotations
+
+import torch
+
+Tensor = torch.Tensor
+EPS = 1e-7
+
+
+def scalar_loss(pred: Tensor, target: Tensor, mask: Tensor | None = None, alpha: float = 1.0) -> Tensor:
+    """``pred``/``target`` ``(B, ...)``; ``mask`` broadcastable bool (True = counts)."""
+    se = (pred - target).square()
+    if mask is None:
+        return alpha * se.reshape(se.shape[0], -1).mean(-1)
+    m = mask.expand_as(se).to(se.dtype)
+    return alpha * (se * m).reshape(se.shape[0], -1).sum(-1) / m.reshape(se.shape[0], -1).sum(-1).clamp_min(1)
+
+
+def mask_loss(prob: Tensor, target: Tensor, mask: Tensor, valid: Tensor | None = None) -> Tensor:
+    """Weighted BCE. ``prob``/``target``/``mask`` ``(B, N, M)``; ``valid (B,)`` bool: the
+    pairs that count towards ``w_pos`` this step."""
+    y = target.to(prob.dtype)
+    m = mask.to(prob.dtype)
+    if valid is not None:
+        mw = m * valid.to(prob.dtype)[:, None, None]
+    else:
+        mw = m
+    w_pos = ((1 - y) * mw).sum() / ((y * mw).sum() + EPS)
+    p = prob.clamp(EPS, 1 - EPS)
+    bce = -(w_pos * y * torch.log(p) + (1 - y) * torch.log(1 - p)) * m
+    return bce.reshape(bce.shape[0], -1).sum(-1) / m.reshape(m.shape[0], -1).sum(-1).clamp_min(1)
+
+
+def categorical_loss(logits: Tensor, target: Tensor) -> Tensor:
+    """``logits (B, k)``, ``target (B, k)`` one-hot/probabilities -> ``(B,)``."""
+    return -(target * torch.log_softmax(logits, -1)).sum(-1)

@@ -1,0 +1,154 @@
+"""One training loop for every learned method.
+
+``train(module, loss_fn, batch_for_step, val_fn, cfg, log, checkpoint_dir)``: Adam,
+gradient clipping, a tqdm bar, validation every ``val_every`` steps, ``log(metrics,
+step)`` for the caller's tracker (the runner passes MLflow's; nothing here imports
+mlflow), and checkpoints every ``checkpoint_every`` steps (``bench.checkpoint``:
+atomic, hash-tagged, read back with ``torch.load(weights_only=True)``).
+
+Determinism and resume: batches come from ``batch_for_step(step)`` and every step's
+random numbers (teacher forcing, sampling) from a generator seeded by
+``(seed, step)``, so a run resumed from the checkpoint at step ``k`` continues exactly
+as the uninterrupted run would have. A non-finite loss stops training with a
+:class:`TrainingDiverged` error naming the step and the last good checkpoint.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import torch
+
+from .api import BenchError, LogFn
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+Tensor = torch.Tensor
+LossFn = Callable[[torch.nn.Module, Any, torch.Generator], "tuple[Tensor, Mapping[str, float]]"]
+
+
+class TrainingDiverged(BenchError):
+    """The loss became NaN or infinite."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 1000
+    lr: float = 1e-3
+    grad_clip: float = 1.0
+    val_every: int = 100
+    checkpoint_every: int = 100
+    log_every: int = 10
+    keep_checkpoints: int = 2
+    seed: int = 0
+    progress: bool = True
+    #: config hash written into every checkpoint; a checkpoint of another config is ignored
+    key: str = "default"
+
+
+def step_generator(seed: int, step: int) -> torch.Generator:
+    return torch.Generator().manual_seed((int(seed) * 1_000_003 + int(step)) % (2**63 - 1))
+
+
+def sample_indices(n: int, batch_size: int, seed: int, step: int) -> Tensor:
+    """The pair indices of training step ``step``: epochs of seeded permutations."""
+    per_epoch = max(1, n // batch_size)
+    epoch, k = divmod(step, per_epoch)
+    perm = torch.randperm(n, generator=step_generator(seed + 7, epoch))
+    return perm[k * batch_size : (k + 1) * batch_size] if n >= batch_size else perm
+
+
+_CKPT = re.compile(r"step-(\d+)\.pt$")
+
+
+def _checkpoints(d: Path) -> list[tuple[int, Path]]:
+    if not d.exists():
+        return []
+    out = [(int(m.group(1)), p) for p in d.iterdir() if (m := _CKPT.search(p.name))]
+    return sorted(out)
+
+
+def latest_checkpoint(checkpoint_dir: str | Path, key: str) -> tuple[int, dict] | None:
+    """The newest readable checkpoint of config ``key`` in ``checkpoint_dir``."""
+    for step, path in reversed(_checkpoints(Path(checkpoint_dir))):
+        try:
+            return step, load_checkpoint(path, key)
+        except CheckpointError:
+            continue
+    return None
+
+
+def train(
+    module: torch.nn.Module,
+    loss_fn: LossFn,
+    batch_for_step: Callable[[int], Any],
+    val_fn: Callable[[torch.nn.Module], Mapping[str, float]] | None,
+    cfg: TrainConfig,
+    log: LogFn | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = True,
+) -> dict[str, float]:
+    """Train ``module`` for ``cfg.steps`` steps; returns the last training and validation figures."""
+    from tqdm.auto import tqdm
+
+    opt = torch.optim.Adam(module.parameters(), lr=cfg.lr)
+    start = 0
+    ckdir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    last_good = "none (no checkpoint written yet)"
+    if ckdir is not None and resume:
+        found = latest_checkpoint(ckdir, cfg.key)
+        if found is not None:
+            step, state = found
+            module.load_state_dict(state["model"])
+            opt.load_state_dict(state["optim"])
+            start = step
+            last_good = str(ckdir / f"step-{step:06d}.pt")
+    figures: dict[str, float] = {}
+
+    def save(step: int) -> None:
+        nonlocal last_good
+        if ckdir is None:
+            return
+        path = ckdir / f"step-{step:06d}.pt"
+        save_checkpoint(path, {"model": module.state_dict(), "optim": opt.state_dict(), "step": step}, cfg.key)
+        last_good = str(path)
+        for _, old in _checkpoints(ckdir)[: -max(1, cfg.keep_checkpoints)]:
+            old.unlink(missing_ok=True)
+
+    bar = tqdm(range(start, cfg.steps), desc="train", disable=not cfg.progress, initial=start, total=cfg.steps,
+               leave=False)
+    for step in bar:
+        module.train()
+        batch = batch_for_step(step)
+        loss, metrics = loss_fn(module, batch, step_generator(cfg.seed, step))
+        if not torch.isfinite(loss):
+            raise TrainingDiverged(
+                f"training loss is {float(loss)} at step {step} (figures {dict(metrics)}); "
+                f"last good checkpoint: {last_good}"
+            )
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        gnorm = torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
+        opt.step()
+        done = step + 1
+        figures = {**{k: float(v) for k, v in metrics.items()}, "grad_norm": float(gnorm)}
+        if log is not None and (done % cfg.log_every == 0 or done == cfg.steps):
+            log(figures, done)
+        if cfg.progress:
+            bar.set_postfix(loss=f"{float(loss):.4f}")
+        if val_fn is not None and (done % cfg.val_every == 0 or done == cfg.steps):
+            module.eval()
+            val = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
+            figures.update(val)
+            if log is not None:
+                log(val, done)
+        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+            save(done)
+    bar.close()
+    module.eval()
+    if not figures and val_fn is not None:  # resumed at the end: report validation again
+        figures = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
+    figures["steps"] = float(cfg.steps)
+    return {k: v for k, v in figures.items() if math.isfinite(v)}
