@@ -15,6 +15,8 @@ from ..api import BenchError
 
 BUILTIN: dict[str, str] = {
     "synthetic": "bench.data.synthetic:build",
+    "kitti_objects": "bench.data.kitti_objects:build",
+    "street_sim": "bench.data.street_sim:build",
 }
 
 

@@ -1,0 +1,20 @@
+# SIMULATED street scenes (labelled simulated in every meta and report): the quick preset's stand-in for KITTI.
+bands:                       # same distance bands as kitti_objects
+  "1.6": [1.0, 2.2]
+  "11.3": [9.0, 13.6]
+  "24": [21.0, 27.0]
+sizes: {train: 1000, val: 200, test: 200}   # pairs per band and split
+street_length_m: 600.0       # one street per batch of pairs; train/val/test use different streets
+half_width_m: 4.0
+spacing_m: 0.83              # KITTI's mean distance between scans
+range_m: 50.0
+miss_prob: 0.1               # plus 0.3 * (distance / range)^4
+pairs_per_street: 40
+window: 200
+classes: [car, truck, other-vehicle, building, fence, vegetation, trunk, pole, traffic-sign]
+fixed_nodes: {n: 64, mode: repeat}   # repeat | mask
+presets:
+  quick:
+    sizes: {train: 200, val: 32, test: 64}
+  paper:
+    sizes: {train: 1000, val: 200, test: 200}
