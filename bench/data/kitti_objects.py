@@ -22,6 +22,7 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,7 +33,7 @@ from ..api import BenchError, InputError
 from ..cache import cached, config_hash
 from . import semantickitti as sk
 from .centroid_pairs import CentroidPair, make_pairset
-from .objects import ExtractConfig, Objects, extract
+from .objects import LABEL_NAMES, ExtractConfig, Objects, extract
 from .pairset import Splits
 
 NAME = "kitti_objects"
@@ -263,8 +264,18 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
     ecfg = ExtractConfig.from_dict(cfg.get("extract"))
     need = sorted({(s, f) for v in pairs.values() for ps in v.values() for (s, i, j, _) in ps for f in (i, j)})
     objs: dict[tuple[str, int], Objects] = {}
+    t0 = time.perf_counter()
     for s, f in _progress(need, f"{NAME}: objects", progress):
         objs[(s, f)] = scan_objects(seqs[s], f, ecfg, geometry_only, cache_dir)
+    info["scans"] = len(need)
+    info["seconds_per_scan"] = (time.perf_counter() - t0) / max(1, len(need))  # cache hits included
+    info["objects_per_scan"] = float(np.mean([len(o) for o in objs.values()])) if objs else 0.0
+    counts: dict[str, int] = {}
+    for o in objs.values():
+        for c, k in zip(*np.unique(o.classes, return_counts=True)):
+            name = "object" if c == 0 else LABEL_NAMES[int(c)]
+            counts[name] = counts.get(name, 0) + int(k)
+    info["class_counts"] = counts
     refine = bool(cfg.get("icp_refine", False))
     icp = cfg.get("icp", {})
     classes = ["object"] if geometry_only else list(cfg.get("classes", list(ecfg.rules)))
@@ -292,7 +303,3 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
             out[v][k] = make_pairset(cps, classes, n, mode, split_seed, meta).to_dict()
     return out
 
-
-def objects_summary(splits: dict[str, Splits]) -> dict[str, Any]:
-    """Pairs per band and nodes per scan of built variants (for the CLI summary)."""
-    return {v.split("@", 1)[1]: sum(len(ps) for _, ps in s.items()) for v, s in splits.items()}

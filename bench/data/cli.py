@@ -1,0 +1,85 @@
+"""``bench data kitti``: build SemanticKITTI object-centroid pairs from a raw copy, with a summary.
+
+The lead wires it into ``bench/cli.py``: ``add_parser(subparsers)`` adds ``data``;
+``run(args)`` returns the exit code (BenchError / InputError are left to the
+caller, which prints them and exits 2).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("data", help="build datasets from raw files")
+    sub = p.add_subparsers(dest="data_command", required=True)
+    k = sub.add_parser("kitti", help="SemanticKITTI object-centroid pairs (distance bands or the GeoTransformer protocol)")
+    k.add_argument("--root", required=True, help="SemanticKITTI root (the folder holding sequences/)")
+    k.add_argument("--out", required=True, help="cache folder for per-scan centroids and the pair splits")
+    k.add_argument("--geometry-only", action="store_true", help="no labels: ground removed, Euclidean clusters")
+    k.add_argument("--sequences", nargs="+", help="sequences for the paper protocol (default 00 02 04 06)")
+    k.add_argument("--protocol", choices=["paper", "geotransformer"], default=None)
+    k.add_argument("--split", choices=["random", "frames"], default=None)
+    k.add_argument("--preset", choices=["quick", "paper"], default="paper")
+    k.add_argument("--seed", type=int, default=0)
+    k.add_argument("--icp-refine", action="store_true", help="refine poses.txt by ICP on the full scans")
+    k.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..config import data_config
+    from .kitti_objects import build
+
+    over = {"root": args.root, "geometry_only": bool(args.geometry_only)}
+    if args.sequences:
+        over["sequences"] = [f"{int(s):02d}" for s in args.sequences]
+    if args.protocol:
+        over["protocol"] = args.protocol
+    if args.split:
+        over["split"] = args.split
+    if args.icp_refine:
+        over["icp_refine"] = True
+    cfg = data_config("kitti_objects", args.preset, over)
+    t0 = time.perf_counter()
+    out = build(cfg, args.seed, Path(args.out), progress=not args.quiet)
+    wall = time.perf_counter() - t0
+    pairs, nodes, classes, meta0 = {}, [], {}, None
+    for name, splits in out.items():
+        band = name.split("@", 1)[1]
+        pairs[band] = sum(len(ps) for _, ps in splits.items())
+        for split, ps in splits.items():
+            meta0 = meta0 or ps.meta
+            print(f"{name:20s} {split:5s} {len(ps):6d} pairs  mean distance {ps.meta.get('mean_distance_m') or float('nan'):6.2f} m"
+                  f"  nodes/scan {ps.meta.get('nodes_per_scan') or float('nan'):6.1f}")
+    meta0 = meta0 or {}
+    print(f"mode {meta0.get('mode')}, ground truth {meta0.get('gt')}, protocol {meta0.get('protocol')}, "
+          f"sequences used {meta0.get('sequences_used')}, missing {meta0.get('sequences_missing')}")
+    print("classes: " + ", ".join(f"{k} {v}" for k, v in sorted(meta0.get("class_counts", {}).items(), key=lambda kv: -kv[1])))
+    print(f"{meta0.get('scans', 0)} scans, built in {wall:.1f} s")
+    print(json.dumps({"pairs": pairs, "nodes_per_scan": round(float(meta0.get("objects_per_scan", 0.0)), 2),
+                      "seconds_per_scan": round(float(meta0.get("seconds_per_scan", 0.0)), 4)}))
+    sys.stdout.flush()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone door (``python -m bench.data.cli kitti ...``) until ``bench/cli.py`` wires it."""
+    parser = argparse.ArgumentParser(prog="bench")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["data", *(argv if argv is not None else sys.argv[1:])])
+    from ..api import BenchError
+
+    try:
+        return args.func(args)
+    except BenchError as e:
+        print(f"bench: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
