@@ -186,17 +186,29 @@ def nearest_neighbor(
         chunk: query points per block, bounding memory to ``B * chunk * M``.
     Returns:
         squared distances ``(B, N)`` and indices ``(B, N)`` into ``ref``.
-        Ties go to the lowest index (as a k-d tree scanning in order would).
+        Ties go to the lowest index (as a k-d tree scanning in order would); candidates
+        within rounding of ``|q|^2 + |r|^2`` of each other count as tied. Distances are exact.
     """
-    dists, idxs = [], []
-    for s in range(0, query.shape[1], chunk):
-        d = _masked_sqdist(query[:, s : s + chunk], ref, ref_mask)
-        v, i = d.min(-1)
-        dists.append(v)
-        idxs.append(i)
-    if not dists:
+    if query.shape[1] == 0 or ref.shape[1] == 0:
         empty = query.new_zeros(query.shape[0], 0)
         return empty, empty.long()
+    # arg-min of |r|^2 - 2 q.r (one batched matmul, no square roots), on clouds centred
+    # on a common point to limit cancellation; the returned distance is then recomputed
+    # exactly from the coordinates of the chosen pair.
+    centre = ref.mean(1, keepdim=True)
+    q = query - centre
+    r = ref - centre
+    rr = r.square().sum(-1)
+    if ref_mask is not None:
+        rr = rr.masked_fill(~ref_mask, float("inf"))
+    dists, idxs = [], []
+    for s in range(0, q.shape[1], chunk):
+        qs = q[:, s : s + chunk]
+        score = torch.baddbmm(rr[:, None, :], qs, r.transpose(-1, -2), alpha=-2.0)
+        v, i = score.min(-1)
+        d = (qs - gather_points(r, i)).square().sum(-1)
+        dists.append(torch.where(torch.isinf(v), v, d))
+        idxs.append(i)
     return torch.cat(dists, 1), torch.cat(idxs, 1)
 
 

@@ -243,9 +243,18 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         [torch.ones(B, dtype=torch.long, device=dev)], [T_acc], [torch.zeros(B, dtype=torch.bool, device=dev)])
     corr_last = idx0
 
-    def push(s, c, d, e, it, ph, T, dg):
-        rec_src.append(s); rec_corr.append(c); rec_dist.append(d); rec_err.append(e)
-        rec_iter.append(it); rec_phase.append(ph); rec_T.append(T); rec_deg.append(dg)
+    recs = (rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg)
+    rec_src[0], rec_dist[0], rec_err[0], rec_T[0] = (
+        rec_src[0].to(out_dtype), rec_dist[0].to(out_dtype), rec_err[0].to(out_dtype), rec_T[0].to(out_dtype))
+
+    def push(*values: Tensor) -> None:
+        """Append one step for all pairs; a pair that has already stopped repeats its
+        last valid step (the padding rule), so nothing is gathered afterwards."""
+        for rec, v in zip(recs, values):
+            if v.is_floating_point():
+                v = v.to(out_dtype)
+            keep = active.reshape(B, *([1] * (v.dim() - 1)))
+            rec.append(torch.where(keep, v, rec[-1]))
 
     zeros_l = torch.zeros(B, dtype=torch.long, device=dev)
     ones_l = torch.ones(B, dtype=torch.long, device=dev)
@@ -325,16 +334,13 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         if not bool(active.any()):
             break
 
-    # ---- assemble: step t of pair p is its own step min(t, length-1)
+    # ---- assemble (padding already repeats each pair's last valid step)
     lengths = 1 + S * iterations
     H = len(rec_src)
     t_idx = torch.arange(H, device=dev)
-    take = torch.minimum(t_idx[None], (lengths - 1)[:, None])  # (B, H)
 
     def stack(seq: list[Tensor]) -> Tensor:
-        x = torch.stack(seq, 1)  # (B, H, ...)
-        g = take.reshape(B, H, *([1] * (x.dim() - 2))).expand_as(x)
-        return torch.gather(x, 1, g)
+        return torch.stack(seq, 1)  # (B, H, ...)
 
     fl = lambda x: x.to(out_dtype)  # noqa: E731
     stop = (t_idx[None] == (lengths - 1)[:, None]).long()

@@ -1,0 +1,14 @@
+# Our teacher: Generalised ICP (one Gauss-Newton step per iteration), the paper's G-ICP row.
+# Same settings as the hints it generates for NAR-*ICP (bench.icp.TeacherConfig).
+max_iterations: 30
+tolerance: 1.0e-10        # stop once error <= tolerance (the paper's maximum tolerance)
+direction: tgt_to_src     # the paper's: each target point takes its nearest moved source point
+k_normals: 20             # neighbours for normals (p2l) / covariances (g_icp)
+gicp_epsilon: 1.0e-3
+max_correspondence_distance: null   # null: no cut-off (the paper's)
+batch_size: 1024
+presets:
+  quick:
+    max_iterations: 30
+  paper:
+    max_iterations: 30
