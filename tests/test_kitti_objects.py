@@ -187,3 +187,23 @@ def test_missing_root_or_split_is_a_clear_error(tmp_path):
         ko.select({"protocol": "geotransformer", "geometry_only": True}, root)
     with pytest.raises(BenchError, match="none of the sequences"):
         ko.select({"sequences": ["04"], "geometry_only": True}, root)
+
+
+def test_frames_split_keeps_scans_apart(tmp_path):
+    root = _fake_root(tmp_path, ["00", "02"], frames=60)
+    pairs, info = ko.select({"split": "frames", "geometry_only": True, "bands": {"1.6": [1.0, 2.2]}}, root)
+    per = pairs["1.6"]
+    frames = {k: {(s, f) for s, i, j, _ in v for f in (i, j)} for k, v in per.items()}
+    assert all(per[k] for k in ko.SPLITS)
+    assert not (frames["train"] & frames["val"]) and not (frames["train"] & frames["test"]) and not (frames["val"] & frames["test"])
+    assert info["sequences_used"] == ["00", "02"] and info["sequences_missing"] == ["04", "06"]
+
+
+@needs_data
+def test_icp_refinement_recovers_a_perturbed_pose():
+    seq = sk.Sequence(ROOT, "00")
+    T = seq.T(2, 0)
+    off = np.eye(4)
+    off[:3, 3] = [0.3, -0.2, 0.05]
+    refined = ko.icp_refine(seq, 2, 0, off @ T)
+    assert np.linalg.norm(refined[:3, 3] - T[:3, 3]) < 0.1 < np.linalg.norm((off @ T)[:3, 3] - T[:3, 3])
