@@ -37,6 +37,9 @@ class _Open3DICP(Method):
             pc = pc.voxel_down_sample(self.prep.voxel_size)
         if self.estimation == "p2l":
             pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(self.normal_neighbours))
+        elif self.estimation == "gicp":
+            # explicit k-NN covariances: Open3D's implicit default tilts the small_gicp outdoor pair by 0.5 deg
+            pc.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(self.normal_neighbours))
         return pc
 
     def _estimator(self):

@@ -1,0 +1,26 @@
+# The two set-up commands of the README.
+#   make bench   install what is missing, run the quick suite on the embedded data, render the report
+#   make test    install what is missing, run the tests
+VENV ?= $(if $(VIRTUAL_ENV),$(VIRTUAL_ENV),$(CURDIR)/.venv)
+BIN := $(VENV)/bin
+PYTEST_ARGS ?=
+
+.PHONY: bench test test-slow install install-test
+
+install:
+	@scripts/install.sh
+
+install-test:
+	@scripts/install.sh test
+
+bench: install
+	$(BIN)/bench run
+	$(BIN)/bench report
+	@echo "MLflow store: $(CURDIR)/mlflow.db (browse: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db); report: $(CURDIR)/reports/suite.md"
+
+test: install-test
+	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+# pytest exits 5 when no test is marked slow: not a failure
+test-slow: install-test
+	$(BIN)/python -m pytest -m "slow" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]

@@ -1,0 +1,107 @@
+"""The CLI through a subprocess, as a user runs it, bad inputs included."""
+import json
+
+import numpy as np
+import pytest
+
+from bench import geometry as G
+from bench.metrics import rre_deg, rte_m
+from conftest import run_cli
+
+import torch
+
+SMALL = ["+data_overrides.synthetic.sizes={train: 2, val: 2, test: 4}", "+data_overrides.synthetic.num_points=16",
+         "progress=false"]
+
+
+def _err_T(T_est, T_ref):
+    a = torch.as_tensor(np.asarray(T_est))[None]
+    b = torch.as_tensor(np.asarray(T_ref))[None]
+    return rte_m(a, b).item(), rre_deg(a, b).item()
+
+
+def test_run_prints_one_json_line_and_report(tmp_path):
+    r = run_cli("run", "methods=[identity,o3d_p2p]", f"workdir={tmp_path}", *SMALL, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    line = r.stdout.strip().splitlines()[-1]
+    out = json.loads(line)
+    assert set(out) == {"suite_run_id", "results"}
+    assert set(out["results"]) == {"identity", "o3d_p2p"} and "gt/rte_m" in out["results"]["o3d_p2p"]["synthetic"]
+    assert "mlflow.db" in r.stderr  # says where the store is
+    rep = run_cli("report", "--out", str(tmp_path / "rep"), cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr
+    md = (tmp_path / "rep" / "suite.md").read_text()
+    assert out["suite_run_id"] in md and "| o3d_p2p |" in md and "RTE < 2 m and RRE < 0.6 deg" in md
+    assert (tmp_path / "rep" / "rte_rre.png").stat().st_size > 1000
+
+
+def test_list_shows_every_method_with_kind():
+    r = run_cli("list")
+    assert r.returncode == 0
+    rows = dict(line.split()[:2] for line in r.stdout.strip().splitlines())
+    assert rows["identity"] == "floor" and rows["o3d_gicp"] == "classical"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "methods=[o3d_gcip]"], "Did you mean 'o3d_gicp'"),
+    (["run", "nonsense_key=3"], "Could not override 'nonsense_key'"),
+    (["run", "datasets=[nope]"], "unknown dataset"),
+])
+def test_run_user_mistakes_exit_2_without_traceback(tmp_path, args, message):
+    r = run_cli(*args, f"workdir={tmp_path}", cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_register_small_gicp_outdoor_pair(shared_data):
+    d = shared_data / "pairs" / "small_gicp_outdoor"
+    r = run_cli("register", str(d / "source.ply"), str(d / "target.ply"), "--method", "o3d_gicp", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"T_tgt_src", "seconds"}
+    T_ref = np.loadtxt(d / "T_target_source.txt")
+    t_err, r_err = _err_T(out["T_tgt_src"], T_ref)
+    assert t_err < 0.05 and r_err < 0.5
+
+
+def _kitti_T(seq, i, j):
+    lines = (seq / "poses.txt").read_text().split("\n")
+    P = [np.vstack([np.array(l.split(), float).reshape(3, 4), [0, 0, 0, 1]]) for l in lines if l.strip()]
+    calib = {l.split(":")[0]: l.split(":")[1] for l in (seq / "calib.txt").read_text().splitlines() if ":" in l}
+    Tr = np.vstack([np.array(calib["Tr"].split(), float).reshape(3, 4), [0, 0, 0, 1]])
+    return np.linalg.inv(Tr) @ np.linalg.inv(P[i]) @ P[j] @ Tr
+
+
+def test_register_full_kitti_scans_1_6_m_apart(shared_data):
+    seq = shared_data / "semantickitti" / "sequences" / "00"
+    r = run_cli("register", str(seq / "velodyne" / "000002.bin"), str(seq / "velodyne" / "000000.bin"),
+                "--method", "o3d_gicp", "--json")
+    assert r.returncode == 0, r.stderr
+    T_ref = _kitti_T(seq, 0, 2)  # maps scan 2 (source) into scan 0 (target)
+    assert np.linalg.norm(T_ref[:3, 3]) > 1.0
+    t_err, r_err = _err_T(json.loads(r.stdout)["T_tgt_src"], T_ref)
+    assert t_err < 0.2 and r_err < 1.0
+
+
+def test_register_bad_inputs(tmp_path, shared_data):
+    good = shared_data / "pairs" / "small_gicp_outdoor" / "target.ply"
+    trunc = tmp_path / "trunc.bin"
+    trunc.write_bytes((shared_data / "semantickitti/sequences/00/velodyne/000000.bin").read_bytes()[:1001])
+    nan = tmp_path / "nan.xyz"
+    nan.write_text("0 0 0\n1 nan 2\n3 4 5\n")
+    line = tmp_path / "line.xyz"
+    line.write_text("\n".join(f"{i} {2 * i} {3 * i}" for i in range(10)))
+    empty = tmp_path / "empty.npy"
+    np.save(empty, np.zeros((0, 3)))
+    cases = [
+        (trunc, "trunc.bin"), (nan, "nan"), (line, "collinear"), (empty, "empty"),
+        (tmp_path / "missing.ply", "missing.ply"), (tmp_path / "x.abc", "x.abc"),
+    ]
+    (tmp_path / "x.abc").write_text("1 2 3")
+    for path, message in cases:
+        r = run_cli("register", str(path), str(good), "--method", "o3d_p2p")
+        assert r.returncode == 2, (path, r.stderr)
+        assert message.lower() in r.stderr.lower() and "Traceback" not in r.stderr, (path, r.stderr)
+    r = run_cli("register", str(good), str(good), "--method", "nope")
+    assert r.returncode == 2 and "unknown method" in r.stderr

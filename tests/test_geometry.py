@@ -1,0 +1,143 @@
+"""Known answers for the shared geometry kernels, checked against scipy and Open3D."""
+import numpy as np
+import pytest
+import torch
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from bench import geometry as G
+from bench.api import InputError
+
+
+def _pairs(B=8, N=50, seed=0, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(B, N, 3, generator=g, dtype=dtype) * 20 - 10
+    R = G.random_rotation(B, None, g, dtype)
+    t = torch.randn(B, 3, generator=g, dtype=dtype) * 3
+    return x, G.make_transform(R, t)
+
+
+def test_procrustes_recovers_applied_transform():
+    x, T = _pairs()
+    T_est, ok = G.procrustes(x, G.apply_transform(T, x))
+    assert ok.all()
+    assert torch.allclose(T_est, T, atol=1e-10)
+
+
+def test_procrustes_weights_ignore_outliers():
+    x, T = _pairs(B=2)
+    y = G.apply_transform(T, x)
+    y[:, :5] += 100.0  # five gross outliers with weight zero
+    w = torch.ones(x.shape[:2], dtype=x.dtype)
+    w[:, :5] = 0
+    T_est, ok = G.procrustes(x, y, w)
+    assert torch.allclose(T_est, T, atol=1e-10) and ok.all()
+
+
+def test_procrustes_fixes_reflection_and_matches_scipy():
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(1, 30, 3, generator=g, dtype=torch.float64)
+    y = x * torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64)  # a mirror image: best proper rotation wanted
+    T, _ = G.procrustes(x, y)
+    R = T[0, :3, :3]
+    assert torch.det(R).item() == pytest.approx(1.0, abs=1e-12)
+    xs, ys = (x[0] - x[0].mean(0)).numpy(), (y[0] - y[0].mean(0)).numpy()
+    R_sp, _ = Rotation.align_vectors(ys, xs)
+    assert np.allclose(R.numpy(), R_sp.as_matrix(), atol=1e-8)
+
+
+def test_procrustes_degenerate_is_flagged_not_nan():
+    line = torch.zeros(2, 10, 3, dtype=torch.float64)
+    line[..., 0] = torch.arange(10.0)
+    T, ok = G.procrustes(line, line + 1.0)
+    assert not ok.any() and torch.isfinite(T).all()
+    T, ok = G.procrustes(line, line, torch.zeros(2, 10))
+    assert not ok.any() and torch.allclose(T, G.identity(2, torch.float64))
+
+
+def test_inverse_compose_and_angles():
+    _, T = _pairs(B=16)
+    assert torch.allclose(G.compose(G.invert(T), T), G.identity(16, torch.float64).expand(16, 4, 4), atol=1e-12)
+    axis = torch.randn(16, 3, dtype=torch.float64)
+    ang = torch.rand(16, dtype=torch.float64) * np.pi
+    R = G.axis_angle_to_matrix(axis, ang)
+    assert torch.allclose(G.rotation_angle_deg(R), torch.rad2deg(ang), atol=1e-9)
+    sp = Rotation.from_rotvec((axis / axis.norm(dim=-1, keepdim=True) * ang[:, None]).numpy()).as_matrix()
+    assert np.allclose(R.numpy(), sp, atol=1e-12)
+
+
+def test_random_rotation_is_bounded_and_uniform():
+    g = torch.Generator().manual_seed(0)
+    R = G.random_rotation(4000, 30.0, g, torch.float64)
+    assert torch.allclose(R @ R.transpose(-1, -2), torch.eye(3, dtype=torch.float64).expand_as(R), atol=1e-12)
+    assert G.rotation_angle_deg(R).max() <= 30.0 + 1e-9
+    U = G.random_rotation(20000, None, g, torch.float64)
+    # Haar measure: the angle density is (1 - cos a) / pi, so E[cos a] = -1/2... of the trace: E[tr R] = 0
+    assert abs(U.diagonal(dim1=-2, dim2=-1).sum(-1).mean().item()) < 0.05
+    assert torch.det(U).min() > 0.999
+
+
+def test_nearest_neighbor_matches_kdtree_with_masks_and_chunks():
+    g = torch.Generator().manual_seed(1)
+    q = torch.rand(3, 500, 3, generator=g, dtype=torch.float64)
+    r = torch.rand(3, 300, 3, generator=g, dtype=torch.float64)
+    mask = torch.rand(3, 300, generator=g) > 0.3
+    d, i = G.nearest_neighbor(q, r, mask, chunk=64)
+    for b in range(3):
+        real = np.flatnonzero(mask[b].numpy())
+        dd, ii = cKDTree(r[b, real].numpy()).query(q[b].numpy())
+        assert np.array_equal(real[ii], i[b].numpy())
+        assert np.allclose(dd**2, d[b].numpy(), atol=1e-12)
+
+
+def test_knn_matches_kdtree():
+    g = torch.Generator().manual_seed(2)
+    x = torch.rand(2, 200, 3, generator=g, dtype=torch.float64)
+    d, i = G.knn(x, 8, chunk=50)
+    for b in range(2):
+        dd, ii = cKDTree(x[b].numpy()).query(x[b].numpy(), k=8)
+        assert np.allclose(np.sort(dd**2, -1), np.sort(d[b].numpy(), -1), atol=1e-12)
+
+
+def test_normals_and_covariances_match_open3d():
+    o3d = pytest.importorskip("open3d")
+    g = torch.Generator().manual_seed(4)
+    # a noisy wavy surface: normals well defined
+    uv = torch.rand(1, 400, 2, generator=g, dtype=torch.float64) * 10
+    z = torch.sin(uv[..., :1]) * 0.5 + 0.01 * torch.randn(1, 400, 1, generator=g, dtype=torch.float64)
+    x = torch.cat([uv, z], -1)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(x[0].numpy()))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(20))
+    n_o3d = np.asarray(pc.normals)
+    n = G.normals(x, 20)[0].numpy()
+    cos = np.abs((n * n_o3d).sum(-1))
+    assert np.median(cos) > 0.9999
+    C = G.local_covariances(x, 20)[0].numpy()
+    C_o3d = np.asarray(o3d.geometry.PointCloud.estimate_point_covariances(pc, o3d.geometry.KDTreeSearchParamKNN(20)))
+    assert np.allclose(C, C_o3d, atol=1e-9)
+    Creg = G.regularized_covariances(x, 20)[0].numpy()
+    ev = np.linalg.eigvalsh(Creg)
+    assert np.allclose(ev, [1e-3, 1, 1], atol=1e-9)
+
+
+def test_correspondences_directions():
+    x, T = _pairs(B=2, N=20)
+    y = G.apply_transform(T, x)
+    idx, dist, adj = G.correspondences(G.apply_transform(T, x), y, direction="tgt_to_src")
+    assert torch.equal(idx, torch.arange(20).expand(2, 20)) and dist.max() < 1e-9
+    assert torch.equal(adj, torch.eye(20, dtype=torch.bool).expand(2, 20, 20))
+    _, _, adj2 = G.correspondences(x[:, :5], y, direction="src_to_tgt")
+    assert adj2.shape == (2, 5, 20) and (adj2.sum(-1) == 1).all()
+
+
+@pytest.mark.parametrize("pts, what", [
+    (torch.zeros(0, 3), "empty"),
+    (torch.tensor([[0.0, 0, 0], [1, 1, 1]]), "at least 3"),
+    (torch.tensor([[0.0, 0, float("nan")], [1, 1, 1], [2, 0, 1]]), "NaN"),
+    (torch.ones(10, 3), "identical"),
+    (torch.arange(30.0).reshape(10, 3), "collinear"),
+    (torch.zeros(5, 2), "shape"),
+])
+def test_check_cloud_rejects_bad_clouds(pts, what):
+    with pytest.raises(InputError, match=what):
+        G.check_cloud(pts, "my.ply")

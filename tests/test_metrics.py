@@ -1,0 +1,85 @@
+"""Known answers for the paper's metrics."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from bench import geometry as G
+from bench import metrics as M
+
+
+def _T(angle_deg, t):
+    R = G.axis_angle_to_matrix(torch.tensor([[0.0, 0, 1]], dtype=torch.float64), torch.tensor([math.radians(angle_deg)], dtype=torch.float64))
+    return G.make_transform(R, torch.tensor([t], dtype=torch.float64))
+
+
+def test_rte_rre_known_values():
+    ref = _T(0.0, [0, 0, 0])
+    est = _T(30.0, [3.0, 4.0, 0.0])
+    assert M.rte_m(est, ref).item() == pytest.approx(5.0)
+    assert M.rre_deg(est, ref).item() == pytest.approx(30.0, abs=1e-9)
+    assert M.rre_deg(_T(179.0, [0, 0, 0]), ref).item() == pytest.approx(179.0, abs=1e-7)
+    # tiny rotations are not swallowed by the arccos
+    assert M.rre_deg(_T(1e-4, [0, 0, 0]).float(), ref.float()).item() == pytest.approx(1e-4, rel=1e-2)
+
+
+def test_mse_per_axis_respects_mask():
+    x = torch.zeros(1, 4, 3)
+    ref = torch.zeros(1, 4, 3)
+    ref[0, :, 0] = torch.tensor([1.0, 1.0, 1.0, 100.0])
+    mask = torch.tensor([[True, True, True, False]])
+    assert M.mse_per_axis(x, ref, mask)[0].tolist() == [1.0, 0.0, 0.0]
+
+
+def test_correspondence_scores_against_sklearn():
+    sk = pytest.importorskip("sklearn.metrics")
+    g = torch.Generator().manual_seed(0)
+    pred = torch.rand(3, 10, 12, generator=g) > 0.7
+    ref = torch.rand(3, 10, 12, generator=g) > 0.8
+    sm = torch.ones(3, 10, dtype=torch.bool)
+    sm[:, 8:] = False
+    s = M.correspondence_scores(pred, ref, sm, None)
+    for b in range(3):
+        p, r = pred[b, :8].flatten().numpy(), ref[b, :8].flatten().numpy()
+        assert s["precision"][b].item() == pytest.approx(sk.precision_score(r, p, zero_division=0))
+        assert s["recall"][b].item() == pytest.approx(sk.recall_score(r, p, zero_division=0))
+        assert s["f1"][b].item() == pytest.approx(sk.f1_score(r, p, zero_division=0))
+        assert s["balanced_acc"][b].item() == pytest.approx(sk.balanced_accuracy_score(r, p))
+
+
+def test_box_stats_tukey_outliers():
+    v = np.array([1.0, 2, 3, 4, 5, 6, 7, 8, 100])
+    s = M.box_stats(v)
+    assert s["median"] == 5.0 and s["iqr"] == 4.0 and s["outliers"] == 1.0 and s["count"] == 9
+
+
+def test_summarize_all_pairs_vs_registered_and_both_protocols():
+    table = {
+        "ok": np.array([True, True, True, False]),
+        "gt/rte_m": np.array([0.1, 0.2, 3.0, 0.1]),
+        "gt/rre_deg": np.array([0.1, 1.0, 0.1, 0.1]),
+    }
+    for m in M.PAIR_METRICS[2:]:
+        table[f"gt/{m}"] = np.ones(4)
+    s = M.summarize(table, "gt/", M.RRThresholds(2.0, 0.6))
+    assert s["gt/rr"] == 25.0 and s["gt/rr_paper"] == 25.0  # only pair 0: pair 1 fails RRE<0.6, pair 3 not ok
+    assert s["gt/rr_geotransformer"] == 50.0  # RRE < 5 deg lets pair 1 in
+    assert s["gt/rte_m"] == pytest.approx(np.mean([0.1, 0.2, 3.0, 0.1]))
+    assert s["gt/rte_m_registered"] == pytest.approx(0.1)
+    assert s["gt/failed"] == 1.0
+
+
+def test_per_pair_perfect_and_step_mse():
+    g = torch.Generator().manual_seed(0)
+    src = torch.rand(2, 16, 3, generator=g, dtype=torch.float64) * 10
+    T = _T(20.0, [1, 2, 3]).expand(2, 4, 4)
+    tgt = G.apply_transform(T, src)
+    m = torch.ones(2, 16, dtype=torch.bool)
+    out = M.per_pair(src, tgt, m, m, T, T)
+    assert out["rte_m"].max() < 1e-12 and out["f1"].min() == 1.0 and out["mse_x"].max() < 1e-20
+    trace = torch.zeros(2, 3, 16, 3, dtype=torch.float64)
+    ref = trace.clone()
+    ref[:, 1] += 1.0
+    per = M.step_mse(trace, torch.tensor([3, 2]), ref, torch.tensor([3, 3]), m)
+    assert [len(p) for p in per] == [3, 2] and per[0].tolist() == [0.0, 1.0, 0.0]

@@ -1,0 +1,133 @@
+"""The runner end to end into a temporary SQLite store, read back from MLflow."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from bench import registry
+from bench.api import BenchError, Method, Registration
+from bench.cli import compose
+from bench.runner import run
+from bench.tracking import Tracker, default_uri
+
+SMALL = ["+data_overrides.synthetic.sizes={train: 4, val: 2, test: 6}", "+data_overrides.synthetic.num_points=24",
+         "progress=false"]
+
+
+def _cfg(tmp_path, *extra):
+    return compose([f"workdir={tmp_path}", *SMALL, *extra])
+
+
+def test_suite_end_to_end_and_read_back(tmp_path):
+    out = run(_cfg(tmp_path, "methods=[identity,o3d_p2p]"))
+    res = out["results"]
+    assert res["o3d_p2p"]["synthetic"]["gt/rte_m"] < res["identity"]["synthetic"]["gt/rte_m"]
+    tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
+    suite = tr.get_suite(out["suite_run_id"])
+    assert suite.info.status == "FINISHED"
+    assert suite.data.tags["bench.seed"] == "0" and "bench.version.torch" in suite.data.tags
+    cells = tr.cells(out["suite_run_id"])
+    assert set(cells) == {"identity|synthetic", "o3d_p2p|synthetic"}
+    for key, (cell,) in cells.items():
+        assert cell.status == "FINISHED"
+        run_ = tr.client.get_run(cell.run_id)
+        for name in ("gt/rte_m", "gt/rre_deg", "gt/rr", "gt/mse_x", "gt/f1", "gt/precision", "gt/recall",
+                     "gt/balanced_acc", "time/s_per_pair", "model/params"):
+            assert name in run_.data.metrics, (key, name)
+        assert run_.data.params["method"] == key.split("|")[0]
+        table = tr.load_table(cell.run_id, "pairs.csv")
+        assert len(table) == 6 and {"id", "ok", "seconds", "gt/rte_m"} <= set(table.columns)
+        assert run_.data.metrics["gt/rte_m"] == pytest.approx(table["gt/rte_m"].mean())
+
+
+def test_same_seed_same_metrics(tmp_path):
+    a = run(_cfg(tmp_path / "a", "methods=[o3d_gicp]"))["results"]
+    b = run(_cfg(tmp_path / "b", "methods=[o3d_gicp]"))["results"]
+    c = run(_cfg(tmp_path / "c", "methods=[o3d_gicp]", "seed=5"))["results"]
+    strip = lambda r: {k: v for k, v in r["o3d_gicp"]["synthetic"].items() if not k.startswith("time/")}  # noqa: E731
+    assert strip(a) == strip(b)
+    assert strip(a) != strip(c)
+
+
+class _Flaky(Method):
+    """Raises on the pair with id ending 00002, returns NaN on 00003, else the truth."""
+
+    name = "flaky"
+    kind = "classical"
+
+    def register(self, batch):
+        if any(i.endswith("00002") for i in batch.ids):
+            raise RuntimeError("boom")
+        T = batch.T_gt.clone()
+        if any(i.endswith("00003") for i in batch.ids):
+            T[:] = float("nan")
+        return Registration(T_tgt_src=T)
+
+
+class _Crash(Method):
+    name = "crash"
+    kind = "classical"
+
+    def register(self, batch):
+        raise BenchError("this method is broken")
+
+
+def test_failing_pair_and_crashing_method(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, "flaky", f"{__name__}:_Flaky")
+    monkeypatch.setitem(registry.BUILTIN, "crash", f"{__name__}:_Crash")
+    (tmp_path / "conf").mkdir()
+    import bench.config as C
+
+    real = C._load_group
+    monkeypatch.setattr(C, "_load_group", lambda g, n, p, o: {} if n in ("flaky", "crash") else real(g, n, p, o))
+    out = run(_cfg(tmp_path, "methods=[flaky,crash,identity]"))
+    flaky = out["results"]["flaky"]["synthetic"]
+    assert flaky["gt/failed"] == 2.0  # one raised, one NaN
+    assert flaky["gt/rr"] == pytest.approx(100 * 4 / 6)
+    assert "error" in out["results"]["crash"]["synthetic"]
+    tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
+    cells = tr.cells(out["suite_run_id"])
+    assert cells["crash|synthetic"][0].status == "FAILED"
+    assert cells["identity|synthetic"][0].status == "FINISHED"  # the suite went on
+    statuses = [r.info.status for r in tr.client.search_runs([tr.experiment_id])]
+    assert "RUNNING" not in statuses
+
+
+def test_user_mistakes_write_nothing(tmp_path):
+    with pytest.raises(BenchError, match="did you mean|Did you mean"):
+        run(_cfg(tmp_path, "methods=[o3d_gcip]"))
+    with pytest.raises(BenchError, match="unknown dataset"):
+        run(_cfg(tmp_path, "datasets=[synthetik]"))
+    with pytest.raises(BenchError, match="bad config"):
+        run(_cfg(tmp_path, "methods=[o3d_p2p]", "+method_overrides.o3d_p2p.no_such_key=1"))
+    with pytest.raises(BenchError, match="bad override"):
+        _cfg(tmp_path, "no_such_key=1")
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_resume_skips_finished_cells(tmp_path):
+    first = run(_cfg(tmp_path, "methods=[identity,o3d_p2p]"))
+    tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
+    sid = first["suite_run_id"]
+    # pretend the suite died during o3d_p2p: delete that cell's finished run
+    (cell,) = tr.cells(sid)["o3d_p2p|synthetic"]
+    tr.client.delete_run(cell.run_id)
+    again = run(_cfg(tmp_path, "methods=[identity,o3d_p2p]", f"resume={sid}"))
+    assert again["suite_run_id"] == sid
+    cells = tr.cells(sid)
+    assert len(cells["identity|synthetic"]) == 1  # not recomputed, not logged twice
+    strip = lambda r: {k: v for k, v in r.items() if not k.startswith("time/")}  # noqa: E731
+    assert strip(again["results"]["o3d_p2p"]["synthetic"]) == strip(first["results"]["o3d_p2p"]["synthetic"])
+
+
+@pytest.mark.server
+@pytest.mark.slow
+def test_suite_against_a_real_mlflow_server(tmp_path, mlflow_server, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    out = run(_cfg(tmp_path, "methods=[identity]"))
+    tr = Tracker(mlflow_server, "bench", tmp_path)
+    (cell,) = tr.cells(out["suite_run_id"])["identity|synthetic"]
+    assert cell.status == "FINISHED" and "gt/rte_m" in cell.metrics
+    assert len(tr.load_table(cell.run_id, "pairs.csv")) == 6
+    assert not (tmp_path / "mlflow.db").exists()
