@@ -46,6 +46,8 @@ class TrainConfig:
     progress: bool = True
     #: config hash written into every checkpoint; a checkpoint of another config is ignored
     key: str = "default"
+    #: check every parameter's gradient before each optimiser step (names the bad ones)
+    debug: bool = False
 
 
 def step_generator(seed: int, step: int) -> torch.Generator:
@@ -78,6 +80,18 @@ def latest_checkpoint(checkpoint_dir: str | Path, key: str) -> tuple[int, dict] 
         except CheckpointError:
             continue
     return None
+
+
+def check_gradients(module: torch.nn.Module, step: int, last_good: str = "none") -> None:
+    """Raise :class:`TrainingDiverged` naming every parameter whose gradient holds
+    NaN or inf (debug mode, before the optimiser step)."""
+    bad = [name for name, p in module.named_parameters()
+           if p.grad is not None and not bool(torch.isfinite(p.grad).all())]
+    if bad:
+        raise TrainingDiverged(
+            f"non-finite gradient at step {step} in {len(bad)} parameter(s): {', '.join(bad[:10])}"
+            f"{' ...' if len(bad) > 10 else ''}; the weights were not updated; last good checkpoint: {last_good}"
+        )
 
 
 def train(
@@ -125,12 +139,19 @@ def train(
         loss, metrics = loss_fn(module, batch, step_generator(cfg.seed, step))
         if not torch.isfinite(loss):
             raise TrainingDiverged(
-                f"training loss is {float(loss)} at step {step} (figures {dict(metrics)}); "
+                f"training loss is {float(loss.detach())} at step {step} (figures {dict(metrics)}); "
                 f"last good checkpoint: {last_good}"
             )
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        if cfg.debug:
+            check_gradients(module, step, last_good)
         gnorm = torch.nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
+        if not torch.isfinite(gnorm):  # never let a NaN step corrupt the weights
+            raise TrainingDiverged(
+                f"gradient norm is {float(gnorm)} at step {step} (loss {float(loss.detach()):.6g}); the weights were "
+                f"not updated; last good checkpoint: {last_good} (train with debug=True to name the parameters)"
+            )
         opt.step()
         done = step + 1
         figures = {**{k: float(v) for k, v in metrics.items()}, "grad_norm": float(gnorm)}

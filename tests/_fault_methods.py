@@ -1,0 +1,147 @@
+"""Methods used only by the fault-tolerance tests, and a ``bench`` entry point that
+registers them (``python tests/_fault_methods.py run ...``), so a suite can be run
+in a subprocess, killed at a known place and resumed.
+
+* ``slow_identity``: the identity, ``sleep_s`` per batch; touches ``<marks>/slow-register``.
+* ``toy_translation``: a Trainable that learns the mean source->target translation
+  with :func:`bench.train.train`; ``step_sleep_s`` per step, checkpoints every
+  ``checkpoint_every`` steps, touches ``<marks>/toy-step-<k>``; ``nan_at_step`` makes
+  the loss NaN from that step on; ``nan_grad_at_step`` makes only the gradient NaN.
+
+Method kwargs come from the JSON in ``$BENCH_FAULT_CFG`` ({name: {kwarg: value}}).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from bench import geometry as G
+from bench.api import Method, Registration, Trainable
+
+METHODS = {"slow_identity": "_fault_methods:SlowIdentity", "toy_translation": "_fault_methods:ToyTranslation"}
+
+
+def _mark(event: str) -> None:
+    d = os.environ.get("BENCH_FAULT_MARKS")
+    if d:
+        Path(d).mkdir(parents=True, exist_ok=True)
+        (Path(d) / event).touch()
+
+
+class SlowIdentity(Method):
+    name = "slow_identity"
+    kind = "floor"
+    prepares = "nothing"
+
+    def __init__(self, sleep_s: float = 0.0):
+        self.sleep_s = float(sleep_s)
+
+    def register(self, batch):
+        _mark("slow-register")
+        time.sleep(self.sleep_s)
+        return Registration(T_tgt_src=G.identity(batch.batch_size, batch.src.dtype, batch.device))
+
+
+class _Shift(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.t = torch.nn.Parameter(torch.zeros(3, dtype=torch.float64))
+
+
+class ToyTranslation(Trainable):
+    name = "toy_translation"
+    kind = "learned"
+    prepares = "centroids"
+
+    def __init__(self, steps: int = 30, step_sleep_s: float = 0.0, checkpoint_every: int = 5,
+                 nan_at_step: int | None = None, nan_grad_at_step: int | None = None, debug: bool = False):
+        self.steps, self.step_sleep_s, self.checkpoint_every = int(steps), float(step_sleep_s), int(checkpoint_every)
+        self.nan_at_step, self.nan_grad_at_step, self.debug = nan_at_step, nan_grad_at_step, bool(debug)
+        self.module = _Shift()
+        self.resumed_from = 0
+
+    def fit(self, train, val, cfg, log=None, checkpoint_dir=None):
+        from bench.cache import config_hash
+        from bench.train import TrainConfig, latest_checkpoint, sample_indices
+        from bench.train import train as run_train
+
+        key = config_hash({"steps": self.steps, "seed": cfg.get("seed", 0)})
+        tc = TrainConfig(steps=self.steps, lr=0.3, grad_clip=100.0, val_every=10, checkpoint_every=self.checkpoint_every,
+                         log_every=5, seed=int(cfg.get("seed", 0)), progress=False, key=key, debug=self.debug)
+        found = latest_checkpoint(checkpoint_dir, key) if checkpoint_dir else None
+        self.resumed_from = found[0] if found else 0
+        src_c = (train.src * train.src_mask[..., None]).sum(1) / train.src_mask.sum(1, keepdim=True)
+        tgt_c = (train.tgt * train.tgt_mask[..., None]).sum(1) / train.tgt_mask.sum(1, keepdim=True)
+
+        def batch_for_step(step):
+            idx = sample_indices(len(train), 4, tc.seed, step)
+            return step, src_c[idx].double(), tgt_c[idx].double()
+
+        def loss_fn(module, batch, gen):
+            step, s, t = batch
+            _mark(f"toy-step-{step}")
+            time.sleep(self.step_sleep_s)
+            loss = ((s + module.t - t) ** 2).sum(-1).mean()
+            if self.nan_at_step is not None and step >= self.nan_at_step:
+                loss = loss * float("nan")
+            if self.nan_grad_at_step is not None and step >= self.nan_grad_at_step:
+                loss = loss + 0.0 * torch.sqrt(module.t.sum() * 0.0)  # value 0, gradient 0 * inf = NaN
+            return loss, {"loss": float(loss.detach())}
+
+        def val_fn(module):
+            with torch.no_grad():
+                return {"loss": float(((src_c.double() + module.t - tgt_c.double()) ** 2).sum(-1).mean())}
+
+        out = run_train(self.module, loss_fn, batch_for_step, val_fn, tc, log, checkpoint_dir)
+        return {**out, "resumed_from_step": float(self.resumed_from)}
+
+    def register(self, batch):
+        T = G.identity(batch.batch_size, batch.src.dtype, batch.device)
+        T[:, :3, 3] = self.module.t.detach().to(batch.src.dtype)
+        return Registration(T_tgt_src=T)
+
+    def num_parameters(self) -> int:
+        return 3
+
+    def state_dict(self):
+        return self.module.state_dict()
+
+    def load_state_dict(self, state):
+        self.module.load_state_dict(state)
+
+
+def install(monkeypatch=None) -> None:
+    """Register the test methods and feed their kwargs from $BENCH_FAULT_CFG
+    (through pytest's ``monkeypatch`` when given, so it is undone after the test)."""
+    from bench import config, registry
+
+    original = config._load_group
+
+    def load(group, name, preset, overrides):
+        if group == "method" and name in METHODS:
+            kw = json.loads(os.environ.get("BENCH_FAULT_CFG", "{}")).get(name, {})
+            return {**kw, **dict(overrides or {})}
+        return original(group, name, preset, overrides)
+
+    if monkeypatch is None:
+        registry.BUILTIN.update(METHODS)
+        config._load_group = load
+    else:
+        for k, v in METHODS.items():
+            monkeypatch.setitem(registry.BUILTIN, k, v)
+        monkeypatch.setattr(config, "_load_group", load)
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _fault_methods  # the module under its import name, so registry paths resolve
+
+    _fault_methods.install()
+    from bench.cli import main
+
+    raise SystemExit(main(sys.argv[1:]))
