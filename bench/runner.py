@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import json
 import random
 import sys
 import time
@@ -251,47 +252,98 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     return Plan(methods, variants, data_cfgs)
 
 
+#: config keys a resume takes from the command line; every other key comes from the suite
+RESUME_LOCAL_KEYS = ("resume", "progress", "device", "workdir", "tracking_uri")
+#: metrics of a cell run that are not part of its result row (training curves, fit figures)
+_NOT_RESULT = ("train/", "fit/", "val/", "time/fit_s")
+
+
+def _resumed_cfg(cfg: dict[str, Any], stored: dict[str, Any] | None, suite_id: str) -> dict[str, Any]:
+    """The killed suite's own config, with the local keys of this command line."""
+    if stored is None:
+        _log(f"resume: suite {suite_id} has no suite_config.json; using this command line's config")
+        return cfg
+    out = {**stored, **{k: cfg[k] for k in RESUME_LOCAL_KEYS if k in cfg}}
+    differ = sorted(k for k in cfg if k not in RESUME_LOCAL_KEYS and k in stored and cfg[k] != stored[k])
+    if differ:
+        _log(f"resume: keeping suite {suite_id}'s own {', '.join(differ)} (a resume finishes the same suite)")
+    return out
+
+
+def _install_sigterm() -> Any:
+    """SIGTERM (cluster pre-emption, `kill`) ends the suite like Ctrl-C: the running
+    cell and the suite are marked KILLED, so a resume redoes only that cell."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # pragma: no cover
+        return None
+
+
 def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """Run a suite. Returns ``{"suite_run_id": ..., "results": {method: {dataset: {metric: v}}}}``."""
+    """Run a suite. Returns ``{"suite_run_id": ..., "results": {method: {dataset: {metric: v}}}}``.
+
+    ``resume=<suite_run_id>`` or ``resume=last`` finishes a killed suite with its own
+    config: finished cells are kept (not recomputed, not logged again), the cell that
+    was running is redone (training continues from its last checkpoint, which lives
+    under the suite's id), and the results equal an uninterrupted run's."""
+    import signal
+
     from .tracking import Tracker, finite, provenance, resolve_uri
 
     cfg = _as_dict(cfg)
+    workdir = Path(cfg["workdir"])
+    uri = resolve_uri(cfg.get("tracking_uri"), workdir)
+    tracker = None
+    suite_id = None
+    if cfg.get("resume"):
+        tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
+        suite_id = tracker.last_suite() if cfg["resume"] == "last" else str(cfg["resume"])
+        tracker.get_suite(suite_id)
+        text = tracker.load_text(suite_id, "suite_config.json")
+        cfg = _resumed_cfg(cfg, json.loads(text) if text else None, suite_id)
     seed = int(cfg["seed"])
     seed_everything(seed)
     progress = bool(cfg.get("progress", True))
-    workdir = Path(cfg["workdir"])
     the_plan = plan(cfg)
     thresholds = M.RRThresholds(*M.RR_PROTOCOLS[cfg.get("rr_protocol", "paper")], name=cfg.get("rr_protocol", "paper")) \
         if cfg.get("rr_protocol", "paper") in M.RR_PROTOCOLS else None
     if thresholds is None:
         raise BenchError(f"rr_protocol={cfg.get('rr_protocol')!r}: use one of {sorted(M.RR_PROTOCOLS)}")
 
-    uri = resolve_uri(cfg.get("tracking_uri"), workdir)
-    tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
+    if tracker is None:
+        tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
     tags = provenance(seed)
     done: dict[str, dict[str, float]] = {}
-    if cfg.get("resume"):
-        suite_id = tracker.last_suite() if cfg["resume"] == "last" else str(cfg["resume"])
-        tracker.get_suite(suite_id)
+    redo: dict[str, list[str]] = {}
+    if suite_id is not None:
         for key, runs in tracker.cells(suite_id).items():
             finished = [c for c in runs if c.status == "FINISHED"]
             if finished:
-                done[key] = finished[0].metrics
-            for c in runs:
-                if c.status == "RUNNING":  # the cell that was running when the suite died
-                    tracker.set_tags(c.run_id, {"bench.superseded": "true"})
-                    tracker.end(c.run_id, "KILLED")
-        tracker.client.update_run(suite_id, status="RUNNING")
-        _log(f"resuming suite {suite_id}: {len(done)} finished cell(s) kept")
+                done[key] = {k: v for k, v in finished[0].metrics.items() if not k.startswith(_NOT_RESULT)}
+            else:  # killed (running when the suite died), or failed: redone, the old run superseded
+                redo[key] = [c.run_id for c in runs]
+        tracker.reopen_suite(suite_id)
+        _log(f"resuming suite {suite_id}: {len(done)} finished cell(s) kept, {len(redo)} to redo")
     else:
         suite_id = tracker.start_suite(f"suite-seed{seed}", tags, cfg)
-    _log(f"tracking store: {uri} (suite {suite_id})")
+        tracker.log_text(suite_id, json.dumps(cfg, sort_keys=True, default=str), "suite_config.json")
+    _log(f"tracking store: {tracker.uri} (suite {suite_id})")
 
     results: dict[str, dict[str, dict[str, float]]] = {}
     teacher_cache: dict[tuple[str, str], Evaluation] = {}
     own_evals: dict[tuple[str, str], Evaluation] = {}
     failed = 0
     status = "FINISHED"
+    old_sigterm = _install_sigterm()
     try:
         for name, cls, mcfg in the_plan.methods:
             for vname, splits in the_plan.variants.items():
@@ -299,6 +351,10 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
                 if key in done:
                     results.setdefault(name, {})[vname] = done[key]
                     continue
+                for old in redo.get(key, []):
+                    tracker.set_tags(old, {"bench.superseded": "true"})
+                    if tracker.status(old) == "RUNNING":
+                        tracker.end(old, "KILLED")
                 ok = _run_cell(tracker, suite_id, key, name, cls, mcfg, vname, splits, cfg, tags, thresholds,
                                teacher_cache, own_evals, results, progress)
                 failed += 0 if ok else 1
@@ -309,10 +365,14 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         status = "FAILED"
         raise
     finally:
+        if old_sigterm is not None:
+            signal.signal(signal.SIGTERM, old_sigterm)
         tracker.set_tags(suite_id, {"bench.failed_cells": str(failed)})
         tracker.end(suite_id, status)
+        if tracker.notice():
+            _log(tracker.notice())
     report_hint = workdir / "reports"
-    _log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {uri}; `bench report` renders {report_hint}")
+    _log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {tracker.uri}; `bench report` renders {report_hint}")
     return {"suite_run_id": suite_id, "results": results}
 
 

@@ -2,7 +2,8 @@
 registers them (``python tests/_fault_methods.py run ...``), so a suite can be run
 in a subprocess, killed at a known place and resumed.
 
-* ``slow_identity``: the identity, ``sleep_s`` per batch; touches ``<marks>/slow-register``.
+* ``slow_identity``: the identity, ``sleep_s`` per batch; touches ``<marks>/slow-register``;
+  ``interrupt=True`` raises KeyboardInterrupt inside the cell (a Ctrl-C).
 * ``toy_translation``: a Trainable that learns the mean source->target translation
   with :func:`bench.train.train`; ``step_sleep_s`` per step, checkpoints every
   ``checkpoint_every`` steps, touches ``<marks>/toy-step-<k>``; ``nan_at_step`` makes
@@ -38,11 +39,14 @@ class SlowIdentity(Method):
     kind = "floor"
     prepares = "nothing"
 
-    def __init__(self, sleep_s: float = 0.0):
+    def __init__(self, sleep_s: float = 0.0, interrupt: bool = False):
         self.sleep_s = float(sleep_s)
+        self.interrupt = bool(interrupt)
 
     def register(self, batch):
         _mark("slow-register")
+        if self.interrupt:
+            raise KeyboardInterrupt("simulated Ctrl-C inside a cell")
         time.sleep(self.sleep_s)
         return Registration(T_tgt_src=G.identity(batch.batch_size, batch.src.dtype, batch.device))
 
