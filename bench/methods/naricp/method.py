@@ -221,7 +221,9 @@ class NARICP(Trainable):
         sm, _ = batch.masks()
         src_final = r["src_final"]
         finite = torch.isfinite(src_final).all(-1).all(-1)
-        T, ok = procrustes(batch.src, torch.nan_to_num(src_final), sm.to(src_final.dtype))
+        finite &= torch.isfinite(batch.src).all(-1).all(-1) & torch.isfinite(batch.tgt).all(-1).all(-1)
+        T, ok = procrustes(torch.nan_to_num(batch.src), torch.nan_to_num(src_final), sm.to(src_final.dtype))
+        T = torch.where(finite[:, None, None], T, torch.eye(4, dtype=T.dtype, device=T.device).expand_as(T))
         trace, trace_steps = self._trace(r, sm)
         ok = ok & finite & teacher_ok.to(ok.device)
         return Registration(

@@ -163,13 +163,13 @@ class NARModel(nn.Module):
             if v:
                 lk = torch.stack(v).sum() / n_valid.clamp_min(1)
                 hint_loss = hint_loss + lk
-                metrics[f"loss_{k}"] = float(lk)
+                metrics[f"loss_{k}"] = float(lk.detach())
         out_loss = torch.stack(out_losses).sum() / B if out_losses else hidden.new_zeros(())
         gt_loss = torch.stack(gt_losses).sum() / B if gt_losses else hidden.new_zeros(())
         loss = hint_loss + cfg.output_weight * (out_loss + gt_loss)
-        metrics.update(loss=float(loss), loss_hints=float(hint_loss), loss_output=float(out_loss))
+        metrics.update(loss=float(loss.detach()), loss_hints=float(hint_loss.detach()), loss_output=float(out_loss.detach()))
         if cfg.plus:
-            metrics["loss_gt"] = float(gt_loss)
+            metrics["loss_gt"] = float(gt_loss.detach())
         return loss, metrics
 
     # ----------------------------------------------------------------- inference

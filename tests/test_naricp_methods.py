@@ -1,0 +1,165 @@
+"""NAR-*ICP as methods: conformance of every variant, seeded determinism, checkpoint
+round trips, training resume, divergence reporting."""
+from __future__ import annotations
+
+import io
+
+import pytest
+import torch
+
+from bench.api import Registration, Trainable
+from bench.config import method_config
+from bench.data.synthetic import DEFAULTS, make_split
+from bench.registry import create, list_methods
+from bench.train import TrainConfig, TrainingDiverged, train
+
+torch.set_num_threads(1)
+
+VARIANTS = [n for n in list_methods() if n.startswith("naricp_") or n == "nar_clrs"]
+TINY = {"hidden": 8, "steps": 3, "max_iterations": 2, "val_every": 2, "checkpoint_every": 2, "k_normals": 5}
+
+
+@pytest.fixture(scope="module")
+def data():
+    cfg = dict(DEFAULTS, num_points=10, rotation_max_deg=30.0, translation_max_m=5.0)
+    return make_split(cfg, 8, 0, "train"), make_split(cfg, 4, 1, "val")
+
+
+def fitted(name, data, tmp_path, **over):
+    m = create(name, **method_config(name, "quick", {**TINY, **over}))
+    m.fit(data[0], data[1], {"seed": 3, "progress": False}, None, str(tmp_path / "ck"))
+    return m
+
+
+def test_every_variant_is_registered_with_its_config():
+    assert set(VARIANTS) == {"naricp_p2pv1", "naricp_p2pv2", "naricp_p2l", "naricp_gicp", "naricp_p2pv1_plus",
+                             "naricp_p2pv2_plus", "naricp_p2l_plus", "naricp_gicp_plus", "nar_clrs"}
+    for name in VARIANTS:
+        for preset in ("quick", "paper"):
+            m = create(name, **method_config(name, preset))
+            assert isinstance(m, Trainable) and m.name == name
+            assert m.teacher in ("p2p_icp", "p2l_icp", "g_icp")
+    assert create("naricp_p2l").teacher == "p2l_icp" and create("naricp_gicp_plus").teacher == "g_icp"
+    assert method_config("naricp_p2pv2", "paper")["hidden"] == 256
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_conformance(name, data, tmp_path):
+    m = fitted(name, data, tmp_path)
+    test = data[1]
+    b = test.batch(slice(0, len(test)))
+    r = m.register(b)
+    assert isinstance(r, Registration)
+    B, N, M = b.src.shape[0], b.src.shape[1], b.tgt.shape[1]
+    assert r.T_tgt_src.shape == (B, 4, 4) and torch.isfinite(r.T_tgt_src).all()
+    R = r.T_tgt_src[:, :3, :3]
+    torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3).expand(B, 3, 3), atol=1e-4, rtol=0)
+    assert r.src_final.shape == (B, N, 3) and r.adj.shape == (B, N, M)
+    assert r.steps.shape == (B,) and (r.steps >= 1).all()
+    assert r.trace.dim() == 4 and r.trace.shape[0] == B and r.trace.shape[2:] == (N, 3)
+    assert r.ok.all()
+    plus = name.endswith("_plus")
+    assert torch.equal(r.steps, r.info["hint_steps"] + (1 if plus else 0))
+    # the transform is the SVD fit of the predicted moved source
+    from bench.geometry import apply_transform
+
+    resid = (apply_transform(r.T_tgt_src, b.src) - r.src_final).norm(dim=-1).mean()
+    rigid = (r.src_final - r.src_final.mean(1, keepdim=True)).norm(dim=-1).mean()
+    assert resid <= rigid + 1e-3
+    assert m.num_parameters() > 0
+
+
+def test_nar_clrs_runs_the_teachers_length(data, tmp_path):
+    from bench.icp import run_icp
+
+    m = fitted("nar_clrs", data, tmp_path)
+    b = data[1].batch(slice(0, 4))
+    r = m.register(b)
+    tr = run_icp(b, m.teacher_config())
+    assert torch.equal(r.steps, (tr.lengths - 1).clamp_min(1))
+
+
+def test_a_bad_pair_does_not_raise(data, tmp_path):
+    m = fitted("naricp_p2pv2", data, tmp_path)
+    b = data[1].batch(slice(0, 4))
+    src = b.src.clone()
+    src[1, 2] = float("nan")
+    r = m.register(b.replace(src=src))
+    assert not r.ok[1] and r.ok[[0, 2, 3]].all()
+    assert torch.isfinite(r.T_tgt_src).all()
+
+
+def test_same_seed_same_model_and_metrics(data, tmp_path):
+    a = fitted("naricp_p2pv2_plus", data, tmp_path / "a")
+    b = fitted("naricp_p2pv2_plus", data, tmp_path / "b")
+    for (k, v), (k2, v2) in zip(a.state_dict()["model"].items(), b.state_dict()["model"].items()):
+        assert k == k2 and torch.equal(v, v2), k
+    batch = data[1].batch(slice(0, 4))
+    assert torch.equal(a.register(batch).T_tgt_src, b.register(batch).T_tgt_src)
+    c = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick", TINY))
+    c.fit(data[0], data[1], {"seed": 4, "progress": False}, None, str(tmp_path / "c" / "ck"))
+    assert not torch.equal(a.register(batch).T_tgt_src, c.register(batch).T_tgt_src)
+
+
+def test_checkpoint_round_trip_gives_identical_predictions(data, tmp_path):
+    a = fitted("naricp_gicp_plus", data, tmp_path)
+    buf = io.BytesIO()
+    torch.save(a.state_dict(), buf)
+    buf.seek(0)
+    state = torch.load(buf, weights_only=True)
+    b = create("naricp_gicp_plus", **method_config("naricp_gicp_plus", "quick", TINY))
+    b.load_state_dict(state)
+    batch = data[1].batch(slice(0, 4))
+    ra, rb = a.register(batch), b.register(batch)
+    assert torch.equal(ra.T_tgt_src, rb.T_tgt_src) and torch.equal(ra.steps, rb.steps)
+    assert torch.equal(ra.src_final, rb.src_final)
+
+
+def _toy(seed=0):
+    torch.manual_seed(seed)
+    return torch.nn.Linear(3, 1)
+
+
+def _toy_loss(module, batch, gen):
+    x = torch.randn(16, 3, generator=gen)
+    y = x.sum(-1, keepdim=True)
+    loss = (module(x) - y).square().mean()
+    return loss, {"loss": float(loss.detach())}
+
+
+def test_resume_continues_exactly(tmp_path):
+    full = _toy()
+    train(full, _toy_loss, lambda s: None, None, TrainConfig(steps=10, checkpoint_every=5, progress=False, key="k"),
+          None, tmp_path / "full")
+    part = _toy()
+    train(part, _toy_loss, lambda s: None, None, TrainConfig(steps=5, checkpoint_every=5, progress=False, key="k"),
+          None, tmp_path / "part")
+    resumed = _toy(seed=99)  # different init: everything must come from the checkpoint
+    train(resumed, _toy_loss, lambda s: None, None, TrainConfig(steps=10, checkpoint_every=5, progress=False, key="k"),
+          None, tmp_path / "part")
+    for p, q in zip(full.parameters(), resumed.parameters()):
+        assert torch.equal(p, q)
+    # a checkpoint of another config is not resumed from
+    other = _toy(seed=99)
+    w0 = other.weight.detach().clone()
+    train(other, _toy_loss, lambda s: None, None, TrainConfig(steps=1, progress=False, key="other"), None,
+          tmp_path / "part")
+    assert not torch.equal(other.weight, full.weight) and not torch.equal(w0, full.weight)
+
+
+def test_divergence_names_the_step_and_the_last_checkpoint(tmp_path):
+    def loss_fn(module, batch, gen):
+        loss, m = _toy_loss(module, batch, gen)
+        return (loss * float("nan") if batch >= 3 else loss), m
+
+    with pytest.raises(TrainingDiverged, match=r"step 3.*step-000002\.pt"):
+        train(_toy(), loss_fn, lambda s: s, None, TrainConfig(steps=6, checkpoint_every=2, progress=False),
+              None, tmp_path)
+
+
+def test_log_gets_losses_per_step(tmp_path):
+    seen = []
+    train(_toy(), _toy_loss, lambda s: None, lambda m: {"score": 1.0},
+          TrainConfig(steps=4, log_every=1, val_every=2, progress=False), lambda d, s: seen.append((s, dict(d))), None)
+    assert [s for s, d in seen if "loss" in d] == [1, 2, 3, 4]
+    assert [s for s, d in seen if "val/score" in d] == [2, 4]
