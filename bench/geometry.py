@@ -198,18 +198,24 @@ def nearest_neighbor(
     centre = ref.mean(1, keepdim=True)
     q = query - centre
     r = ref - centre
-    rr = r.square().sum(-1)
+    rr = r.square().sum(-1, keepdim=True)
     if ref_mask is not None:
-        rr = rr.masked_fill(~ref_mask, float("inf"))
-    dists, idxs = [], []
-    for s in range(0, q.shape[1], chunk):
-        qs = q[:, s : s + chunk]
-        score = torch.baddbmm(rr[:, None, :], qs, r.transpose(-1, -2), alpha=-2.0)
-        v, i = score.min(-1)
-        d = (qs - gather_points(r, i)).square().sum(-1)
-        dists.append(torch.where(torch.isinf(v), v, d))
-        idxs.append(i)
-    return torch.cat(dists, 1), torch.cat(idxs, 1)
+        rr = rr.masked_fill(~ref_mask[..., None], float("inf"))
+    # score = [q, 1] . [-2 r, |r|^2]: one matmul writes the whole score matrix
+    r_aug = torch.cat([-2.0 * r, rr], -1).transpose(-1, -2)  # (B, 4, M)
+    q_aug = torch.cat([q, torch.ones_like(q[..., :1])], -1)  # (B, N, 4)
+    # blocks of pairs x queries small enough for the score matrix to stay in cache
+    B, M = q.shape[0], r.shape[1]
+    chunk = max(1, min(chunk, (1 << 18) // M))
+    b_step = max(1, (1 << 18) // (min(chunk, q.shape[1]) * M))
+    v = torch.empty(q.shape[:2], dtype=q.dtype, device=q.device)
+    idx = torch.empty(q.shape[:2], dtype=torch.long, device=q.device)
+    for b in range(0, B, b_step):
+        for s in range(0, q.shape[1], chunk):
+            score = torch.bmm(q_aug[b : b + b_step, s : s + chunk], r_aug[b : b + b_step])
+            torch.min(score, -1, out=(v[b : b + b_step, s : s + chunk], idx[b : b + b_step, s : s + chunk]))
+    d = (q - gather_points(r, idx)).square().sum(-1)
+    return torch.where(torch.isinf(v), v, d), idx
 
 
 def knn(

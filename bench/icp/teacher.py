@@ -174,12 +174,18 @@ def _running_nn(query: Tensor, ref: Tensor, ref_mask: Tensor, chunks: int) -> li
     return out
 
 
-def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
+#: pairs per internal block: small blocks keep every per-iteration tensor in cache
+#: (results do not depend on it: pairs never interact)
+CHUNK_PAIRS = 256
+
+
+def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int = CHUNK_PAIRS) -> Trajectory:
     """Run teacher ``cfg.algorithm`` on every pair of ``batch`` and record its trajectory.
 
     Args:
         batch: ``src (B, N, 3)``, ``tgt (B, M, 3)``, optional masks, optional ``T_gt``.
         cfg: the teacher's settings.
+        chunk_pairs: pairs run together internally (speed only; 0 = all at once).
     Returns:
         a :class:`Trajectory` of ``B`` pairs, ``H = 1 + S * (most iterations run)`` steps
         (``S`` from :func:`bench.icp.hints.steps_per_iteration`).
@@ -192,6 +198,15 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         raise InputError(problems[0][1] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     if cfg.gt_optimisation and batch.T_gt is None:
         raise InputError("gt_optimisation needs the ground-truth transforms T_gt in the batch")
+    if 0 < chunk_pairs < batch.batch_size:
+        from .store import concat
+
+        return concat([_run(batch.select(torch.arange(s, min(batch.batch_size, s + chunk_pairs))), cfg)
+                       for s in range(0, batch.batch_size, chunk_pairs)])
+    return _run(batch, cfg)
+
+
+def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     out_dtype = batch.src.dtype if batch.src.is_floating_point() else torch.float32
     dev = batch.device
     f64 = torch.float64
@@ -211,17 +226,18 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         C_src0 = regularized_covariances(src0, cfg.k_normals, sm, cfg.gicp_epsilon)
         C_tgt = regularized_covariances(tgt, cfg.k_normals, tm, cfg.gicp_epsilon)
 
+    q_full = bool(q_mask.all())
+    ref_mask = None if bool((sm if t2s else tm).all()) else (sm if t2s else tm)
+
     def find(src_h: Tensor) -> tuple[Tensor, Tensor]:
         if t2s:
-            d2, idx = nearest_neighbor(tgt, src_h, ref_mask=sm)
+            d2, idx = nearest_neighbor(tgt, src_h, ref_mask=ref_mask)
         else:
-            d2, idx = nearest_neighbor(src_h, tgt, ref_mask=tm)
-        idx = idx.masked_fill(~q_mask, 0)
-        return idx, d2.clamp_min(0).sqrt().masked_fill(~q_mask, 0.0)
-
-    def pairs_of(src_h: Tensor, idx: Tensor) -> tuple[Tensor, Tensor]:
-        """Aligned (source point, target point) of each correspondence, ``(B, K, 3)`` x2."""
-        return (gather_points(src_h, idx), tgt) if t2s else (src_h, gather_points(tgt, idx))
+            d2, idx = nearest_neighbor(src_h, tgt, ref_mask=ref_mask)
+        dist = d2.clamp_min(0).sqrt()
+        if q_full:
+            return idx, dist
+        return idx.masked_fill(~q_mask, 0), dist.masked_fill(~q_mask, 0.0)
 
     S = steps_per_iteration(cfg.hints, cfg.p1i_chunks)
     p1i = cfg.hints in ("P1I", "P1I2")
@@ -253,11 +269,15 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         for rec, v in zip(recs, values):
             if v.is_floating_point():
                 v = v.to(out_dtype)
-            keep = active.reshape(B, *([1] * (v.dim() - 1)))
-            rec.append(torch.where(keep, v, rec[-1]))
+            if all_active:
+                rec.append(v)
+            else:
+                rec.append(torch.where(active.reshape(B, *([1] * (v.dim() - 1))), v, rec[-1]))
 
     zeros_l = torch.zeros(B, dtype=torch.long, device=dev)
     ones_l = torch.ones(B, dtype=torch.long, device=dev)
+    w_mask = q_mask.to(f64)
+    all_active = True
     for k in range(int(cfg.max_iterations)):
         # ---- phase 1: correspondences
         if p1i:
@@ -267,48 +287,56 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             partial[-1] = (idx, dist)
         else:
             idx, dist = find(src_h)
-        w = q_mask.to(f64)
+        w = w_mask
         if cfg.max_correspondence_distance is not None:
             w = w * (dist <= cfg.max_correspondence_distance).to(f64)
 
-        # ---- phase 2: transform
+        # ---- phase 2: transform. Correspondences as aligned (query, reference) points
+        # and as aligned (source point, target point) pairs.
         if t2s:
             q, r = tgt, gather_points(src_h, idx)
+            s_pts, t_pts = r, tgt
         else:
             q, r = src_h, gather_points(tgt, idx)
+            s_pts, t_pts = src_h, r
         if alg == "p2p_icp":
-            U, ok = steps.p2p_transform(q, r, w)
+            # Procrustes is symmetric: the source's step directly, either direction
+            T_step, ok = steps.p2p_transform(s_pts, t_pts, w)
         elif alg == "p2l_icp":
-            n_cur = n_ref0 @ R_acc.transpose(-1, -2) if t2s else n_ref0  # source normals move with it
-            n_r = gather_points(n_cur, idx)
-            U, ok = steps.p2l_transform(q, r, n_r, w)
+            n_ref = gather_points(n_ref0, idx)  # reference normals, initial pose
+            if t2s:  # the source's normals move with it
+                n_ref = n_ref @ R_acc.transpose(-1, -2)
+            U, ok = steps.p2l_transform(q, r, n_ref, w)
+            T_step = invert(U) if t2s else U
         else:
-            C_src = R_acc[:, None] @ C_src0 @ R_acc[:, None].transpose(-1, -2)
-            C_s = gather_points(C_src.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src
+            C_s = gather_points(C_src0.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src0
+            C_s = R_acc[:, None] @ C_s @ R_acc[:, None].transpose(-1, -2)
             C_t = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
             C_q, C_r = (C_t, C_s) if t2s else (C_s, C_t)
             U, ok = steps.gicp_transform(q, r, C_q, C_r, w)
-        T_step = invert(U) if t2s else U
-        eye = torch.eye(4, dtype=f64, device=dev).expand(B, 4, 4)
-        T_step = torch.where(active[:, None, None], T_step, eye)
+            T_step = invert(U) if t2s else U
+        if not all_active:
+            eye = torch.eye(4, dtype=f64, device=dev).expand(B, 4, 4)
+            T_step = torch.where(active[:, None, None], T_step, eye)
         src_new = apply_transform(T_step, src_h)
         T_new = T_step @ T_acc
         R_new = T_new[:, :3, :3]
 
         # ---- error e^(t) of the moved source over this iteration's correspondences
-        a_s, a_t = pairs_of(src_new, idx)
+        a_s = apply_transform(T_step, s_pts) if t2s else src_new
+        a_t = t_pts
         if alg == "p2p_icp":
             err = steps.p2p_error(a_s, a_t, w)
         elif alg == "p2l_icp":
-            n_new = n_ref0 @ R_new.transpose(-1, -2) if t2s else n_ref0
-            err = steps.p2l_error(a_s, a_t, gather_points(n_new, idx), w)
+            n_new = n_ref @ T_step[:, :3, :3].transpose(-1, -2) if t2s else n_ref
+            err = steps.p2l_error(a_s, a_t, n_new, w)
         else:
-            C_src_new = R_new[:, None] @ C_src0 @ R_new[:, None].transpose(-1, -2)
-            C_i = gather_points(C_src_new.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src_new
-            C_j = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
-            err = steps.gicp_error(a_s, a_t, C_i, C_j, w)
+            C_i = T_step[:, None, :3, :3] @ C_s @ T_step[:, None, :3, :3].transpose(-1, -2)
+            err = steps.gicp_error(a_s, a_t, C_i, C_t, w)
         err = torch.nan_to_num(err, nan=float("inf"))
-        dist_post = (a_s - a_t).norm(dim=-1).masked_fill(~q_mask, 0.0)
+        dist_post = (a_s - a_t).norm(dim=-1)
+        if not q_full:
+            dist_post = dist_post.masked_fill(~q_mask, 0.0)
         deg = active & ~ok
         deg_any |= deg
 
@@ -324,13 +352,17 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
 
         # ---- termination (Algorithm 2 line 9)
         stop_now = active & ((err <= cfg.tolerance) | torch.tensor(k + 1 >= cfg.max_iterations, device=dev))
-        iterations = torch.where(active, iterations + 1, iterations)
-        error = torch.where(active, err, error)
-        src_h = torch.where(active[:, None, None], src_new, src_h)
-        T_acc = torch.where(active[:, None, None], T_new, T_acc)
+        iterations = iterations + active.long()
+        if all_active:
+            error, src_h, T_acc, corr_last = err, src_new, T_new, idx
+        else:
+            error = torch.where(active, err, error)
+            src_h = torch.where(active[:, None, None], src_new, src_h)
+            T_acc = torch.where(active[:, None, None], T_new, T_acc)
+            corr_last = torch.where(active[:, None], idx, corr_last)
         R_acc = T_acc[:, :3, :3]
-        corr_last = torch.where(active[:, None], idx, corr_last)
         active = active & ~stop_now
+        all_active = bool(active.all())
         if not bool(active.any()):
             break
 
