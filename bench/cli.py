@@ -11,6 +11,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Sequence
 
 import hydra
@@ -49,7 +50,7 @@ def _print_result(result: dict) -> None:
     print(json.dumps(result, sort_keys=True, default=float), flush=True)
 
 
-@hydra.main(config_path="conf", config_name="config", version_base="1.3")
+@hydra.main(config_path=str(Path(__file__).resolve().parent / "conf"), config_name="config", version_base="1.3")
 def _hydra_task(cfg: DictConfig) -> None:
     """One job of a multirun sweep (``bench run -m ...``)."""
     from .runner import run
@@ -61,23 +62,33 @@ def _hydra_task(cfg: DictConfig) -> None:
         raise SystemExit(EXIT_USER) from None
 
 
+def _first_of_sweeps(overrides: list[str]) -> list[str]:
+    """The overrides with every sweep (``seed=1,2,3``) replaced by its first value."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except Exception as e:  # noqa: BLE001 - hydra's grammar errors
+        raise BenchError(f"bad override: {str(e).splitlines()[0]}") from None
+    out = []
+    for text, o in zip(overrides, parsed):
+        if o.is_sweep_override():
+            first = next(iter(o.sweep_string_iterator()))
+            text = f"{o.get_key_element()}={first}"
+        out.append(text)
+    return out
+
+
 def cmd_run(args: list[str]) -> int:
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
-    # validate first (the first value of every sweep), so a typo never opens a run
-    first = []
-    for o in overrides:
-        key, eq, val = o.partition("=")
-        if multirun and eq and "," in val and not val.strip().startswith("["):
-            val = val.split(",")[0]
-        first.append(f"{key}{eq}{val}" if eq else o)
     if not multirun:
         from .runner import run
 
-        cfg = compose(first)
-        _print_result(run(cfg))
+        _print_result(run(compose(overrides)))
         return 0
-    compose([o for o in first if not o.startswith("hydra")])
+    # validate first (the first value of every sweep), so a typo never launches jobs
+    compose([o for o in _first_of_sweeps(overrides) if not o.lstrip("+~").startswith("hydra")])
     sys.argv = ["bench", "-m", *overrides]
     _hydra_task()
     return 0
@@ -181,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: subcommands that live in other modules: command -> module with add_parser(sub) and run(args) -> int
 _HOOKS: dict[str, str] = {
     "data": "bench.data.cli",
+    "sync": "bench.sync",
 }
 
 

@@ -2,6 +2,8 @@
 defaults:
   - preset: quick
   - _self_
+  # one file per paper table: bench run experiment=algorithms
+  - experiment: null
 
 # registry names (bench list); each has bench/conf/method/<name>.yaml
 methods: [identity, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp]

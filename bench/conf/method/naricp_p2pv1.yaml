@@ -9,6 +9,7 @@ use_ln: true
 use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
 residual_positions: true
+descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
 alpha: 1.0
 teacher_forcing: 0.1
 lr: 1.0e-3
@@ -19,7 +20,7 @@ presets:
   quick:
     hidden: 32
     max_iterations: 10
-    steps: 600
+    steps: 400
     val_every: 200
     checkpoint_every: 200
   paper:

@@ -1,0 +1,49 @@
+"""Configs are data: every file composes, every method and dataset config instantiates."""
+import inspect
+
+import pytest
+
+from bench import registry
+from bench.cli import compose
+from bench.config import conf_dir, data_config, method_config
+from bench.data import registry as data_registry
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in (conf_dir() / "preset").glob("*.yaml")))
+def test_suite_config_composes(preset):
+    cfg = compose([f"preset={preset}"])
+    assert cfg.preset.name == preset and list(cfg.methods) and list(cfg.datasets)
+    for m in cfg.methods:
+        registry.resolve(m)
+
+
+def test_every_method_has_a_config_and_every_config_a_method():
+    files = {p.stem for p in (conf_dir() / "method").glob("*.yaml")}
+    assert files == set(registry.BUILTIN)
+
+
+@pytest.mark.parametrize("name", sorted(registry.BUILTIN))
+@pytest.mark.parametrize("preset", ["quick", "paper"])
+def test_method_config_instantiates(name, preset):
+    cls = registry.resolve(name)
+    cfg = method_config(name, preset)
+    inspect.signature(cls).bind(**cfg)
+    cls(**cfg)
+
+
+def test_every_dataset_has_a_config():
+    files = {p.stem for p in (conf_dir() / "data").glob("*.yaml")}
+    assert files == set(data_registry.BUILTIN)
+    for name in data_registry.BUILTIN:
+        for preset in ("quick", "paper"):
+            assert isinstance(data_config(name, preset), dict)
+        assert callable(data_registry.resolve(name))
+
+
+@pytest.mark.parametrize("exp", sorted(p.stem for p in (conf_dir() / "experiment").glob("*.yaml")))
+def test_experiment_configs_compose(exp):
+    cfg = compose([f"experiment={exp}"])
+    for m in cfg.methods:
+        registry.resolve(m)
+    for d in cfg.datasets:
+        data_registry.resolve(d)
