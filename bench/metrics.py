@@ -179,6 +179,7 @@ def summarize(
     register count with their errors; a missing transform counts as NaN and is left
     out of the mean, and the count of such pairs is ``{prefix}failed``);
     ``{prefix}rte_m_registered`` etc. are means over the registered pairs only.
+    ``{prefix}rte_m_median`` / ``{prefix}rre_deg_median`` are medians over all pairs.
     ``{prefix}rr`` uses ``thresholds``; ``{prefix}rr_paper`` and
     ``{prefix}rr_geotransformer`` are always both reported. RR is in percent.
     """
@@ -193,6 +194,10 @@ def summarize(
         out[f"{prefix}{m}"] = float(col[fin].mean()) if fin.any() else float("nan")
         sel = fin & reg
         out[f"{prefix}{m}_registered"] = float(col[sel].mean()) if sel.any() else float("nan")
+    for m in ("rte_m", "rre_deg"):  # robust to the few pairs where an algorithm diverges
+        col = np.asarray(table[f"{prefix}{m}"], dtype=np.float64)
+        fin = np.isfinite(col)
+        out[f"{prefix}{m}_median"] = float(np.median(col[fin])) if fin.any() else float("nan")
     out[f"{prefix}rr"] = 100.0 * float(reg.mean()) if reg.size else float("nan")
     for name, thr in RR_PROTOCOLS.items():
         out[f"{prefix}rr_{name}"] = 100.0 * float(registered(rte, rre, ok, thr).mean()) if reg.size else float("nan")

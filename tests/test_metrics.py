@@ -68,6 +68,7 @@ def test_summarize_all_pairs_vs_registered_and_both_protocols():
     assert s["gt/rte_m"] == pytest.approx(np.mean([0.1, 0.2, 3.0, 0.1]))
     assert s["gt/rte_m_registered"] == pytest.approx(0.1)
     assert s["gt/failed"] == 1.0
+    assert s["gt/rte_m_median"] == pytest.approx(0.15)
 
 
 def test_per_pair_perfect_and_step_mse():
