@@ -20,7 +20,7 @@ from ..geometry import make_transform, procrustes
 
 Tensor = torch.Tensor
 
-#: 6x6 normal equations whose smallest/largest eigenvalue ratio is under this are degenerate
+#: 6x6 normal equations whose smallest/largest Cholesky pivot ratio is under this are degenerate
 SOLVE_RATIO = 1e-12
 
 
@@ -67,16 +67,19 @@ def solve_normal_equations(JTJ: Tensor, JTr: Tensor) -> tuple[Tensor, Tensor]:
     """Open3D's ``SolveJacobianSystemAndObtainExtrinsicMatrix``: ``x = -JTJ^-1 JTr`` then
     the Euler update. ``JTJ (B, 6, 6)``, ``JTr (B, 6)`` -> ``U (B, 4, 4)``, ``ok (B,)``.
 
-    Guard: where ``JTJ`` is rank-deficient (degenerate correspondences, flat or collinear
-    sets for point-to-plane) ``U`` is the identity and ``ok`` is False, as Open3D returns
-    the identity when its solve fails; never NaN."""
+    Solved by Cholesky (Open3D: LDLT; the same solution up to rounding). Guard: where
+    ``JTJ`` is not positive definite or its smallest Cholesky pivot is under
+    ``SOLVE_RATIO`` of its largest (rank-deficient: degenerate correspondences, flat or
+    collinear sets under point-to-plane) ``U`` is the identity and ``ok`` is False, as
+    Open3D returns the identity when its solve fails; never NaN."""
     B = JTJ.shape[0]
-    evals = torch.linalg.eigvalsh(JTJ)
-    top = evals[:, -1].abs()
-    ok = (evals[:, 0] > SOLVE_RATIO * top) & (top > 0) & torch.isfinite(evals).all(-1)
+    L, info = torch.linalg.cholesky_ex(JTJ)
+    piv = torch.diagonal(L, dim1=-2, dim2=-1).square()  # the LDL^T pivots
+    top = piv.amax(-1)
+    ok = (info == 0) & (piv.amin(-1) > SOLVE_RATIO * top) & (top > 0) & torch.isfinite(piv).all(-1)
     eye6 = torch.eye(6, dtype=JTJ.dtype, device=JTJ.device).expand(B, 6, 6)
-    safe = torch.where(ok[:, None, None], JTJ, eye6)
-    x = -torch.linalg.solve(safe, torch.where(ok[:, None], JTr, torch.zeros_like(JTr)))
+    L = torch.where(ok[:, None, None], L, eye6)
+    x = -torch.cholesky_solve(torch.where(ok[:, None], JTr, torch.zeros_like(JTr))[..., None], L)[..., 0]
     U = euler_to_transform(x)
     eye4 = torch.eye(4, dtype=JTJ.dtype, device=JTJ.device).expand(B, 4, 4)
     return torch.where(ok[:, None, None], U, eye4), ok
@@ -106,19 +109,34 @@ def p2l_transform(q: Tensor, r: Tensor, n_r: Tensor, w: Tensor) -> tuple[Tensor,
 def gicp_transform(q: Tensor, r: Tensor, C_q: Tensor, C_r: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
     """Generalised ICP, one Gauss-Newton step on SE(3) (Open3D
     ``TransformationEstimationForGeneralizedICP``): residual ``U q - r`` weighted by
-    ``M = (C_q + C_r)^-1``, Jacobian ``[-[q]_x, I]``. ``C_q``/``C_r`` are ``(B, K, 3, 3)``
+    ``M = (C_q + C_r)^-1``, Jacobian ``J = [-[q]_x, I]``. ``C_q``/``C_r`` are ``(B, K, 3, 3)``
     (the query covariances already moved with the query). Returns ``U, ok``.
 
-    Open3D whitens with ``W = M^(1/2)``; ``J^T W^T W J = J^T M J`` so we use ``M`` directly."""
+    Open3D whitens with ``W = M^(1/2)``; ``J^T W^T W J = J^T M J`` so we use ``M`` directly.
+    ``M J = [-M [q]_x, M]`` with ``-M [q]_x = ([q]_x M)^T``, whose rows are ``q x M_j``
+    (``M`` is symmetric); the sums over correspondences are then two batched matmuls."""
+    B, K = q.shape[:2]
     M = inv3_sym(C_q + C_r) * w[..., None, None]  # (B, K, 3, 3)
     M = torch.nan_to_num(M, nan=0.0, posinf=0.0, neginf=0.0)
     d = q - r
-    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(*q.shape[:-1], 3, 3)
-    J = torch.cat([-skew(q), eye], -1)  # (B, K, 3, 6)
-    MJ = M @ J  # (B, K, 3, 6)
-    JTJ = (J.transpose(-1, -2) @ MJ).sum(1)  # (B, 6, 6)
-    JTr = (MJ * d[..., None]).sum((1, 2))  # (B, 6): sum_k J_k^T M_k d_k
+    Md = (M * d[..., None, :]).sum(-1)  # (B, K, 3)
+    MS_neg = torch.linalg.cross(q[..., None, :].expand_as(M), M, dim=-1)  # rows q x M_j: (-M [q]_x)
+    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(B, K, 3, 3)
+    J = torch.cat([-skew(q), eye], -1).reshape(B, 3 * K, 6)
+    MJ = torch.cat([MS_neg, M], -1).reshape(B, 3 * K, 6)
+    Jt = J.transpose(1, 2)
+    JTJ = Jt @ MJ  # (B, 6, 6)
+    JTr = (Jt @ Md.reshape(B, 3 * K, 1))[..., 0]  # (B, 6): sum_k J_k^T M_k d_k
     return solve_normal_equations(JTJ, JTr)
+
+
+def rotate_covariances(R: Tensor, C: Tensor) -> Tensor:
+    """``R C_k R^T`` for every ``k``: ``R (B, 3, 3)``, ``C (B, K, 3, 3)`` -> ``(B, K, 3, 3)``,
+    as two batched matmuls over all ``K`` at once."""
+    B, K = C.shape[:2]
+    X = R @ C.permute(0, 2, 1, 3).reshape(B, 3, 3 * K)  # [R C_1 ... R C_K]
+    X = X.reshape(B, 3, K, 3).permute(0, 2, 1, 3).reshape(B, 3 * K, 3)
+    return (X @ R.transpose(1, 2)).reshape(B, K, 3, 3)
 
 
 # ----------------------------------------------------------------------------- errors (the paper's e^(t))
@@ -138,4 +156,4 @@ def gicp_error(src_i: Tensor, tgt_j: Tensor, C_i: Tensor, C_j: Tensor, w: Tensor
     """Sum of Mahalanobis distances ``d^T (C_j + R C_i R^T)^-1 d`` (``C_i`` already moved)."""
     d = src_i - tgt_j
     M = torch.nan_to_num(inv3_sym(C_i + C_j), nan=0.0, posinf=0.0, neginf=0.0)
-    return (w * (d[..., None, :] @ M @ d[..., :, None])[..., 0, 0]).sum(-1)
+    return (w * (d * (M * d[..., None, :]).sum(-1)).sum(-1)).sum(-1)

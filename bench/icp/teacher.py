@@ -310,7 +310,7 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             T_step = invert(U) if t2s else U
         else:
             C_s = gather_points(C_src0.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src0
-            C_s = R_acc[:, None] @ C_s @ R_acc[:, None].transpose(-1, -2)
+            C_s = steps.rotate_covariances(R_acc, C_s)
             C_t = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
             C_q, C_r = (C_t, C_s) if t2s else (C_s, C_t)
             U, ok = steps.gicp_transform(q, r, C_q, C_r, w)
@@ -331,7 +331,7 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             n_new = n_ref @ T_step[:, :3, :3].transpose(-1, -2) if t2s else n_ref
             err = steps.p2l_error(a_s, a_t, n_new, w)
         else:
-            C_i = T_step[:, None, :3, :3] @ C_s @ T_step[:, None, :3, :3].transpose(-1, -2)
+            C_i = steps.rotate_covariances(T_step[:, :3, :3], C_s)
             err = steps.gicp_error(a_s, a_t, C_i, C_t, w)
         err = torch.nan_to_num(err, nan=float("inf"))
         dist_post = (a_s - a_t).norm(dim=-1)
