@@ -46,7 +46,7 @@ def _padded_batch():
 def test_padded_nodes_have_no_influence(processor):
     torch.manual_seed(0)
     b = _padded_batch()
-    model = NARModel(NARConfig(hidden=16, processor=processor, plus=True, feat_dim=2)).eval()
+    model = NARModel(NARConfig(hidden=16, processor=processor, plus=True, feat_dim=2, descriptor_k=3)).eval()
     g = torch.Generator().manual_seed(5)
     feat_s, feat_t = torch.randn(*b.src.shape[:2], 2, generator=g), torch.randn(*b.tgt.shape[:2], 2, generator=g)
     b = b.replace(src_feat=feat_s, tgt_feat=feat_t)
@@ -129,3 +129,18 @@ def test_plus_model_trains_its_ground_truth_step():
     assert "loss_gt" in met and met["loss_gt"] > 0
     _, met0 = NARModel(NARConfig(hidden=16, plus=False, max_iterations=3)).training_loss(b, tr, 0.1)
     assert "loss_gt" not in met0
+
+
+def test_gradient_checkpointing_gives_the_same_loss_and_gradients():
+    b = pairs(2, points=8, seed=6).batch(slice(0, 2))
+    tr = _traj(b, max_iterations=2)
+    grads = []
+    for ck in (False, True):
+        torch.manual_seed(0)
+        model = NARModel(NARConfig(hidden=8, max_iterations=2, plus=True, grad_checkpoint=ck))
+        loss, _ = model.training_loss(b, tr, 0.5, torch.Generator().manual_seed(1))
+        loss.backward()
+        grads.append((float(loss), [p.grad.clone() for p in model.parameters()]))
+    assert abs(grads[0][0] - grads[1][0]) < 1e-6
+    for g0, g1 in zip(grads[0][1], grads[1][1]):
+        torch.testing.assert_close(g0, g1, atol=1e-5, rtol=1e-4)

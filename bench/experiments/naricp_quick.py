@@ -31,6 +31,20 @@ DATA = dict(DEFAULTS, num_points=32, rotation_max_deg=90.0, translation_max_m=10
             sizes={"train": 512, "val": 32, "test": 64})
 
 
+def shuffle_targets(ps, seed: int = 0):
+    """The same pairs with every target cloud's point order permuted (the synthetic
+    builder keeps target j = T_gt(source j); this removes that index alignment)."""
+    from ..data.pairset import PairSet
+
+    g = torch.Generator().manual_seed(seed)
+    perm = torch.stack([torch.randperm(ps.num_tgt, generator=g) for _ in range(len(ps))])
+    take = lambda x: torch.gather(x, 1, perm.reshape(*perm.shape, *([1] * (x.dim() - 2))).expand_as(x))  # noqa: E731
+    adj = None if ps.adj_gt is None else torch.gather(ps.adj_gt, 2, perm[:, None, :].expand_as(ps.adj_gt))
+    return PairSet(src=ps.src, tgt=take(ps.tgt), src_mask=ps.src_mask, tgt_mask=take(ps.tgt_mask), T_gt=ps.T_gt,
+                   adj_gt=adj, src_feat=ps.src_feat, tgt_feat=None if ps.tgt_feat is None else take(ps.tgt_feat),
+                   ids=ps.ids, meta=dict(ps.meta, targets_shuffled=True))
+
+
 def teacher_eval(test, algorithm: str, max_iterations: int):
     tr = run_icp(test.batch(slice(0, len(test))), TeacherConfig(algorithm=algorithm, max_iterations=max_iterations))
     keep = tr.phase == 1  # the moved source after every iteration (step 0 = input excluded below)
@@ -92,6 +106,8 @@ def main(argv=None) -> None:
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
     results["data"] = {k: v for k, v in DATA.items()}
     teachers = {}
+    test_sh = shuffle_targets(test, 17)
+    teachers_sh = {}
     for name in a.variants:
         cfg = method_config(name, a.preset, over)
         method = create(name, **cfg)
@@ -99,6 +115,10 @@ def main(argv=None) -> None:
         if (alg, iters) not in teachers:
             teachers[(alg, iters)] = teacher_eval(test, alg, iters)
             tr = teachers[(alg, iters)][0]
+            trs = teacher_eval(test_sh, alg, iters)[0]
+            results.setdefault("teachers_targets_shuffled", {})[alg] = {
+                "rte_gt_m": float(M.rte_m(trs.T_final, test.T_gt).mean()),
+                "rre_gt_deg": float(M.rre_deg(trs.T_final, test.T_gt).mean())}
             results.setdefault("teachers", {})[alg] = {
                 "rte_gt_m": float(M.rte_m(tr.T_final, test.T_gt).mean()),
                 "rre_gt_deg": float(M.rre_deg(tr.T_final, test.T_gt).mean()),
@@ -110,6 +130,9 @@ def main(argv=None) -> None:
                          str(Path(a.workdir) / "ckpt" / f"{name}-{method.config_key()}"))
         fit_s = time.perf_counter() - t0
         res = evaluate(method, test, teachers[(alg, iters)], name)
+        if (alg, iters) not in teachers_sh:
+            teachers_sh[(alg, iters)] = teacher_eval(test_sh, alg, iters)
+        res["targets_shuffled"] = evaluate(method, test_sh, teachers_sh[(alg, iters)], name)
         res.update(fit_seconds=fit_s, train_steps=cfg.get("steps"), params=method.num_parameters(),
                    final_train_loss=fig.get("loss"), config=cfg)
         results.setdefault("variants", {})[name] = res
@@ -118,6 +141,7 @@ def main(argv=None) -> None:
             clrs = create("nar_clrs", **method_config("nar_clrs", a.preset, over))
             clrs.load_state_dict(method.state_dict())
             res = evaluate(clrs, test, teachers[(alg, iters)], "nar_clrs")
+            res["targets_shuffled"] = evaluate(clrs, test_sh, teachers_sh[(alg, iters)], "nar_clrs")
             results["variants"]["nar_clrs"] = res
             print(json.dumps(res), flush=True)
         out_path.parent.mkdir(parents=True, exist_ok=True)

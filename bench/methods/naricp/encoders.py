@@ -26,9 +26,10 @@ def _lin(i: int, o: int, xavier: bool = False) -> nn.Linear:
 
 
 class Encoders(nn.Module):
-    def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True):
+    def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True, descriptor_k: int = 0):
         super().__init__()
         H = hidden
+        self.descriptor = _lin(descriptor_k + 1, H) if descriptor_k > 0 else None
         self.use_pos = use_pos
         self.feat_dim = feat_dim
         self.coords_in = _lin(3, H)
@@ -45,7 +46,7 @@ class Encoders(nn.Module):
         self.stop = _lin(2, H)
 
     def static_nodes(self, src_s: Tensor, tgt_s: Tensor, src_feat: Tensor | None,
-                     tgt_feat: Tensor | None) -> Tensor:
+                     tgt_feat: Tensor | None, descriptors: Tensor | None = None) -> Tensor:
         """Input-probe node embeddings ``(B, L, H)`` (computed once per rollout)."""
         B, N, M = src_s.shape[0], src_s.shape[1], tgt_s.shape[1]
         L = N + M
@@ -57,6 +58,8 @@ class Encoders(nn.Module):
         if self.pos is not None:
             pos = torch.cat([torch.arange(N), torch.arange(M)]).to(src_s) / max(N, M)
             x = x + self.pos(pos.expand(B, L)[..., None])
+        if self.descriptor is not None and descriptors is not None:
+            x = x + self.descriptor(descriptors)
         if self.feat is not None:
             if src_feat is None or tgt_feat is None:
                 raise ValueError(f"this model was built for {self.feat_dim} node features; the batch has none")

@@ -122,3 +122,19 @@ def teacher_state(traj, step: int, scale: Scale, max_iterations: int) -> HintSta
 def pairwise_dist(src_h: Tensor, tgt: Tensor) -> Tensor:
     """``(B, N, 3)``, ``(B, M, 3)`` -> ``(B, N, M)`` Euclidean distances (scaled units)."""
     return torch.cdist(src_h, tgt)
+
+
+def shape_descriptor(x: Tensor, mask: Tensor, k: int, span: Tensor) -> Tensor:
+    """Rotation- and translation-invariant node features of one cloud (optional input
+    probe, ``descriptor_k > 0``; not in the paper): the distance of every point to its
+    cloud's centroid and its ``k`` sorted nearest-neighbour distances, divided by
+    ``span``. ``x (B, N, 3)``, ``mask (B, N)`` -> ``(B, N, k + 1)``; padding gives 0."""
+    from ...geometry import knn
+
+    m = mask[..., None].to(x.dtype)
+    mu = (x * m).sum(1, keepdim=True) / m.sum(1, keepdim=True).clamp_min(1)
+    d_c = (x - mu).norm(dim=-1, keepdim=True)
+    d2, _ = knn(x, k + 1, mask=mask)
+    d_nn = d2[..., 1:].clamp_min(0).sqrt()
+    out = torch.cat([d_c, d_nn], -1) / span[:, None, None]
+    return out * m

@@ -27,7 +27,7 @@ from ...api import PairBatch
 from ...geometry import apply_transform, correspondences
 from .decoders import Decoders
 from .encoders import Encoders
-from .graph import HintState, Scale, initial_state, teacher_state
+from .graph import HintState, Scale, initial_state, shape_descriptor, teacher_state
 from .losses import categorical_loss, mask_loss, scalar_loss
 from .processors import make_processor
 
@@ -49,6 +49,11 @@ class NARConfig:
     direction: str = "tgt_to_src"
     max_iterations: int = 15
     plus: bool = False
+    #: > 0: add rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes
+    descriptor_k: int = 0
+    #: recompute each step's activations in backward (torch.utils.checkpoint): peak memory of one
+    #: step instead of all of them, for large graphs; same numbers
+    grad_checkpoint: bool = False
     #: weight of the output (and ground-truth step) losses relative to the hint losses
     output_weight: float = 1.0
 
@@ -69,7 +74,7 @@ class NARModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         H = cfg.hidden
-        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos)
+        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
                                         heads=cfg.heads)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
@@ -80,7 +85,11 @@ class NARModel(nn.Module):
         scale = Scale.of(batch)
         sm, tm = batch.masks()
         src_s, tgt_s = scale.fwd(batch.src), scale.fwd(batch.tgt)
-        static = self.encoders.static_nodes(src_s, tgt_s, batch.src_feat, batch.tgt_feat)
+        desc = None
+        if self.cfg.descriptor_k > 0:
+            desc = torch.cat([shape_descriptor(batch.src, sm, self.cfg.descriptor_k, scale.span),
+                              shape_descriptor(batch.tgt, tm, self.cfg.descriptor_k, scale.span)], 1)
+        static = self.encoders.static_nodes(src_s, tgt_s, batch.src_feat, batch.tgt_feat, desc)
         return _Ctx(scale, src_s, tgt_s, static, sm, tm, sm[:, :, None] & tm[:, None, :])
 
     def _step(self, ctx: _Ctx, state: HintState, hidden: Tensor):
@@ -130,7 +139,14 @@ class NARModel(nn.Module):
                 teacher = teacher_state(traj, min(s, Hn - 1), ctx.scale, cfg.max_iterations)
                 force = torch.rand(batch.batch_size, generator=generator) < tf_prob
                 state = prev.detach().where(force.to(batch.device), teacher)
-            hidden, dec, out_src, out_prob = self._step(ctx, state, hidden)
+            if cfg.grad_checkpoint and torch.is_grad_enabled():
+                from torch.utils.checkpoint import checkpoint
+
+                hidden, dec, out_src, out_prob = checkpoint(
+                    lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
+                    *(getattr(state, f) for f in HintState.__dataclass_fields__), use_reentrant=False)
+            else:
+                hidden, dec, out_src, out_prob = self._step(ctx, state, hidden)
             prev = dec.as_state()
             valid = (s + 1) < lengths
             if valid.any() and s + 1 < Hn:
