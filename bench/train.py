@@ -77,7 +77,10 @@ def latest_checkpoint(checkpoint_dir: str | Path, key: str) -> tuple[int, dict] 
     for step, path in reversed(_checkpoints(Path(checkpoint_dir))):
         try:
             return step, load_checkpoint(path, key)
-        except CheckpointError:
+        except CheckpointError as e:  # truncated / another config's: say so, try the one before
+            import sys
+
+            print(f"bench: warning: {e}; trying the previous checkpoint", file=sys.stderr, flush=True)
             continue
     return None
 

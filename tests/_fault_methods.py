@@ -7,7 +7,8 @@ in a subprocess, killed at a known place and resumed.
 * ``toy_translation``: a Trainable that learns the mean source->target translation
   with :func:`bench.train.train`; ``step_sleep_s`` per step, checkpoints every
   ``checkpoint_every`` steps, touches ``<marks>/toy-step-<k>``; ``nan_at_step`` makes
-  the loss NaN from that step on; ``nan_grad_at_step`` makes only the gradient NaN.
+  the loss NaN from that step on; ``nan_grad_at_step`` makes only the gradient NaN;
+  ``interrupt_at_step`` raises KeyboardInterrupt at that step.
 
 Method kwargs come from the JSON in ``$BENCH_FAULT_CFG`` ({name: {kwarg: value}}).
 """
@@ -63,11 +64,13 @@ class ToyTranslation(Trainable):
     prepares = "centroids"
 
     def __init__(self, steps: int = 30, step_sleep_s: float = 0.0, checkpoint_every: int = 5,
-                 nan_at_step: int | None = None, nan_grad_at_step: int | None = None, debug: bool = False):
+                 nan_at_step: int | None = None, nan_grad_at_step: int | None = None, debug: bool = False,
+                 interrupt_at_step: int | None = None):
         self.steps, self.step_sleep_s, self.checkpoint_every = int(steps), float(step_sleep_s), int(checkpoint_every)
         self.nan_at_step, self.nan_grad_at_step, self.debug = nan_at_step, nan_grad_at_step, bool(debug)
         self.module = _Shift()
         self.resumed_from = 0
+        self.interrupt_at_step = interrupt_at_step
 
     def fit(self, train, val, cfg, log=None, checkpoint_dir=None):
         from bench.cache import config_hash
@@ -89,6 +92,8 @@ class ToyTranslation(Trainable):
         def loss_fn(module, batch, gen):
             step, s, t = batch
             _mark(f"toy-step-{step}")
+            if self.interrupt_at_step is not None and step == self.interrupt_at_step:
+                raise KeyboardInterrupt(f"simulated Ctrl-C at training step {step}")
             time.sleep(self.step_sleep_s)
             loss = ((s + module.t - t) ** 2).sum(-1).mean()
             if self.nan_at_step is not None and step >= self.nan_at_step:

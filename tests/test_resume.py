@@ -157,3 +157,37 @@ def test_sigkill_in_training_and_sigterm_in_evaluation_then_resume(tmp_path):
 
     suite = MlflowClient(f"sqlite:///{work / 'mlflow.db'}").get_run(resumed["suite_run_id"])
     assert suite.info.status == "FINISHED"
+
+
+def test_truncated_checkpoint_and_cache_on_resume(tmp_path, monkeypatch, capfd):
+    """Interrupted in training; then the newest checkpoint and the dataset cache are
+    truncated (a disk that filled up, a copy cut short). The resume says which files
+    it could not use, continues from the previous checkpoint, rebuilds the cache,
+    and still ends with the uninterrupted run's results."""
+    from bench.cli import compose
+    from bench.runner import run
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    _fault_methods.install(monkeypatch)
+    toy = {"steps": 20, "checkpoint_every": 5}
+    args = ["methods=[identity,toy_translation]", "progress=false", "seed=4", SIZES]
+    monkeypatch.setenv("BENCH_FAULT_CFG", json.dumps({"toy_translation": {**toy, "interrupt_at_step": 13}}))
+    with pytest.raises(KeyboardInterrupt):
+        run(compose([*args, f"workdir={tmp_path / 'a'}"]))
+    ckpts = sorted((tmp_path / "a" / ".bench" / "checkpoints").rglob("step-*.pt"))
+    assert [p.name for p in ckpts] == ["step-000005.pt", "step-000010.pt"]
+    ckpts[-1].write_bytes(ckpts[-1].read_bytes()[:100])
+    caches = sorted((tmp_path / "a" / ".bench" / "cache" / "synthetic").glob("*.pt"))
+    assert len(caches) == 1
+    caches[0].write_bytes(caches[0].read_bytes()[:-500])
+    capfd.readouterr()
+
+    monkeypatch.setenv("BENCH_FAULT_CFG", json.dumps({"toy_translation": toy}))
+    resumed = run(compose(["resume=last", "progress=false", f"workdir={tmp_path / 'a'}"]))
+    err = capfd.readouterr().err
+    assert f"cache file {caches[0]} is unreadable" in err and "rebuilding it" in err
+    assert f"checkpoint {ckpts[-1]} is truncated or corrupt" in err and "trying the previous" in err
+    clean = run(compose([*args, f"workdir={tmp_path / 'b'}"]))
+    _same_results(resumed["results"], clean["results"])
+    live = _live(_cells(tmp_path / "a", resumed["suite_run_id"])["toy_translation|synthetic"])[0]
+    assert live.data.metrics["fit/resumed_from_step"] == 5.0
