@@ -78,19 +78,23 @@ def main(argv: list[str] | None = None) -> dict:
           f"batch {args.batch}, torch {torch.__version__}, open3d {o3d.__version__}")
     for alg in ALGORITHMS:
         run_icp(PairBatch(src=src[:8], tgt=tgt[:8]), TeacherConfig(algorithm=alg, max_iterations=2))  # warm-up
-        best = float("inf")
+        best, best_cpu = float("inf"), float("inf")
         for _ in range(max(1, args.repeats)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             iterations = ours(alg)
-            best = min(best, time.perf_counter() - t0)
-        t0 = time.perf_counter()
+            best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         open3d(alg, iterations.numpy())
-        t_o3d = time.perf_counter() - t0
+        t_o3d, c_o3d = time.perf_counter() - t0, time.process_time() - c0
         ours_ps, o3d_ps = P / best, P / t_o3d
         out[alg] = {"pairs_per_s": round(ours_ps, 1), "open3d_pairs_per_s": round(o3d_ps, 1),
-                    "ratio": round(ours_ps / o3d_ps, 3), "mean_iterations": round(float(iterations.float().mean()), 2)}
+                    "ratio": round(ours_ps / o3d_ps, 3),
+                    # CPU seconds of this process: steadier than wall time on a shared machine
+                    "cpu_pairs_per_s": round(P / best_cpu, 1), "open3d_cpu_pairs_per_s": round(P / c_o3d, 1),
+                    "cpu_ratio": round(c_o3d / best_cpu, 3),
+                    "mean_iterations": round(float(iterations.float().mean()), 2)}
         print(f"{alg:8s} ours {ours_ps:9.1f} pairs/s   open3d {o3d_ps:9.1f} pairs/s   ratio {ours_ps / o3d_ps:6.2f}x"
-              f"   ({out[alg]['mean_iterations']} iterations per pair)")
+              f"   (CPU time: {out[alg]['cpu_ratio']:.2f}x; {out[alg]['mean_iterations']} iterations per pair)")
     print(json.dumps(out))
     return out
 
