@@ -200,3 +200,125 @@ _pcd_line = st.one_of(
 def test_pcd_headers_from_a_grammar(lines, mode, body):
     data = ("\n".join(lines) + f"\nDATA {mode}\n").encode() + body
     _must_be_cloud_or_input_error(data, ".pcd")
+
+
+# ----------------------------------------------------------------------------- KITTI .label, poses, calib
+
+import tempfile  # noqa: E402
+
+from bench.data import semantickitti as sk  # noqa: E402
+
+_TMP = Path(tempfile.mkdtemp(prefix="bench-fuzz-kitti-"))
+
+
+def _write(name: str, data: bytes) -> Path:
+    p = _TMP / name
+    p.write_bytes(data)
+    return p
+
+
+def _real(rel: str, limit: int | None = None) -> bytes:
+    p = SEQ / rel
+    if not p.exists():
+        pytest.skip(f"{p} is absent")
+    b = p.read_bytes()
+    return b[:limit] if limit else b
+
+
+def _check_poses(data: bytes) -> None:
+    path = _write("poses.txt", data)
+    try:
+        P = sk.read_poses(path)
+    except InputError as e:
+        assert str(path) in str(e)
+        return
+    assert P.ndim == 3 and P.shape[1:] == (4, 4) and P.shape[0] >= 1 and P.dtype == np.float64
+    assert np.isfinite(P).all()
+    np.testing.assert_array_equal(P[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (P.shape[0], 4)))
+    R = P[:, :3, :3]
+    assert np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max() < 1e-2 and (np.linalg.det(R) > 0).all()
+
+
+def _check_calib(data: bytes) -> None:
+    path = _write("calib.txt", data)
+    try:
+        Tr = sk.read_calib(path)
+    except InputError as e:
+        assert str(path) in str(e)
+        return
+    assert Tr.shape == (4, 4) and np.isfinite(Tr).all()
+    np.testing.assert_array_equal(Tr[3], [0.0, 0.0, 0.0, 1.0])
+    assert np.abs(Tr[:3, :3] @ Tr[:3, :3].T - np.eye(3)).max() < 1e-2
+    np.linalg.inv(Tr)  # the reader's promise: usable in inv(Tr) @ ... @ Tr
+
+
+def _check_label(data: bytes, num_points: int | None) -> None:
+    path = _write("x.label", data)
+    try:
+        sem, inst = sk.read_label(path, num_points)
+    except InputError as e:
+        assert str(path) in str(e)
+        return
+    assert sem.dtype == np.uint16 and inst.dtype == np.uint16 and sem.shape == inst.shape
+    assert sem.shape[0] * 4 == len(data)
+    if num_points is not None:
+        assert sem.shape[0] == num_points
+
+
+@FUZZ
+@given(data=st.binary(max_size=1024), n=st.one_of(st.none(), st.integers(0, 300)))
+def test_kitti_label_random_bytes(data, n):
+    _check_label(data, n)
+
+
+@FUZZ
+@given(cut=st.integers(0, 4000), flips=st.lists(_flip, max_size=6))
+def test_kitti_label_cut_and_flipped_real_file(cut, flips):
+    real = _real("labels/000000.label", 4000)
+    data = _mutate(real, cut, flips)
+    _check_label(data, len(real) // 4)
+
+
+@FUZZ
+@given(data=st.binary(max_size=1024))
+def test_kitti_poses_and_calib_random_bytes(data):
+    _check_poses(data)
+    _check_calib(data)
+
+
+@FUZZ
+@given(cut=st.integers(0, 3000), flips=st.lists(_flip, max_size=6))
+def test_kitti_poses_cut_and_flipped_real_file(cut, flips):
+    _check_poses(_mutate(_real("poses.txt"), cut, flips))
+
+
+@FUZZ
+@given(cut=st.integers(0, 1100), flips=st.lists(_flip, max_size=6))
+def test_kitti_calib_cut_and_flipped_real_file(cut, flips):
+    _check_calib(_mutate(_real("calib.txt"), cut, flips))
+
+
+_num = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr), st.sampled_from(["nan", "inf", "1e400",
+                 "-0", "1,0", "0x10", ""]))
+
+
+@FUZZ
+@given(rows=st.lists(st.lists(_num, min_size=10, max_size=14), min_size=1, max_size=4),
+       key=st.sampled_from(["", "Tr: ", "P0: ", "Tr:"]))
+def test_kitti_text_of_odd_numbers(rows, key):
+    text = "\n".join(key + " ".join(r) for r in rows).encode()
+    _check_poses(text)
+    _check_calib(text)
+
+
+@FUZZ
+@given(data=st.binary(max_size=1024))
+def test_kitti_dataset_bin_reader_random_bytes(data):
+    path = _write("scan.bin", data)
+    try:
+        scan = sk.read_bin(path)
+    except InputError as e:
+        assert str(path) in str(e)
+        return
+    assert scan.dtype == np.float32 and scan.shape == (len(data) // 16, 4)
+    assert np.isfinite(scan[:, :3]).all()

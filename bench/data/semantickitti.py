@@ -67,6 +67,10 @@ def _rows(path: Path, what: str) -> list[str]:
         text = path.read_text()
     except FileNotFoundError:
         raise InputError(f"{path}: {what} file not found") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not a {what} text file (byte {e.start} is not UTF-8)") from None
+    except OSError as e:  # a folder, no permission
+        raise InputError(f"{path}: cannot read the {what} file ({e.strerror or e})") from None
     return [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
 
 
@@ -75,7 +79,18 @@ def _pad34(vals: list[float], path: Path, where: str) -> np.ndarray:
         raise InputError(f"{path}: {where} has {len(vals)} numbers, a 3x4 matrix needs 12")
     T = np.eye(4)
     T[:3, :4] = np.asarray(vals, dtype=np.float64).reshape(3, 4)
+    _check_rigid(T, path, where)
     return T
+
+
+def _check_rigid(T: np.ndarray, path: Path, where: str) -> None:
+    """A pose must be finite with a rotation block (orthonormal, det +1; 1e-3
+    tolerates the 6-7 printed digits of KITTI files)."""
+    if not np.isfinite(T).all():
+        raise InputError(f"{path}: {where} has NaN or infinite values")
+    R = T[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or np.linalg.det(R) <= 0:
+        raise InputError(f"{path}: {where} is not a rigid transform (its 3x3 block is not a rotation)")
 
 
 def read_poses(path: str | os.PathLike) -> np.ndarray:
@@ -109,9 +124,16 @@ def read_calib(path: str | os.PathLike) -> np.ndarray:
 def read_transform(path: str | os.PathLike) -> np.ndarray:
     """A 4x4 (or 3x4) matrix from a text file, ``#`` comments skipped ``(4, 4)``."""
     path = Path(path)
-    vals = [float(v) for ln in _rows(path, "transform") for v in ln.split()]
+    try:
+        vals = [float(v) for ln in _rows(path, "transform") for v in ln.split()]
+    except ValueError:
+        raise InputError(f"{path}: the matrix is not 12 or 16 numbers") from None
     if len(vals) == 16:
-        return np.asarray(vals).reshape(4, 4)
+        T = np.asarray(vals).reshape(4, 4)
+        if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+            raise InputError(f"{path}: the last row of the 4x4 matrix is not 0 0 0 1")
+        _check_rigid(T, path, "the matrix")
+        return T
     return _pad34(vals, path, "the matrix")
 
 
