@@ -110,6 +110,12 @@ def random_rotation(
     return R.to(dtype=dtype, device=device)
 
 
+def dot3(a: Tensor, b: Tensor) -> Tensor:
+    """Row-wise dot product of 3-vectors: ``(…, 3)``, ``(…, 3)`` -> ``(…)``. Spelled out
+    because torch's reduction over a last axis of length 3 is several times slower."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 # ----------------------------------------------------------------------------- Procrustes
 
 
@@ -198,7 +204,7 @@ def nearest_neighbor(
     centre = ref.mean(1, keepdim=True)
     q = query - centre
     r = ref - centre
-    rr = r.square().sum(-1, keepdim=True)
+    rr = dot3(r, r)[..., None]
     if ref_mask is not None:
         rr = rr.masked_fill(~ref_mask[..., None], float("inf"))
     # score = [q, 1] . [-2 r, |r|^2]: one matmul writes the whole score matrix
@@ -214,8 +220,8 @@ def nearest_neighbor(
         for s in range(0, q.shape[1], chunk):
             score = torch.bmm(q_aug[b : b + b_step, s : s + chunk], r_aug[b : b + b_step])
             torch.min(score, -1, out=(v[b : b + b_step, s : s + chunk], idx[b : b + b_step, s : s + chunk]))
-    d = (q - gather_points(r, idx)).square().sum(-1)
-    return torch.where(torch.isinf(v), v, d), idx
+    diff = q - gather_points(r, idx)
+    return torch.where(torch.isinf(v), v, dot3(diff, diff)), idx
 
 
 def knn(

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import torch
 
-from ..geometry import make_transform, procrustes
+from ..geometry import dot3, make_transform, procrustes
 
 Tensor = torch.Tensor
 
@@ -98,7 +98,7 @@ def p2l_transform(q: Tensor, r: Tensor, n_r: Tensor, w: Tensor) -> tuple[Tensor,
     """Point-to-plane, linearised (Open3D ``TransformationEstimationPointToPlane``):
     residual ``n_r . (U q - r)`` with the reference normals ``n_r (B, K, 3)``,
     Jacobian ``[q x n_r, n_r]``, one Gauss-Newton solve. Returns ``U, ok``."""
-    res = ((q - r) * n_r).sum(-1)  # (B, K)
+    res = dot3(q - r, n_r)  # (B, K)
     J = torch.cat([torch.linalg.cross(q, n_r), n_r], -1)  # (B, K, 6)
     Jw = J * w[..., None]
     JTJ = Jw.transpose(1, 2) @ J
@@ -119,7 +119,7 @@ def gicp_transform(q: Tensor, r: Tensor, C_q: Tensor, C_r: Tensor, w: Tensor) ->
     M = inv3_sym(C_q + C_r) * w[..., None, None]  # (B, K, 3, 3)
     M = torch.nan_to_num(M, nan=0.0, posinf=0.0, neginf=0.0)
     d = q - r
-    Md = (M * d[..., None, :]).sum(-1)  # (B, K, 3)
+    Md = dot3(M, d[..., None, :])  # (B, K, 3)
     MS_neg = torch.linalg.cross(q[..., None, :].expand_as(M), M, dim=-1)  # rows q x M_j: (-M [q]_x)
     eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(B, K, 3, 3)
     J = torch.cat([-skew(q), eye], -1).reshape(B, 3 * K, 6)
@@ -144,16 +144,17 @@ def rotate_covariances(R: Tensor, C: Tensor) -> Tensor:
 
 def p2p_error(src_i: Tensor, tgt_j: Tensor, w: Tensor) -> Tensor:
     """Sum of squared distances over correspondences: ``(B, K, 3)`` x2, ``(B, K)`` -> ``(B,)``."""
-    return (w * (src_i - tgt_j).square().sum(-1)).sum(-1)
+    d = src_i - tgt_j
+    return (w * dot3(d, d)).sum(-1)
 
 
 def p2l_error(src_i: Tensor, tgt_j: Tensor, n_ref: Tensor, w: Tensor) -> Tensor:
     """Sum of squared point-to-plane distances with the reference normals ``n_ref``."""
-    return (w * ((src_i - tgt_j) * n_ref).sum(-1).square()).sum(-1)
+    return (w * dot3(src_i - tgt_j, n_ref).square()).sum(-1)
 
 
 def gicp_error(src_i: Tensor, tgt_j: Tensor, C_i: Tensor, C_j: Tensor, w: Tensor) -> Tensor:
     """Sum of Mahalanobis distances ``d^T (C_j + R C_i R^T)^-1 d`` (``C_i`` already moved)."""
     d = src_i - tgt_j
     M = torch.nan_to_num(inv3_sym(C_i + C_j), nan=0.0, posinf=0.0, neginf=0.0)
-    return (w * (d * (M * d[..., None, :]).sum(-1)).sum(-1)).sum(-1)
+    return (w * dot3(d, dot3(M, d[..., None, :]))).sum(-1)

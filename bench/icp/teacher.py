@@ -47,6 +47,7 @@ import torch
 from ..api import InputError, PairBatch
 from ..geometry import (
     apply_transform,
+    dot3,
     gather_points,
     identity,
     invert,
@@ -334,7 +335,8 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             C_i = steps.rotate_covariances(T_step[:, :3, :3], C_s)
             err = steps.gicp_error(a_s, a_t, C_i, C_t, w)
         err = torch.nan_to_num(err, nan=float("inf"))
-        dist_post = (a_s - a_t).norm(dim=-1)
+        diff = a_s - a_t
+        dist_post = dot3(diff, diff).sqrt()
         if not q_full:
             dist_post = dist_post.masked_fill(~q_mask, 0.0)
         deg = active & ~ok
