@@ -15,10 +15,13 @@ def test_target_is_the_transformed_source(tmp_path):
     s = synthetic.build(_cfg(rotation_max_deg=30.0), 0, tmp_path, progress=False)["synthetic"]
     ps = s.test
     assert ps.src.shape == (3, 32, 3) and ps.src.abs().max() <= 40.0
-    assert torch.allclose(G.apply_transform(ps.T_gt, ps.src), ps.tgt, atol=1e-4)
+    moved = G.apply_transform(ps.T_gt, ps.src)
+    # every target point is a moved source point, in shuffled order: adj_gt says which
+    assert torch.allclose(ps.adj_gt.double().transpose(1, 2) @ moved.double(), ps.tgt.double(), atol=1e-4)
+    assert (ps.adj_gt.sum(1) == 1).all()
+    assert not torch.equal(ps.adj_gt, torch.eye(32, dtype=torch.bool).expand(3, 32, 32))
     assert G.rotation_angle_deg(ps.T_gt[:, :3, :3]).max() <= 30.0 + 1e-4
     assert ps.T_gt[:, :3, 3].norm(dim=-1).max() <= 10.0 + 1e-5
-    assert torch.equal(ps.adj_gt, torch.eye(32, dtype=torch.bool).expand(3, 32, 32))
 
 
 def test_same_seed_same_data_other_seed_other_data(tmp_path):

@@ -6,7 +6,8 @@ bounded by ``rotation_max_deg``; translation uniform in a ball of
 ``translation_max_m``), then optionally Gaussian noise, a fraction of outliers
 (replaced by fresh uniform points) and partial overlap (each cloud keeps the points
 on one side of its own random plane so that about ``overlap`` of it is shared).
-Node counts are fixed (``fixed_nodes``) by random repetition or by masking.
+Node counts are fixed (``fixed_nodes``) by random repetition or by masking, and the
+target's points are shuffled, so that node order says nothing about correspondences.
 Ground-truth correspondences follow the paper: move the source by ``T_gt`` and take
 nearest neighbours in ``direction``. Splits are cached on disk by a hash of the config.
 """
@@ -113,6 +114,8 @@ def make_split(cfg: dict[str, Any], size: int, seed: int, name: str = "split") -
         t_keep = _crop(base, keep, g)  # crop in the source frame, so the overlap is geometric
         s, sm, _ = _fix(base[s_keep], n, mode, g)
         t, tm, _ = _fix(moved[t_keep], n, mode, g)
+        order = torch.randperm(n, generator=g)  # target order carries no hint of the correspondences
+        t, tm = t[order], tm[order]
         srcs.append(s), tgts.append(t), sms.append(sm), tms.append(tm)
     src = torch.stack(srcs).to(dtype)
     tgt = torch.stack(tgts).to(dtype)
@@ -135,7 +138,7 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     if unknown:
         raise BenchError(f"data synthetic: unknown config key(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}")
     _check(full)
-    key = config_hash({"cfg": full, "seed": int(seed), "v": 1})
+    key = config_hash({"cfg": full, "seed": int(seed), "v": 2})
     path = Path(cache_dir) / "synthetic" / f"{key}.pt"
 
     def make() -> dict[str, Any]:

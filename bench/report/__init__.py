@@ -64,6 +64,7 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
             "status": chosen.info.status,
             "error": tags.get("bench.error", ""),
             "run_id": chosen.info.run_id,
+            "teacher": tags.get("bench.teacher", ""),
             **dict(chosen.data.metrics),
         })
     return tracker, run, rows
@@ -97,12 +98,17 @@ def markdown(run, rows: list[dict[str, Any]], uri: str) -> str:
         "on the same pairs); MSE^t: per-step error of a model's trajectory against the teacher's.",
         "",
     ]
+    from .tables import paper_sections
+
+    lines += ["## Paper-style tables", "", "Best value of each column in bold. Datasets marked simulated in the "
+              "per-dataset tables below are not real scans.", ""] + paper_sections(rows, methods)
+    lines += ["## Per dataset", ""]
     by_ds: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         by_ds.setdefault(r["dataset"], []).append(r)
     for ds, drows in by_ds.items():
         sim = " (simulated)" if any(r["simulated"] for r in drows) else ""
-        lines += [f"## {ds}{sim}", "", "| method | kind | " + " | ".join(c[0] for c in MAIN_COLUMNS) + " |",
+        lines += [f"### {ds}{sim}", "", "| method | kind | " + " | ".join(c[0] for c in MAIN_COLUMNS) + " |",
                   "|---|---|" + "---|" * len(MAIN_COLUMNS)]
         for r in _order(drows, methods):
             if r["status"] != "FINISHED":

@@ -1,0 +1,91 @@
+"""Paper-style wide tables: one row per method, one column group per dataset."""
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+#: (section title, [(column title, metric key)], lower_is_better, which rows)
+SECTIONS: list[tuple[str, list[tuple[str, str]], bool, str]] = [
+    ("Registration against the ground truth (paper Tables I and II): RTE^GT (m) / RRE^GT (deg), mean over all pairs",
+     [("RTE", "gt/rte_m"), ("RRE", "gt/rre_deg")], True, "all"),
+    ("Registration recall RR^GT (%), headline protocol", [("RR", "gt/rr")], False, "all"),
+    ("Against the teacher (paper Table III): RTE^T (m) / RRE^T (deg)",
+     [("RTE", "teacher/rte_m"), ("RRE", "teacher/rre_deg")], True, "taught"),
+    ("Correspondences against the ground truth (paper Tables VII and IX): F1 / balanced accuracy",
+     [("F1", "gt/f1"), ("A", "gt/balanced_acc")], False, "all"),
+    ("Predicted moved source against the teacher's, MSE^T (m^2) per axis (paper Table VI)",
+     [("x", "teacher/mse_x"), ("y", "teacher/mse_y"), ("z", "teacher/mse_z")], True, "taught"),
+    ("Per-step error against the teacher, MSE^t (m^2): median / IQR / outliers (paper Fig. 5)",
+     [("med", "step/mse_median"), ("IQR", "step/mse_iqr"), ("out", "step/mse_outliers")], True, "taught"),
+    ("Runtime (paper Tables V and XI): seconds per pair / mean steps",
+     [("s", "time/s_per_pair"), ("steps", "steps/mean")], True, "all"),
+]
+
+
+def _num(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "n/a"
+    a = abs(v)
+    if a == 0:
+        return "0"
+    if a >= 1000 or a < 1e-3:
+        return f"{v:.2e}"
+    return f"{v:.3f}" if a < 10 else f"{v:.1f}"
+
+
+def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool,
+         methods: Sequence[str], datasets: Sequence[str]) -> list[str]:
+    """Markdown lines: rows = methods, columns = datasets x metrics, best per column in bold."""
+    cell = {(r["method"], r["dataset"]): r for r in rows if r.get("status") == "FINISHED"}
+    header = "| method | " + " | ".join(f"{ds} {c}" for ds in datasets for c, _ in columns) + " |"
+    lines = [header, "|---|" + "---|" * (len(datasets) * len(columns))]
+    best: dict[tuple[str, str], float] = {}
+    for ds in datasets:
+        for _, key in columns:
+            vals = [_num(cell[(m, ds)].get(key)) for m in methods if (m, ds) in cell]
+            vals = [v for v in vals if v is not None]
+            if len(vals) > 1 and key != "step/mse_outliers":
+                best[(ds, key)] = min(vals) if lower_is_better else max(vals)
+    for m in methods:
+        parts = []
+        for ds in datasets:
+            for _, key in columns:
+                v = _num(cell[(m, ds)].get(key)) if (m, ds) in cell else None
+                s = _fmt(v)
+                if v is not None and best.get((ds, key)) == v:
+                    s = f"**{s}**"
+                parts.append(s)
+        lines.append(f"| {m} | " + " | ".join(parts) + " |")
+    return lines
+
+
+def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> list[str]:
+    """Every section that has data, as Markdown lines."""
+    datasets = sorted({r["dataset"] for r in rows}, key=_dataset_key)
+    present = {r["method"] for r in rows}
+    methods = [m for m in method_order if m in present] + sorted(present - set(method_order))
+    taught = [m for m in methods if any(r["method"] == m and r.get("teacher") for r in rows)]
+    out: list[str] = []
+    for title, columns, lower, which in SECTIONS:
+        ms = taught if which == "taught" else methods
+        keys = [k for _, k in columns]
+        if not ms or not any(_num(r.get(k)) is not None for r in rows if r["method"] in ms for k in keys):
+            continue
+        out += [f"### {title}", ""] + wide(rows, columns, lower, ms, datasets) + [""]
+    return out
+
+
+def _dataset_key(name: str) -> tuple[str, float]:
+    base, _, band = name.partition("@")
+    try:
+        return base, float(band)
+    except ValueError:
+        return base, -1.0
