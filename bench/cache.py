@@ -48,7 +48,27 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         except FileNotFoundError:
             pass
         raise
+    _sweep_stale_temps(path)
     return path
+
+
+#: a temp file this old beside its target was left by a killed writer (SIGKILL, power cut)
+STALE_TEMP_S = 3600.0
+
+
+def _sweep_stale_temps(path: Path) -> None:
+    """Remove temp files of ``path`` left by writers killed mid-write (an exception
+    cleans up after itself; a SIGKILL cannot). Young ones may be a concurrent writer's."""
+    import glob
+    import time
+
+    now = time.time()
+    for old in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        try:
+            if now - old.stat().st_mtime > STALE_TEMP_S:
+                old.unlink()
+        except OSError:
+            pass
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -111,3 +111,22 @@ def test_kill_mid_write_in_subprocess_leaves_old_file(tmp_path):
     proc.wait(timeout=10)
     v = cache.load(path, "k")["v"]
     assert v.numel() in (10, 2_000_000) and torch.all(v == v[0])
+
+
+def test_temp_files_of_killed_writers_are_swept(tmp_path):
+    """A SIGKILL mid-write leaves `.name.XXXX.tmp`; the next write of that file
+    removes it once it is old (a young one may be a concurrent writer's)."""
+    import time
+
+    path = tmp_path / "c.pt"
+    stale = tmp_path / ".c.pt.abc123.tmp"
+    young = tmp_path / ".c.pt.def456.tmp"
+    other = tmp_path / ".d.pt.abc123.tmp"
+    for p in (stale, young, other):
+        p.write_bytes(b"half a file")
+    old = time.time() - 2 * cache.STALE_TEMP_S
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    cache.save(path, {"v": 1}, "k")
+    assert not stale.exists() and young.exists() and other.exists()
+    assert cache.load(path, "k") == {"v": 1}
