@@ -193,6 +193,13 @@ def test_error_sigmoid_and_scaler():
     assert torch.equal(again.dist.transform(tr.dist), sc.dist.transform(tr.dist))
 
 
+def test_node_positions():
+    from bench.icp import node_positions
+
+    ps, pt = node_positions(3, 2)
+    assert torch.allclose(torch.cat([ps, pt]), torch.tensor([0.0, 0.2, 0.4, 0.6, 0.8]))
+
+
 def test_store_caches_and_pads(tmp_path, monkeypatch):
     from bench.data.pairset import PairSet
     import bench.icp.store as store

@@ -139,3 +139,13 @@ class HintScaler:
     def from_state_dict(cls, state: Mapping[str, Tensor]) -> "HintScaler":
         return cls(**{name: MinMax(lo=state[f"{name}.lo"], span=state[f"{name}.span"])
                       for name in ("coords", "dist", "iter")})
+
+
+def node_positions(N: int, M: int, dtype: torch.dtype = torch.float32,
+                   device: torch.device | str | None = None) -> tuple[Tensor, Tensor]:
+    """The input probe "node positions" (CLRS: ``pos = index / n``) of the bipartite graph
+    of ``N`` source then ``M`` target nodes: ``(N,)`` and ``(M,)`` in ``[0, 1)``. Beware: with
+    synthetic pairs whose target order equals the source order, positions leak the answer."""
+    n = N + M
+    pos = torch.arange(n, dtype=dtype, device=device) / n
+    return pos[:N], pos[N:]
