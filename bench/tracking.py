@@ -136,7 +136,8 @@ def _unreachable(e: BaseException) -> bool:
     msg = str(e)
     return any(s in msg for s in ("Max retries exceeded", "Connection refused", "Connection reset",
                                   "failed with exception", "Read timed out", "RemoteDisconnected",
-                                  "too many 5", "Failed to establish a new connection"))
+                                  "too many 5", "Failed to establish a new connection",
+                                  "failed with error code 50"))  # 500-504: the server's own store is broken
 
 
 def _locked(e: BaseException) -> bool:

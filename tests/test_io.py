@@ -223,3 +223,17 @@ def test_unknown_suffix_missing_file_and_directory(tmp_path):
     (tmp_path / "d.ply").mkdir()
     with pytest.raises(InputError, match="directory"):
         read_cloud(tmp_path / "d.ply")
+
+
+def test_cli_register_refuses_a_bad_file_with_exit_2(tmp_path, capsys):
+    from bench.cli import main
+
+    good = tmp_path / "good.xyz"
+    good.write_text("\n".join(f"{x} {y} {z}" for x, y, z in _cloud(50)))
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(_good_ply()[:300])
+    assert main(["register", str(bad), str(good), "--method", "identity"]) == 2
+    err = capsys.readouterr().err
+    assert f"bench: error: {bad}: truncated" in err and "Traceback" not in err
+    assert main(["register", str(good), str(good), "--method", "identity", "--json"]) == 0
+    assert '"T_tgt_src"' in capsys.readouterr().out

@@ -210,3 +210,39 @@ def test_fallback_replays_the_open_runs(tmp_path, monkeypatch):
     assert runs["n|d"].data.metrics == {"train/loss": 0.5, "gt/rte_m": 0.25}
     assert runs["n|d"].info.status == "FINISHED" and runs["suite"].info.status == "FINISHED"
     assert [a.path for a in fb.list_artifacts(runs["suite"].info.run_id)] == ["suite_config.json"]
+
+
+def test_server_answering_500_falls_back(tmp_path, monkeypatch):
+    """A server that is up (/health 200) but fails every API call with 500 (its
+    own store is broken): the suite's tracker goes to the fallback store."""
+    import http.server
+    import socketserver
+    import threading
+
+    from bench import tracking
+
+    class Broken(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200 if self.path.endswith("/health") else 500)
+            self.end_headers()
+            self.wfile.write(b"OK" if self.path.endswith("/health") else b"database disk image is malformed")
+
+        do_POST = do_GET
+
+        def log_message(self, *a):
+            pass
+
+    srv = socketserver.TCPServer(("127.0.0.1", 0), Broken)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
+    try:
+        uri = f"http://127.0.0.1:{srv.server_address[1]}"
+        assert tracking.server_alive(uri)
+        t = tracking.Tracker(uri, "bench", tmp_path)
+        suite = t.start_suite("s", {}, {"a": 1})
+        t.end(suite)
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert t.fell_back and t.uri == tracking.fallback_uri(tmp_path)
+    assert "500" in t.notice() and "bench sync" in t.notice()
