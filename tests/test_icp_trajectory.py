@@ -104,12 +104,13 @@ def test_deterministic_and_masks_respected():
     padded = PairBatch(src=torch.cat([batch.src, junk], 1), tgt=torch.cat([batch.tgt, -junk], 1),
                        src_mask=torch.arange(40)[None].expand(4, 40) < 30,
                        tgt_mask=torch.arange(40)[None].expand(4, 40) < 30, T_gt=batch.T_gt)
-    for alg in ALGORITHMS:
-        ref = run_icp(batch, TeacherConfig(alg, 10))
-        got = run_icp(padded, TeacherConfig(alg, 10))
+    for alg, hints in zip(ALGORITHMS, ("P12", "P1I2", "P2")):
+        ref = run_icp(batch, TeacherConfig(alg, 10, hints=hints))
+        got = run_icp(padded, TeacherConfig(alg, 10, hints=hints))
         assert torch.allclose(got.T_final, ref.T_final, atol=1e-9), alg
         assert torch.equal(got.corr[..., :30], ref.corr) and (got.corr[..., 30:] == 0).all()
         assert (got.corr < 30).all()  # padding is never matched
+        assert torch.allclose(got.dist[..., :30], ref.dist, atol=1e-9) and (got.dist[..., 30:] == 0).all()
 
 
 def test_ground_truth_outputs():

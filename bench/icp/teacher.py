@@ -284,6 +284,8 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         if p1i:
             ref, refm, qry = (src_h, sm, tgt) if t2s else (tgt, tm, src_h)
             partial = _running_nn(qry, ref, refm, cfg.p1i_chunks)
+            if not q_full:  # padded query points hold index 0, distance 0
+                partial = [(i.masked_fill(~q_mask, 0), d.masked_fill(~q_mask, 0.0)) for i, d in partial]
             idx, dist = find(src_h)
             partial[-1] = (idx, dist)
         else:
