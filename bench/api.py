@@ -162,6 +162,12 @@ class Method(ABC):
     kind: str = "classical"
     #: how the method prepares large clouds, shown by ``bench list`` and in the report
     prepares: str = "as given"
+    #: registry name of the algorithm a learned method was trained on (None: none); the
+    #: runner then also scores it against that algorithm's output on the same pairs (``teacher/``)
+    teacher: str | None = None
+    #: the teacher's settings that generated the hints (e.g. ``max_iterations``); the runner
+    #: runs the teacher with them for the ``teacher/`` metrics
+    teacher_cfg: Mapping[str, Any] | None = None
 
     @abstractmethod
     def register(self, batch: PairBatch) -> Registration:

@@ -377,15 +377,21 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _teacher_eval(name: str, vname: str, test: PairSet, cfg: Mapping[str, Any], cache: dict,
-                  own: dict, progress: bool) -> Evaluation:
-    if (name, vname) in own:
+                  own: dict, progress: bool, settings: Mapping[str, Any] | None = None) -> Evaluation:
+    """The teacher's output on the test pairs, run with the settings that made the
+    model's hints (``settings``: the model's ``teacher_cfg``, restricted to the keys the
+    teacher method takes). Reuses the teacher's own row when the settings agree."""
+    mcfg = method_config(name, cfg["preset"]["name"], (cfg.get("method_overrides") or {}).get(name))
+    params = inspect.signature(registry.resolve(name)).parameters
+    merged = {**mcfg, **{k: v for k, v in (settings or {}).items() if k in params}}
+    if merged == mcfg and (name, vname) in own:
         return own[(name, vname)]
-    if (name, vname) not in cache:
-        mcfg = method_config(name, cfg["preset"]["name"], (cfg.get("method_overrides") or {}).get(name))
-        teacher = registry.create(name, **mcfg)
-        cache[(name, vname)] = evaluate(teacher, test, int(cfg["preset"]["eval_batch_size"]), cfg.get("device", "cpu"),
-                                        progress, desc=f"{name} (teacher) on {vname}")
-    return cache[(name, vname)]
+    key = (name, vname, repr(sorted(merged.items())))
+    if key not in cache:
+        teacher = registry.create(name, **merged)
+        cache[key] = evaluate(teacher, test, int(cfg["preset"]["eval_batch_size"]), cfg.get("device", "cpu"),
+                              progress, desc=f"{name} (teacher) on {vname}")
+    return cache[key]
 
 
 def _run_cell(tracker, suite_id: str, key: str, name: str, cls: type[Method], mcfg: dict, vname: str,
@@ -421,7 +427,8 @@ def _run_cell(tracker, suite_id: str, key: str, name: str, cls: type[Method], mc
                       desc=f"{name} on {vname}")
         own_evals[(name, vname)] = ev
         teacher_name = getattr(method, "teacher", None)
-        teacher = (_teacher_eval(teacher_name, vname, splits.test, cfg, teacher_cache, own_evals, progress)
+        teacher = (_teacher_eval(teacher_name, vname, splits.test, cfg, teacher_cache, own_evals, progress,
+                                 getattr(method, "teacher_cfg", None))
                    if teacher_name else None)
         direction = splits.test.meta.get("direction", "tgt_to_src")
         cols = pair_table(splits.test, ev, teacher, direction)

@@ -131,3 +131,28 @@ def test_suite_against_a_real_mlflow_server(tmp_path, mlflow_server, monkeypatch
     assert cell.status == "FINISHED" and "gt/rte_m" in cell.metrics
     assert len(tr.load_table(cell.run_id, "pairs.csv")) == 6
     assert not (tmp_path / "mlflow.db").exists()
+
+
+class _Taught(Method):
+    """Returns exactly what p2p_icp gives after ONE iteration, and says so."""
+
+    name = "taught"
+    kind = "learned"
+    teacher = "p2p_icp"
+    teacher_cfg = {"max_iterations": 1, "hints": "P12"}  # hints: not a teacher-method key, ignored
+
+    def register(self, batch):
+        return registry.create("p2p_icp", max_iterations=1).register(batch)
+
+
+def test_teacher_metrics_use_the_settings_that_made_the_hints(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, "taught", f"{__name__}:_Taught")
+    import bench.config as C
+
+    real = C._load_group
+    monkeypatch.setattr(C, "_load_group", lambda g, n, p, o: {} if n == "taught" else real(g, n, p, o))
+    out = run(_cfg(tmp_path, "methods=[p2p_icp,taught]", "+data_overrides.synthetic.rotation_max_deg=60"))
+    taught = out["results"]["taught"]["synthetic"]
+    assert taught["teacher/rte_m"] < 1e-5 and taught["teacher/rre_deg"] < 1e-3  # the 1-iteration teacher
+    # ... while the p2p_icp row (its own config) iterated further and differs from it
+    assert abs(out["results"]["p2p_icp"]["synthetic"]["gt/rte_m"] - taught["gt/rte_m"]) > 1e-3

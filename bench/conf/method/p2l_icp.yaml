@@ -9,6 +9,6 @@ max_correspondence_distance: null   # null: no cut-off (the paper's)
 batch_size: 1024
 presets:
   quick:
-    max_iterations: 30
+    max_iterations: 10      # as the quick NAR-*ICP presets' hints (runner reruns a teacher with a model's own settings anyway)
   paper:
     max_iterations: 30
