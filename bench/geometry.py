@@ -198,6 +198,15 @@ def nearest_neighbor(
     if query.shape[1] == 0 or ref.shape[1] == 0:
         empty = query.new_zeros(query.shape[0], 0)
         return empty, empty.long()
+    if (query.device.type == "cpu" and query.dtype == torch.float64 and ref.dtype == torch.float64
+            and not (torch.is_grad_enabled() and (query.requires_grad or ref.requires_grad))):
+        from . import _kernels
+
+        if _kernels.available():  # the same search as below, compiled: no score matrix in memory
+            m = None if ref_mask is None else ref_mask.to(torch.bool).contiguous().numpy()
+            v, i = _kernels.nearest_neighbor_f64(query.detach().contiguous().numpy(),
+                                                 ref.detach().contiguous().numpy(), m)
+            return torch.from_numpy(v), torch.from_numpy(i)
     # arg-min of |r|^2 - 2 q.r (one batched matmul, no square roots), on clouds centred
     # on a common point to limit cancellation; the returned distance is then recomputed
     # exactly from the coordinates of the chosen pair.

@@ -1,0 +1,48 @@
+"""The compiled (numba) nearest neighbour behind ``bench.geometry.nearest_neighbor`` on CPU
+float64 gives the torch path's answer: same indices (ties to the lowest index), distances
+to rounding, masks honoured, fully masked references give inf."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from bench import _kernels
+from bench.geometry import nearest_neighbor
+
+pytestmark = pytest.mark.skipif(not _kernels.available(), reason="numba absent")
+
+
+def torch_path(q, r, m=None):
+    old = _kernels._nb
+    _kernels._nb = False
+    try:
+        return nearest_neighbor(q, r, ref_mask=m)
+    finally:
+        _kernels._nb = old
+
+
+def test_compiled_nn_equals_torch_path():
+    g = torch.Generator().manual_seed(0)
+    q = torch.rand(7, 50, 3, generator=g, dtype=torch.float64) * 80 - 40
+    r = torch.rand(7, 33, 3, generator=g, dtype=torch.float64) * 80 - 40
+    m = torch.rand(7, 33, generator=g) < 0.7
+    m[:, 0] = True
+    m[3] = False  # a pair with no real reference point
+    for mask in (None, m):
+        d, i = nearest_neighbor(q, r, ref_mask=mask)
+        d0, i0 = torch_path(q, r, mask)
+        assert d.dtype == torch.float64 and i.dtype == torch.long
+        real = torch.isfinite(d0)
+        assert torch.equal(i[real], i0[real])
+        assert torch.equal(torch.isinf(d), ~real)
+        assert torch.allclose(d[real], d0[real], rtol=1e-12, atol=1e-9)
+        if mask is not None:
+            assert mask.gather(1, i)[mask.any(1)].all()
+
+
+def test_compiled_nn_ties_go_to_lowest_index():
+    r = torch.tensor([[[1.0, 0, 0], [-1.0, 0, 0], [1.0, 0, 0], [0, 5.0, 0]]], dtype=torch.float64)
+    q = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [0, 4.0, 0]]], dtype=torch.float64)
+    d, i = nearest_neighbor(q, r)
+    assert i.tolist() == [[0, 0, 3]]
+    assert torch.allclose(d, torch.tensor([[1.0, 0.0, 1.0]], dtype=torch.float64))
