@@ -124,15 +124,28 @@ def cmd_register(args: argparse.Namespace) -> int:
     src = read_cloud(args.source)
     tgt = read_cloud(args.target)
     cls = registry.resolve(args.method)
-    method = cls(**method_config(args.method, args.preset))
+    cfg = method_config(args.method, args.preset)
+    state = None
     if args.checkpoint:
-        if not isinstance(method, Trainable):
+        if not issubclass(cls, Trainable):
             raise BenchError(f"--checkpoint: method {args.method!r} is not trainable")
         from .checkpoint import load_checkpoint
 
-        method.load_state_dict(load_checkpoint(args.checkpoint))
-    batch = PairBatch(src=torch.as_tensor(src, dtype=torch.float64)[None],
-                      tgt=torch.as_tensor(tgt, dtype=torch.float64)[None], ids=(os.path.basename(args.source),))
+        state = load_checkpoint(args.checkpoint)
+        if "state" in state and "method_cfg" in state:  # model.pt of a `bench run` cell: self-describing
+            if state.get("bench_method") != args.method:
+                raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
+                                 f"not {args.method!r}")
+            cfg, state = dict(state["method_cfg"]), state["state"]
+    elif issubclass(cls, Trainable):
+        raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
+                         "(the artifact of its cell in a `bench run`)")
+    method = cls(**cfg)
+    if state is not None:
+        method.load_state_dict(state)
+    dtype = torch.float32 if issubclass(cls, Trainable) else torch.float64  # models run in float32
+    batch = PairBatch(src=torch.as_tensor(src, dtype=dtype)[None],
+                      tgt=torch.as_tensor(tgt, dtype=dtype)[None], ids=(os.path.basename(args.source),))
     t0 = time.perf_counter()
     reg = method.register(batch)
     seconds = time.perf_counter() - t0
@@ -172,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("source")
     r.add_argument("target")
     r.add_argument("--method", required=True)
-    r.add_argument("--checkpoint", help="state dict of a trained method (loaded with weights_only=True)")
+    r.add_argument("--checkpoint", help="model.pt of a trained cell (an artifact of `bench run`), loaded with weights_only=True")
     r.add_argument("--preset", default="quick")
     r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")

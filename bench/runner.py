@@ -423,6 +423,12 @@ def _run_cell(tracker, suite_id: str, key: str, name: str, cls: type[Method], mc
             summary = method.fit(splits.train, splits.val, fit_cfg, log, str(ckpt)) or {}
             tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()},
                                                 "time/fit_s": time.perf_counter() - t0}))
+            # the trained method, loadable with `bench register --checkpoint model.pt`
+            from .checkpoint import save_checkpoint
+
+            model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": name, "method_cfg": mcfg,
+                                                             "state": method.state_dict()}, key=f"{name}|{vname}")
+            tracker.log_file(run_id, model_path)
         ev = evaluate(method, splits.test, int(cfg["preset"]["eval_batch_size"]), device, progress,
                       desc=f"{name} on {vname}")
         own_evals[(name, vname)] = ev

@@ -105,3 +105,38 @@ def test_register_bad_inputs(tmp_path, shared_data):
         assert message.lower() in r.stderr.lower() and "Traceback" not in r.stderr, (path, r.stderr)
     r = run_cli("register", str(good), str(good), "--method", "nope")
     assert r.returncode == 2 and "unknown method" in r.stderr
+
+
+def test_trained_cell_model_registers_from_the_cli_as_in_the_suite(tmp_path):
+    """`bench run` saves each trained cell's model.pt; `bench register --checkpoint` with it
+    reproduces the suite's own result on a test pair."""
+    import pandas as pd
+
+    from bench.cli import compose
+    from bench.data import synthetic
+    from bench.runner import run
+    from bench.tracking import Tracker, default_uri
+
+    m = "naricp_p2pv2_plus"
+    tiny = [f"+method_overrides.{m}.steps=3", f"+method_overrides.{m}.hidden=8",
+            f"+method_overrides.{m}.max_iterations=2", f"+method_overrides.{m}.batch_size=2"]
+    cfg = compose([f"workdir={tmp_path}", f"methods=[{m}]", *SMALL, *tiny])
+    out = run(cfg)
+    tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
+    (cell,) = tr.cells(out["suite_run_id"])[f"{m}|synthetic"]
+    model = tr.client.download_artifacts(cell.run_id, "model.pt", str(tmp_path / "dl"))
+    pairs = pd.DataFrame(tr.load_table(cell.run_id, "pairs.csv"))
+    data_cfg = {**cfg.data_overrides.synthetic}
+    from bench.config import data_config
+
+    test = synthetic.build(data_config("synthetic", "quick", data_cfg), 0, tmp_path / ".bench" / "cache",
+                           progress=False)["synthetic"].test
+    np.save(tmp_path / "s.npy", test.src[0].double().numpy())
+    np.save(tmp_path / "t.npy", test.tgt[0].double().numpy())
+    r = run_cli("register", str(tmp_path / "s.npy"), str(tmp_path / "t.npy"), "--method", m, "--checkpoint", model,
+                "--json")
+    assert r.returncode == 0, r.stderr
+    t_err, _ = _err_T(json.loads(r.stdout)["T_tgt_src"], test.T_gt[0].double().numpy())
+    assert t_err == pytest.approx(pairs["gt/rte_m"].iloc[0], abs=1e-3)
+    r = run_cli("register", str(tmp_path / "s.npy"), str(tmp_path / "t.npy"), "--method", m)
+    assert r.returncode == 2 and "--checkpoint" in r.stderr

@@ -47,7 +47,7 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
     """The suite run and a list of cell rows ``{method, dataset, kind, status, metrics...}``."""
     from ..tracking import CELL_TAG, Tracker, resolve_uri
 
-    tracker = Tracker(resolve_uri(uri), experiment)
+    tracker = Tracker(resolve_uri(uri), experiment, fallback=False)
     suite_id = tracker.last_suite() if suite == "last" else suite
     run = tracker.get_suite(suite_id)
     rows = []
