@@ -175,18 +175,20 @@ def _running_nn(query: Tensor, ref: Tensor, ref_mask: Tensor, chunks: int) -> li
     return out
 
 
-#: pairs per internal block: small blocks keep every per-iteration tensor in cache
-#: (results do not depend on it: pairs never interact)
-CHUNK_PAIRS = 256
+#: pairs per internal block, per algorithm (results do not depend on it: pairs never
+#: interact). Large blocks amortise the per-op cost of torch; GICP's per-point 3x3
+#: matrices want smaller blocks that stay in cache. Measured with ``bench.perf.teachers``.
+CHUNK_PAIRS = {"p2p_icp": 1024, "p2l_icp": 1024, "g_icp": 256}
 
 
-def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int = CHUNK_PAIRS) -> Trajectory:
+def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None) -> Trajectory:
     """Run teacher ``cfg.algorithm`` on every pair of ``batch`` and record its trajectory.
 
     Args:
         batch: ``src (B, N, 3)``, ``tgt (B, M, 3)``, optional masks, optional ``T_gt``.
         cfg: the teacher's settings.
-        chunk_pairs: pairs run together internally (speed only; 0 = all at once).
+        chunk_pairs: pairs run together internally (speed only; 0 = all at once; None =
+            :data:`CHUNK_PAIRS` of the algorithm).
     Returns:
         a :class:`Trajectory` of ``B`` pairs, ``H = 1 + S * (most iterations run)`` steps
         (``S`` from :func:`bench.icp.hints.steps_per_iteration`).
@@ -199,6 +201,8 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int = CHUNK_PAIRS
         raise InputError(problems[0][1] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     if cfg.gt_optimisation and batch.T_gt is None:
         raise InputError("gt_optimisation needs the ground-truth transforms T_gt in the batch")
+    if chunk_pairs is None:
+        chunk_pairs = CHUNK_PAIRS[cfg.algorithm]
     if 0 < chunk_pairs < batch.batch_size:
         from .store import concat
 
@@ -254,29 +258,35 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     deg_any = torch.zeros(B, dtype=torch.bool, device=dev)
 
     idx0, dist0 = find(src0)
-    # recorded steps: lists of per-step tensors over all pairs (B, ...)
-    rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg = (
-        [src0], [idx0], [dist0], [error.clone()], [torch.zeros(B, dtype=torch.long, device=dev)],
-        [torch.ones(B, dtype=torch.long, device=dev)], [T_acc], [torch.zeros(B, dtype=torch.bool, device=dev)])
+    # recorded steps, preallocated (B, H_max, ...) and written column by column; columns past
+    # a pair's last valid step are fixed up to repeat it (the padding rule) at the end
+    H_max = 1 + S * int(cfg.max_iterations)
+    Q = idx0.shape[1]
+    rec_src = torch.empty(B, H_max, N, 3, dtype=out_dtype, device=dev)
+    rec_corr = torch.empty(B, H_max, Q, dtype=torch.long, device=dev)
+    rec_dist = torch.empty(B, H_max, Q, dtype=out_dtype, device=dev)
+    rec_err = torch.empty(B, H_max, dtype=out_dtype, device=dev)
+    rec_iter = torch.empty(B, H_max, dtype=torch.long, device=dev)
+    rec_phase = torch.empty(B, H_max, dtype=torch.long, device=dev)
+    rec_T = torch.empty(B, H_max, 4, 4, dtype=out_dtype, device=dev)
+    rec_deg = torch.empty(B, H_max, dtype=torch.bool, device=dev)
+    recs = (rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg)
+    h_next = 0
+
+    def push(*values: Tensor | int | float | bool) -> None:
+        """Write one step for all pairs (column ``h_next``); a scalar fills the column."""
+        nonlocal h_next
+        for rec, v in zip(recs, values):
+            col = rec[:, h_next]
+            if isinstance(v, Tensor):
+                col.copy_(v)
+            else:
+                col.fill_(v)
+        h_next += 1
+
+    push(src0, idx0, dist0, float("inf"), 0, 1, T_acc, False)
     corr_last = idx0
 
-    recs = (rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg)
-    rec_src[0], rec_dist[0], rec_err[0], rec_T[0] = (
-        rec_src[0].to(out_dtype), rec_dist[0].to(out_dtype), rec_err[0].to(out_dtype), rec_T[0].to(out_dtype))
-
-    def push(*values: Tensor) -> None:
-        """Append one step for all pairs; a pair that has already stopped repeats its
-        last valid step (the padding rule), so nothing is gathered afterwards."""
-        for rec, v in zip(recs, values):
-            if v.is_floating_point():
-                v = v.to(out_dtype)
-            if all_active:
-                rec.append(v)
-            else:
-                rec.append(torch.where(active.reshape(B, *([1] * (v.dim() - 1))), v, rec[-1]))
-
-    zeros_l = torch.zeros(B, dtype=torch.long, device=dev)
-    ones_l = torch.ones(B, dtype=torch.long, device=dev)
     w_mask = q_mask.to(f64)
     all_active = True
     for k in range(int(cfg.max_iterations)):
@@ -345,14 +355,13 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         deg_any |= deg
 
         # ---- record this iteration's steps (frozen pairs' values are padding, replaced later)
-        it_k = torch.full((B,), k, dtype=torch.long, device=dev)
         if p1i:
             for c_idx, c_dist in partial:
-                push(src_h, c_idx, c_dist, error.clone(), it_k, zeros_l, T_acc, deg)
+                push(src_h, c_idx, c_dist, error, k, 0, T_acc, deg)
         if with_p1:
-            push(src_h, idx, dist, error.clone(), it_k, zeros_l, T_acc, deg)
+            push(src_h, idx, dist, error, k, 0, T_acc, deg)
         if with_p2:
-            push(src_new, idx, dist_post, err, it_k + 1, ones_l, T_new, deg)
+            push(src_new, idx, dist_post, err, k + 1, 1, T_new, deg)
 
         # ---- termination (Algorithm 2 line 9)
         stop_now = active & ((err <= cfg.tolerance) | torch.tensor(k + 1 >= cfg.max_iterations, device=dev))
@@ -370,13 +379,17 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         if not bool(active.any()):
             break
 
-    # ---- assemble (padding already repeats each pair's last valid step)
+    # ---- assemble: trim to the steps used; pad each pair by repeating its last valid step
     lengths = 1 + S * iterations
-    H = len(rec_src)
+    H = h_next
     t_idx = torch.arange(H, device=dev)
-
-    def stack(seq: list[Tensor]) -> Tensor:
-        return torch.stack(seq, 1)  # (B, H, ...)
+    recs = tuple(r[:, :H] for r in recs)
+    if bool((lengths < H).any()):
+        last = torch.minimum(t_idx[None], (lengths - 1)[:, None])  # (B, H)
+        recs = tuple(torch.take_along_dim(r, last.reshape(B, H, *([1] * (r.dim() - 2))), 1) for r in recs)
+    elif H < H_max:
+        recs = tuple(r.contiguous() for r in recs)
+    rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg = recs
 
     fl = lambda x: x.to(out_dtype)  # noqa: E731
     stop = (t_idx[None] == (lengths - 1)[:, None]).long()
@@ -393,12 +406,12 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             "precision": "float64"}
     return Trajectory(
         src=batch.src, tgt=batch.tgt, src_mask=sm, tgt_mask=tm,
-        src_h=fl(stack(rec_src)), corr=stack(rec_corr), dist=fl(stack(rec_dist)),
-        error=fl(stack(rec_err)), iter=stack(rec_iter), phase=stack(rec_phase), stop=stop,
+        src_h=rec_src, corr=rec_corr, dist=rec_dist,
+        error=rec_err, iter=rec_iter, phase=rec_phase, stop=stop,
         lengths=lengths,
         src_final=fl(src_h), tgt_final=batch.tgt, corr_final=corr_last, T_final=fl(T_acc),
         iterations=iterations, degenerate=deg_any,
         src_final_gt=src_final_gt, corr_final_gt=corr_final_gt,
         direction=cfg.direction, hints=cfg.hints, meta=meta,
-        T_h=fl(stack(rec_T)), degenerate_h=stack(rec_deg),
+        T_h=rec_T, degenerate_h=rec_deg,
     )
