@@ -107,3 +107,380 @@ def nearest_neighbor_f64(q: np.ndarray, r: np.ndarray, ref_mask: np.ndarray | No
     m = ref_mask if use_mask else np.ones((1, 1), dtype=np.bool_)
     _nn_kernel(q, r, m, use_mask, out_v, out_i)
     return out_v, out_i
+
+
+# ----------------------------------------------------------------------------- P2P ICP, whole runs
+
+_p2p_kernel = None
+
+
+def _compile_p2p():  # noqa: C901 - one compiled unit
+    import numba
+
+    nj = numba.njit(cache=True, nogil=True, boundscheck=False)
+
+    @nj
+    def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2):  # pragma: no cover
+        """The nearest-neighbour kernel above for one pair: ``q (Q, 3)``, ``r (R, 3)``."""
+        Q, R = q.shape[0], r.shape[0]
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        for j in range(R):
+            cx += r[j, 0]
+            cy += r[j, 1]
+            cz += r[j, 2]
+        cx /= R
+        cy /= R
+        cz /= R
+        for i in range(Q):
+            qx[i] = q[i, 0] - cx
+            qy[i] = q[i, 1] - cy
+            qz[i] = q[i, 2] - cz
+            bv[i] = np.inf
+            bi[i] = 0
+        for j in range(R):
+            if use_mask and not rmask[j]:
+                continue
+            x = r[j, 0] - cx
+            y = r[j, 1] - cy
+            z = r[j, 2] - cz
+            rx = -2.0 * x
+            ry = -2.0 * y
+            rz = -2.0 * z
+            rr = x * x + y * y + z * z
+            for i in range(Q):
+                s = qx[i] * rx + qy[i] * ry + qz[i] * rz + rr
+                m = s < bv[i]
+                bv[i] = s if m else bv[i]
+                bi[i] = j if m else bi[i]
+        for i in range(Q):
+            k = bi[i]
+            out_i[i] = k
+            if bv[i] == np.inf:
+                out_d2[i] = np.inf
+            else:
+                dx = qx[i] - (r[k, 0] - cx)
+                dy = qy[i] - (r[k, 1] - cy)
+                dz = qz[i] - (r[k, 2] - cz)
+                out_d2[i] = dx * dx + dy * dy + dz * dz
+
+    @nj
+    def jacobi_sym(A, V):  # pragma: no cover
+        """Cyclic Jacobi on a symmetric ``A (n, n)`` in place: ``A`` -> diagonal eigenvalues,
+        ``V`` -> eigenvectors (columns)."""
+        n = A.shape[0]
+        for i in range(n):
+            for j in range(n):
+                V[i, j] = 1.0 if i == j else 0.0
+        scale = 0.0
+        for i in range(n):
+            for j in range(n):
+                scale += A[i, j] * A[i, j]
+        for _sweep in range(50):
+            off = 0.0
+            for i in range(n):
+                for j in range(i + 1, n):
+                    off += A[i, j] * A[i, j]
+            if off <= 1e-34 * scale or off == 0.0:
+                break
+            for p in range(n):
+                for q in range(p + 1, n):
+                    apq = A[p, q]
+                    if apq == 0.0:
+                        continue
+                    theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                    t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    c = 1.0 / np.sqrt(t * t + 1.0)
+                    s = t * c
+                    for k in range(n):
+                        akp = A[k, p]
+                        akq = A[k, q]
+                        A[k, p] = c * akp - s * akq
+                        A[k, q] = s * akp + c * akq
+                    for k in range(n):
+                        apk = A[p, k]
+                        aqk = A[q, k]
+                        A[p, k] = c * apk - s * aqk
+                        A[q, k] = s * apk + c * aqk
+                    for k in range(n):
+                        vkp = V[k, p]
+                        vkq = V[k, q]
+                        V[k, p] = c * vkp - s * vkq
+                        V[k, q] = s * vkp + c * vkq
+
+    @nj
+    def procrustes_one(sp, tp, w, Nm, Vm, T):  # pragma: no cover
+        """``bench.geometry.procrustes`` for one pair, by Horn's quaternion (the same
+        optimum as the reflection-fixed SVD): ``sp``, ``tp (K, 3)``, ``w (K,)`` -> ``T (4, 4)``
+        in place; returns ok. Singular values of the cross-covariance from the
+        eigenvalues of Horn's matrix (``s1 = (l0 + l1) / 2``, ``s2 = (l0 + l2) / 2``)."""
+        eps = 1e-12
+        K = sp.shape[0]
+        wsum = 0.0
+        for k in range(K):
+            wsum += max(w[k], 0.0)
+        has_weight = wsum > eps
+        ws = max(wsum, eps)
+        ms = np.zeros(3)
+        mt = np.zeros(3)
+        for k in range(K):
+            wn = max(w[k], 0.0) / ws
+            for a in range(3):
+                ms[a] += wn * sp[k, a]
+                mt[a] += wn * tp[k, a]
+        S = np.zeros((3, 3))
+        for k in range(K):
+            wn = max(w[k], 0.0) / ws
+            if wn == 0.0:
+                continue
+            for a in range(3):
+                xa = (sp[k, a] - ms[a]) * wn
+                for b in range(3):
+                    S[a, b] += xa * (tp[k, b] - mt[b])
+        for a in range(3):
+            for b in range(3):
+                if not np.isfinite(S[a, b]):
+                    S[a, b] = 0.0
+        sxx, sxy, sxz = S[0, 0], S[0, 1], S[0, 2]
+        syx, syy, syz = S[1, 0], S[1, 1], S[1, 2]
+        szx, szy, szz = S[2, 0], S[2, 1], S[2, 2]
+        Nm[0, 0] = sxx + syy + szz
+        Nm[0, 1] = Nm[1, 0] = syz - szy
+        Nm[0, 2] = Nm[2, 0] = szx - sxz
+        Nm[0, 3] = Nm[3, 0] = sxy - syx
+        Nm[1, 1] = sxx - syy - szz
+        Nm[1, 2] = Nm[2, 1] = sxy + syx
+        Nm[1, 3] = Nm[3, 1] = szx + sxz
+        Nm[2, 2] = -sxx + syy - szz
+        Nm[2, 3] = Nm[3, 2] = syz + szy
+        Nm[3, 3] = -sxx - syy + szz
+        jacobi_sym(Nm, Vm)
+        lam = np.empty(4)
+        for i in range(4):
+            lam[i] = Nm[i, i]
+        order = np.argsort(-lam)
+        l0, l1, l2 = lam[order[0]], lam[order[1]], lam[order[2]]
+        s1 = 0.5 * (l0 + l1)
+        s2 = 0.5 * (l0 + l2)
+        qw = Vm[0, order[0]]
+        qx = Vm[1, order[0]]
+        qy = Vm[2, order[0]]
+        qz = Vm[3, order[0]]
+        nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw /= nq
+        qx /= nq
+        qy /= nq
+        qz /= nq
+        for a in range(4):
+            for b in range(4):
+                T[a, b] = 1.0 if a == b else 0.0
+        if has_weight:
+            T[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+            T[0, 1] = 2.0 * (qx * qy - qz * qw)
+            T[0, 2] = 2.0 * (qx * qz + qy * qw)
+            T[1, 0] = 2.0 * (qx * qy + qz * qw)
+            T[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+            T[1, 2] = 2.0 * (qy * qz - qx * qw)
+            T[2, 0] = 2.0 * (qx * qz - qy * qw)
+            T[2, 1] = 2.0 * (qy * qz + qx * qw)
+            T[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+            for a in range(3):
+                T[a, 3] = mt[a] - (T[a, 0] * ms[0] + T[a, 1] * ms[1] + T[a, 2] * ms[2])
+        scale = max(s1, eps)
+        return has_weight and (s2 > 1e-6 * scale) and (s1 > eps)
+
+    @nj
+    def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
+            rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg,
+            src_final, T_final, corr_final, iterations, degenerate):  # pragma: no cover
+        B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
+        Q = M if t2s else N
+        R = N if t2s else M
+        H = rec_src.shape[1]
+        qx = np.empty(Q)
+        qy = np.empty(Q)
+        qz = np.empty(Q)
+        bv = np.empty(Q)
+        bi = np.empty(Q, dtype=np.int64)
+        idx = np.empty(Q, dtype=np.int64)
+        d2 = np.empty(Q)
+        dist = np.empty(Q)
+        dpost = np.empty(Q)
+        w = np.empty(Q)
+        sp = np.empty((Q, 3))
+        tp = np.empty((Q, 3))
+        src_h = np.empty((N, 3))
+        src_new = np.empty((N, 3))
+        T_acc = np.empty((4, 4))
+        T_step = np.empty((4, 4))
+        T_new = np.empty((4, 4))
+        Nm = np.empty((4, 4))
+        Vm = np.empty((4, 4))
+        for b in range(B):
+            qm = tm[b] if t2s else sm[b]
+            rm = sm[b] if t2s else tm[b]
+            use_rm = not rm.all()
+            for i in range(N):
+                for a in range(3):
+                    src_h[i, a] = src[b, i, a]
+            for a in range(4):
+                for c in range(4):
+                    T_acc[a, c] = 1.0 if a == c else 0.0
+            # step 0: the initial state
+            if t2s:
+                nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+            else:
+                nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+            for i in range(Q):
+                if qm[i]:
+                    dist[i] = np.sqrt(max(d2[i], 0.0))
+                else:
+                    idx[i] = 0
+                    dist[i] = 0.0
+            h = 0
+            for i in range(N):
+                for a in range(3):
+                    rec_src[b, h, i, a] = src_h[i, a]
+            for i in range(Q):
+                rec_corr[b, h, i] = idx[i]
+                rec_dist[b, h, i] = dist[i]
+                corr_final[b, i] = idx[i]
+            rec_err[b, h] = np.inf
+            rec_iter[b, h] = 0
+            rec_phase[b, h] = 1
+            rec_T[b, h] = T_acc
+            rec_deg[b, h] = False
+            h += 1
+            error = np.inf
+            deg_any = False
+            its = 0
+            for k in range(max_it):
+                if k > 0:
+                    if t2s:
+                        nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                    else:
+                        nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                    for i in range(Q):
+                        if qm[i]:
+                            dist[i] = np.sqrt(max(d2[i], 0.0))
+                        else:
+                            idx[i] = 0
+                            dist[i] = 0.0
+                for i in range(Q):
+                    w[i] = 1.0 if qm[i] else 0.0
+                    if dist[i] > cut:
+                        w[i] = 0.0
+                    j = idx[i]
+                    for a in range(3):
+                        if t2s:
+                            sp[i, a] = src_h[j, a]
+                            tp[i, a] = tgt[b, i, a]
+                        else:
+                            sp[i, a] = src_h[i, a]
+                            tp[i, a] = tgt[b, j, a]
+                ok = procrustes_one(sp, tp, w, Nm, Vm, T_step)
+                for i in range(N):
+                    for a in range(3):
+                        src_new[i, a] = (src_h[i, 0] * T_step[a, 0] + src_h[i, 1] * T_step[a, 1]
+                                         + src_h[i, 2] * T_step[a, 2]) + T_step[a, 3]
+                for a in range(4):
+                    for c in range(4):
+                        T_new[a, c] = (T_step[a, 0] * T_acc[0, c] + T_step[a, 1] * T_acc[1, c]
+                                       + T_step[a, 2] * T_acc[2, c] + T_step[a, 3] * T_acc[3, c])
+                err = 0.0
+                for i in range(Q):
+                    e2 = 0.0
+                    for a in range(3):
+                        if t2s:
+                            m_a = (sp[i, 0] * T_step[a, 0] + sp[i, 1] * T_step[a, 1]
+                                   + sp[i, 2] * T_step[a, 2]) + T_step[a, 3]
+                        else:
+                            m_a = src_new[i, a]
+                        d = m_a - tp[i, a]
+                        e2 += d * d
+                    err += w[i] * e2
+                    dpost[i] = np.sqrt(e2) if qm[i] else 0.0
+                if np.isnan(err):
+                    err = np.inf
+                deg = not ok
+                deg_any = deg_any or deg
+                if with_p1:
+                    for i in range(N):
+                        for a in range(3):
+                            rec_src[b, h, i, a] = src_h[i, a]
+                    for i in range(Q):
+                        rec_corr[b, h, i] = idx[i]
+                        rec_dist[b, h, i] = dist[i]
+                    rec_err[b, h] = error
+                    rec_iter[b, h] = k
+                    rec_phase[b, h] = 0
+                    rec_T[b, h] = T_acc
+                    rec_deg[b, h] = deg
+                    h += 1
+                if with_p2:
+                    for i in range(N):
+                        for a in range(3):
+                            rec_src[b, h, i, a] = src_new[i, a]
+                    for i in range(Q):
+                        rec_corr[b, h, i] = idx[i]
+                        rec_dist[b, h, i] = dpost[i]
+                    rec_err[b, h] = err
+                    rec_iter[b, h] = k + 1
+                    rec_phase[b, h] = 1
+                    rec_T[b, h] = T_new
+                    rec_deg[b, h] = deg
+                    h += 1
+                its += 1
+                error = err
+                src_h[:, :] = src_new
+                T_acc[:, :] = T_new
+                for i in range(Q):
+                    corr_final[b, i] = idx[i]
+                if err <= tol:
+                    break
+            # padding: repeat the last valid step
+            for hh in range(h, H):
+                rec_src[b, hh] = rec_src[b, h - 1]
+                rec_corr[b, hh] = rec_corr[b, h - 1]
+                rec_dist[b, hh] = rec_dist[b, h - 1]
+                rec_err[b, hh] = rec_err[b, h - 1]
+                rec_iter[b, hh] = rec_iter[b, h - 1]
+                rec_phase[b, hh] = rec_phase[b, h - 1]
+                rec_T[b, hh] = rec_T[b, h - 1]
+                rec_deg[b, hh] = rec_deg[b, h - 1]
+            for i in range(N):
+                for a in range(3):
+                    src_final[b, i, a] = src_h[i, a]
+            T_final[b] = T_acc
+            iterations[b] = its
+            degenerate[b] = deg_any
+
+    return run
+
+
+def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype):
+    """A whole P2P ICP run per pair (``bench.icp.teacher`` semantics for hints P2/P12), on
+    contiguous float64 arrays ``src (B, N, 3)``, ``tgt (B, M, 3)``, bool masks. Returns a dict
+    of numpy arrays (``rec_*`` padded to ``1 + S * max_it`` steps)."""
+    global _p2p_kernel
+    if _p2p_kernel is None:
+        _p2p_kernel = _compile_p2p()
+    B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
+    Q = M if t2s else N
+    S = int(with_p1) + int(with_p2)
+    H = 1 + S * int(max_it)
+    o = {
+        "rec_src": np.empty((B, H, N, 3), dtype=out_dtype), "rec_corr": np.empty((B, H, Q), dtype=np.int64),
+        "rec_dist": np.empty((B, H, Q), dtype=out_dtype), "rec_err": np.empty((B, H), dtype=out_dtype),
+        "rec_iter": np.empty((B, H), dtype=np.int64), "rec_phase": np.empty((B, H), dtype=np.int64),
+        "rec_T": np.empty((B, H, 4, 4), dtype=out_dtype), "rec_deg": np.empty((B, H), dtype=np.bool_),
+        "src_final": np.empty((B, N, 3), dtype=np.float64), "T_final": np.empty((B, 4, 4), dtype=np.float64),
+        "corr_final": np.empty((B, Q), dtype=np.int64), "iterations": np.empty(B, dtype=np.int64),
+        "degenerate": np.empty(B, dtype=np.bool_),
+    }
+    _p2p_kernel(src, tgt, sm, tm, bool(t2s), int(max_it), float(tol), float(cut), bool(with_p1), bool(with_p2),
+                o["rec_src"], o["rec_corr"], o["rec_dist"], o["rec_err"], o["rec_iter"], o["rec_phase"],
+                o["rec_T"], o["rec_deg"], o["src_final"], o["T_final"], o["corr_final"], o["iterations"],
+                o["degenerate"])
+    return o

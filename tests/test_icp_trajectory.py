@@ -82,8 +82,8 @@ def test_trajectory_invariants(alg, hints):
 def test_hint_configs_share_the_algorithm_and_p1i_runs_its_arg_min():
     batch = pairs(B=6, N=33, seed=4)
     runs = {h: run_icp(batch, TeacherConfig("p2p_icp", 6, hints=h, p1i_chunks=4)) for h in HINT_CONFIGS}
-    for h in HINT_CONFIGS:
-        assert torch.equal(runs[h].T_final, runs["P12"].T_final)
+    for h in HINT_CONFIGS:  # P2/P12 run compiled on CPU, P1I/P1I2 batched torch: equal to rounding
+        assert torch.allclose(runs[h].T_final, runs["P12"].T_final, rtol=0, atol=1e-12)
     p1i, p12 = runs["P1I"], runs["P12"]
     # P1I chunk c of iteration 0 sees source points 0 .. ceil-ish((c+1) * 33 / 4) only
     for c in range(4):

@@ -201,6 +201,8 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None
         raise InputError(problems[0][1] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     if cfg.gt_optimisation and batch.T_gt is None:
         raise InputError("gt_optimisation needs the ground-truth transforms T_gt in the batch")
+    if _compiled_ok(batch, cfg):
+        return _run_compiled(batch, cfg)
     if chunk_pairs is None:
         chunk_pairs = CHUNK_PAIRS[cfg.algorithm]
     if 0 < chunk_pairs < batch.batch_size:
@@ -209,6 +211,63 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None
         return concat([_run(batch.select(torch.arange(s, min(batch.batch_size, s + chunk_pairs))), cfg)
                        for s in range(0, batch.batch_size, chunk_pairs)])
     return _run(batch, cfg)
+
+
+def _compiled_ok(batch: PairBatch, cfg: TeacherConfig) -> bool:
+    """The compiled CPU path (``bench._kernels``: whole runs per pair, no per-op overhead)
+    covers P2P under the P2/P12 hints; everything else runs the batched torch code below,
+    which is also its reference (tests/test_icp_compiled.py)."""
+    from .. import _kernels
+
+    return (cfg.algorithm == "p2p_icp" and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
+            and not batch.src.requires_grad and _kernels.available())
+
+
+def _run_compiled(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
+    from .. import _kernels
+
+    out_dtype = batch.src.dtype if batch.src.is_floating_point() else torch.float32
+    f64 = torch.float64
+    sm, tm = batch.masks()
+    t2s = cfg.direction == "tgt_to_src"
+    S = steps_per_iteration(cfg.hints, cfg.p1i_chunks)
+    cut = float("inf") if cfg.max_correspondence_distance is None else float(cfg.max_correspondence_distance)
+    src0 = batch.src.detach().to(f64).contiguous()
+    tgt = batch.tgt.detach().to(f64).contiguous()
+    np_dtype = torch.empty((), dtype=out_dtype).numpy().dtype
+    o = _kernels.run_p2p(src0.numpy(), tgt.numpy(), sm.contiguous().numpy(), tm.contiguous().numpy(), t2s,
+                         int(cfg.max_iterations), float(cfg.tolerance), cut, cfg.hints == "P12", True, np_dtype)
+    o = {k: torch.from_numpy(v) for k, v in o.items()}
+    iterations = o["iterations"]
+    lengths = 1 + S * iterations
+    H = int(lengths.max()) if len(lengths) else 1
+    rec = {k: (v[:, :H] if v.shape[1] == H else v[:, :H].contiguous()) for k, v in o.items() if k.startswith("rec_")}
+    stop = (torch.arange(H)[None] == (lengths - 1)[:, None]).long()
+    src_final_gt, corr_final_gt = _gt_fields(batch, src0, tgt, sm, tm, t2s, out_dtype)
+    meta = {"teacher": cfg.to_dict(), "steps_per_iteration": S, "step0": "initial", "precision": "float64"}
+    return Trajectory(
+        src=batch.src, tgt=batch.tgt, src_mask=sm, tgt_mask=tm,
+        src_h=rec["rec_src"], corr=rec["rec_corr"], dist=rec["rec_dist"],
+        error=rec["rec_err"], iter=rec["rec_iter"], phase=rec["rec_phase"], stop=stop,
+        lengths=lengths,
+        src_final=o["src_final"].to(out_dtype), tgt_final=batch.tgt, corr_final=o["corr_final"],
+        T_final=o["T_final"].to(out_dtype), iterations=iterations, degenerate=o["degenerate"],
+        src_final_gt=src_final_gt, corr_final_gt=corr_final_gt,
+        direction=cfg.direction, hints=cfg.hints, meta=meta,
+        T_h=rec["rec_T"], degenerate_h=rec["rec_deg"],
+    )
+
+
+def _gt_fields(batch: PairBatch, src0: Tensor, tgt: Tensor, sm: Tensor, tm: Tensor, t2s: bool,
+               out_dtype: torch.dtype) -> tuple[Tensor | None, Tensor | None]:
+    """``GetGT``'s outputs: the source under ``T_gt`` and its correspondences (None without ``T_gt``)."""
+    if batch.T_gt is None:
+        return None, None
+    q_mask = tm if t2s else sm
+    src_gt = apply_transform(batch.T_gt.to(torch.float64), src0)
+    corr_final_gt = (nearest_neighbor(tgt, src_gt, ref_mask=sm)[1] if t2s
+                     else nearest_neighbor(src_gt, tgt, ref_mask=tm)[1]).masked_fill(~q_mask, 0)
+    return src_gt.to(out_dtype), corr_final_gt
 
 
 def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
@@ -394,13 +453,7 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     fl = lambda x: x.to(out_dtype)  # noqa: E731
     stop = (t_idx[None] == (lengths - 1)[:, None]).long()
 
-    src_final_gt = corr_final_gt = None
-    if batch.T_gt is not None:
-        T_gt = batch.T_gt.to(f64)
-        src_gt = apply_transform(T_gt, src0)
-        corr_final_gt = (nearest_neighbor(tgt, src_gt, ref_mask=sm)[1] if t2s
-                         else nearest_neighbor(src_gt, tgt, ref_mask=tm)[1]).masked_fill(~q_mask, 0)
-        src_final_gt = fl(src_gt)
+    src_final_gt, corr_final_gt = _gt_fields(batch, src0, tgt, sm, tm, t2s, out_dtype)
 
     meta = {"teacher": cfg.to_dict(), "steps_per_iteration": S, "step0": "initial",
             "precision": "float64"}

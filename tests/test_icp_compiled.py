@@ -1,0 +1,101 @@
+"""The compiled P2P teacher (``bench._kernels.run_p2p``, taken on CPU for hints P2/P12)
+records the same trajectory as the batched torch teacher (its reference): both
+directions, padded clouds, early stops, a distance cut-off, float32 input, ground truth."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from bench import _kernels
+from bench.api import PairBatch
+from bench.geometry import apply_transform, make_transform, random_rotation
+from bench.icp import TeacherConfig, run_icp
+from bench.icp.teacher import _compiled_ok
+
+pytestmark = pytest.mark.skipif(not _kernels.available(), reason="numba absent")
+
+FIELDS = ("src_h", "corr", "dist", "error", "iter", "phase", "stop", "lengths", "T_h", "degenerate_h",
+          "src_final", "T_final", "corr_final", "iterations", "degenerate", "src_final_gt", "corr_final_gt")
+
+
+def torch_run(batch, cfg):
+    old = _kernels._nb
+    _kernels._nb = False
+    try:
+        assert not _compiled_ok(batch, cfg)
+        return run_icp(batch, cfg)
+    finally:
+        _kernels._nb = old
+
+
+def assert_same(a, b, atol, pairs=None):
+    """Every field equal (indices exactly, floats to ``atol``) on ``pairs`` (default all)."""
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        if pairs is not None:
+            x, y = x[pairs], y[pairs]
+        assert x.shape == y.shape and x.dtype == y.dtype, (f, x.shape, y.shape, x.dtype, y.dtype)
+        if x.is_floating_point():
+            assert torch.equal(torch.isinf(x), torch.isinf(y)), f
+            fin = torch.isfinite(y)
+            assert torch.allclose(x[fin], y[fin], rtol=0, atol=atol), (f, (x[fin] - y[fin]).abs().max())
+        else:
+            assert torch.equal(x, y), f
+
+
+def make(B=16, N=40, M=37, seed=0, noise=0.1, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    src = torch.rand(B, N, 3, generator=g, dtype=torch.float64) * 80 - 40
+    T = make_transform(random_rotation(B, 25, generator=g, dtype=torch.float64),
+                       torch.randn(B, 3, generator=g, dtype=torch.float64))
+    tgt = apply_transform(T, src)[:, :M] + noise * torch.randn(B, M, 3, generator=g, dtype=torch.float64)
+    tgt[::3] = apply_transform(T[::3], src[::3])[:, :M]  # noise-free pairs stop early on the tolerance
+    return PairBatch(src=src.to(dtype), tgt=tgt.to(dtype), T_gt=T.to(dtype))
+
+
+@pytest.mark.parametrize("hints", ["P12", "P2"])
+@pytest.mark.parametrize("direction", ["tgt_to_src", "src_to_tgt"])
+def test_compiled_p2p_equals_torch_teacher(direction, hints):
+    batch = make(M=40)
+    cfg = TeacherConfig("p2p_icp", 12, direction=direction, hints=hints)
+    assert _compiled_ok(batch, cfg)
+    a, b = run_icp(batch, cfg), torch_run(batch, cfg)
+    assert b.iterations.min() < 12  # both stop rules occur
+    assert_same(a, b, 1e-9)
+
+
+def test_compiled_p2p_masks_cutoff_and_float32():
+    batch = make(seed=1)
+    g = torch.Generator().manual_seed(5)
+    sm = torch.rand(16, 40, generator=g) < 0.85
+    tm = torch.rand(16, 37, generator=g) < 0.85
+    sm[:, :5] = True
+    tm[:, :5] = True
+    padded = batch.replace(src=batch.src.masked_fill(~sm[..., None], 0.0), src_mask=sm, tgt_mask=tm)
+    for direction in ("tgt_to_src", "src_to_tgt"):
+        cfg = TeacherConfig("p2p_icp", 10, direction=direction, max_correspondence_distance=8.0)
+        a, b = run_icp(padded, cfg), torch_run(padded, cfg)
+        # a rank-deficient step leaves the rotation undetermined (SVD and Horn's quaternion
+        # may pick different ones): compare the pairs that never had one, flags everywhere
+        assert torch.equal(a.degenerate_h[:, :2], b.degenerate_h[:, :2])
+        fine = ~b.degenerate
+        assert fine.sum() >= 8
+        assert_same(a, b, 1e-9, fine)
+    b32 = make(seed=2, dtype=torch.float32)
+    cfg = TeacherConfig("p2p_icp", 10)
+    a, b = run_icp(b32, cfg), torch_run(b32, cfg)
+    assert a.src_h.dtype == torch.float32
+    assert_same(a, b, 1e-4)
+
+
+def test_compiled_p2p_degenerate_step_is_flagged_and_finite():
+    # a target far from a tight source: every target point takes the same source point
+    g = torch.Generator().manual_seed(3)
+    src = torch.rand(2, 30, 3, generator=g, dtype=torch.float64)
+    tgt = torch.rand(2, 30, 3, generator=g, dtype=torch.float64) * 5 + 1e4
+    tr = run_icp(PairBatch(src=src, tgt=tgt), TeacherConfig("p2p_icp", 3))
+    assert tr.degenerate_h[:, 1].all() and tr.degenerate.all()
+    assert torch.isfinite(tr.T_final).all()
+    R = tr.T_final[:, :3, :3]
+    assert torch.allclose(R @ R.mT, torch.eye(3, dtype=torch.float64).expand(2, 3, 3), atol=1e-9)
+    assert torch.allclose(torch.det(R), torch.ones(2, dtype=torch.float64))
