@@ -374,24 +374,19 @@ def correspondences(
         ``idx (B, K)`` long (K = M or N: the query side), ``dist (B, K)`` Euclidean
         distances, and the dense ``adj (B, N, M)`` bool (padding never matched).
     """
-    B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
     if direction == "tgt_to_src":
-        d2, idx = nearest_neighbor(tgt, src, ref_mask=src_mask)
-        qmask = tgt_mask
-        adj = torch.zeros(B, M, N, dtype=torch.bool, device=src.device)
-        adj.scatter_(-1, idx[..., None], True)
-        if qmask is not None:
-            adj &= qmask[..., None]
-        adj = adj.transpose(-1, -2)
+        query, ref, qmask, rmask = tgt, src, tgt_mask, src_mask
     elif direction == "src_to_tgt":
-        d2, idx = nearest_neighbor(src, tgt, ref_mask=tgt_mask)
-        qmask = src_mask
-        adj = torch.zeros(B, N, M, dtype=torch.bool, device=src.device)
-        adj.scatter_(-1, idx[..., None], True)
-        if qmask is not None:
-            adj &= qmask[..., None]
+        query, ref, qmask, rmask = src, tgt, src_mask, tgt_mask
     else:
         raise ValueError(f"direction must be 'tgt_to_src' or 'src_to_tgt', got {direction!r}")
+    d2, idx = nearest_neighbor(query, ref, ref_mask=rmask)
+    adj = torch.zeros(query.shape[0], query.shape[1], ref.shape[1], dtype=torch.bool, device=src.device)
+    adj.scatter_(-1, idx[..., None], True)  # (B, query, ref)
+    if qmask is not None:
+        adj &= qmask[..., None]
+    if direction == "tgt_to_src":
+        adj = adj.transpose(-1, -2)
     dist = d2.clamp_min(0).sqrt()
     if qmask is not None:
         idx = idx.masked_fill(~qmask, 0)

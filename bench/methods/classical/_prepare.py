@@ -1,9 +1,14 @@
-"""How the classical peers prepare a pair: real points only, voxel-downsampled when large."""
+"""What the classical peers share: real points only, voxel-downsampled when large, and a
+pair-by-pair loop in which one bad pair never stops the batch."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+
+from ...api import Method, PairBatch, Registration
 
 
 @dataclass(frozen=True)
@@ -34,3 +39,28 @@ class Prepare:
 def real_points(x, mask) -> np.ndarray:
     """``x (N, 3)`` tensor and ``mask (N,)`` -> float64 numpy array of the real points."""
     return x[mask].detach().cpu().double().numpy()
+
+
+class PairwiseMethod(Method):
+    """A peer that registers one pair at a time (numpy, float64, CPU)."""
+
+    kind = "classical"
+
+    def register_one(self, src: np.ndarray, tgt: np.ndarray) -> np.ndarray:
+        """``(N, 3)``, ``(M, 3)`` real points -> ``T_tgt_src (4, 4)``."""
+        raise NotImplementedError
+
+    def register(self, batch: PairBatch) -> Registration:
+        t0 = time.perf_counter()
+        sm, tm = batch.masks()
+        B = batch.batch_size
+        T = np.tile(np.eye(4), (B, 1, 1))
+        ok = np.ones(B, dtype=bool)
+        for b in range(B):
+            try:
+                T[b] = self.register_one(real_points(batch.src[b], sm[b]), real_points(batch.tgt[b], tm[b]))
+                ok[b] = np.isfinite(T[b]).all()
+            except Exception:  # noqa: BLE001 - one bad pair never stops the batch
+                ok[b] = False
+        return Registration(T_tgt_src=torch.as_tensor(T, dtype=batch.src.dtype, device=batch.device),
+                            ok=torch.as_tensor(ok, device=batch.device), seconds=time.perf_counter() - t0)

@@ -11,16 +11,12 @@ No deskewing (a pair has no timestamps); ranges cropped to [min_range, max_range
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
-import torch
 
-from ...api import Method, PairBatch, Registration
-from ._prepare import real_points
+from ._prepare import PairwiseMethod
 
 
-class KissICP(Method):
+class KissICP(PairwiseMethod):
     name = "kiss_icp"
     kind = "classical"
 
@@ -64,17 +60,3 @@ class KissICP(Method):
             max_correspondance_distance=3 * self.sigma, kernel=self.sigma,
         ))
 
-    def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
-        sm, tm = batch.masks()
-        B = batch.batch_size
-        T = np.tile(np.eye(4), (B, 1, 1))
-        ok = np.ones(B, dtype=bool)
-        for b in range(B):
-            try:
-                T[b] = self.register_one(real_points(batch.src[b], sm[b]), real_points(batch.tgt[b], tm[b]))
-                ok[b] = np.isfinite(T[b]).all()
-            except Exception:
-                ok[b] = False
-        return Registration(T_tgt_src=torch.as_tensor(T, dtype=batch.src.dtype, device=batch.device),
-                            ok=torch.as_tensor(ok, device=batch.device), seconds=time.perf_counter() - t0)

@@ -2,16 +2,12 @@
 as peer rows. Runs pair by pair on the CPU through Open3D's legacy API."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
-import torch
 
-from ...api import Method, PairBatch, Registration
-from ._prepare import Prepare, real_points
+from ._prepare import PairwiseMethod, Prepare
 
 
-class _Open3DICP(Method):
+class _Open3DICP(PairwiseMethod):
     kind = "classical"
     estimation = "p2p"
 
@@ -58,24 +54,6 @@ class _Open3DICP(Method):
         fn = reg.registration_generalized_icp if self.estimation == "gicp" else reg.registration_icp
         res = fn(s, t, self.prep.distance(large), np.eye(4), self._estimator(), crit)
         return np.asarray(res.transformation)
-
-    def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
-        sm, tm = batch.masks()
-        B = batch.batch_size
-        T = np.tile(np.eye(4), (B, 1, 1))
-        ok = np.ones(B, dtype=bool)
-        for b in range(B):
-            try:
-                T[b] = self.register_one(real_points(batch.src[b], sm[b]), real_points(batch.tgt[b], tm[b]))
-                ok[b] = np.isfinite(T[b]).all()
-            except Exception:  # one bad pair never stops the batch
-                ok[b] = False
-        return Registration(
-            T_tgt_src=torch.as_tensor(T, dtype=batch.src.dtype, device=batch.device),
-            ok=torch.as_tensor(ok, device=batch.device),
-            seconds=time.perf_counter() - t0,
-        )
 
 
 class Open3DPointToPoint(_Open3DICP):
