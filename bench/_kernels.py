@@ -210,10 +210,13 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
                         V[k, q] = s * vkp + c * vkq
 
     @nj
-    def procrustes_one(sp, tp, w, Nm, Vm, T):  # pragma: no cover
+    def procrustes_one(sp, tp, w, Nm, Vm, T, S, ms, mt, W, A2):  # pragma: no cover
         """``bench.geometry.procrustes`` for one pair, by Horn's quaternion (the same
         optimum as the reflection-fixed SVD): ``sp``, ``tp (K, 3)``, ``w (K,)`` -> ``T (4, 4)``
-        in place; returns ok. Singular values of the cross-covariance from the
+        in place (``S (3, 3)``, ``ms``, ``mt (3,)``, ``A2 (4, 4)`` scratch); returns ok.
+        ``W (4, 4)``: the previous call's eigenvectors, a warm start (Jacobi runs on
+        ``W^T N W``, nearly diagonal when ICP's cross-covariance changes little between
+        iterations; the result is the same to rounding), updated in place. Singular values of the cross-covariance from the
         eigenvalues of Horn's matrix (``s1 = (l0 + l1) / 2``, ``s2 = (l0 + l2) / 2``)."""
         eps = 1e-12
         K = sp.shape[0]
@@ -222,14 +225,16 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
             wsum += max(w[k], 0.0)
         has_weight = wsum > eps
         ws = max(wsum, eps)
-        ms = np.zeros(3)
-        mt = np.zeros(3)
+        for a in range(3):
+            ms[a] = 0.0
+            mt[a] = 0.0
+            for c in range(3):
+                S[a, c] = 0.0
         for k in range(K):
             wn = max(w[k], 0.0) / ws
             for a in range(3):
                 ms[a] += wn * sp[k, a]
                 mt[a] += wn * tp[k, a]
-        S = np.zeros((3, 3))
         for k in range(K):
             wn = max(w[k], 0.0) / ws
             if wn == 0.0:
@@ -255,18 +260,47 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
         Nm[2, 2] = -sxx + syy - szz
         Nm[2, 3] = Nm[3, 2] = syz + szy
         Nm[3, 3] = -sxx - syy + szz
+        for a in range(4):  # A2 = N W, then Nm = W^T A2
+            for c in range(4):
+                A2[a, c] = Nm[a, 0] * W[0, c] + Nm[a, 1] * W[1, c] + Nm[a, 2] * W[2, c] + Nm[a, 3] * W[3, c]
+        for a in range(4):
+            for c in range(4):
+                Nm[a, c] = W[0, a] * A2[0, c] + W[1, a] * A2[1, c] + W[2, a] * A2[2, c] + W[3, a] * A2[3, c]
+        for a in range(4):
+            for c in range(a + 1, 4):
+                v = 0.5 * (Nm[a, c] + Nm[c, a])
+                Nm[a, c] = v
+                Nm[c, a] = v
         jacobi_sym(Nm, Vm)
-        lam = np.empty(4)
+        for a in range(4):  # eigenvectors of N: W @ Vm, kept as the next warm start
+            for c in range(4):
+                A2[a, c] = W[a, 0] * Vm[0, c] + W[a, 1] * Vm[1, c] + W[a, 2] * Vm[2, c] + W[a, 3] * Vm[3, c]
+        for a in range(4):
+            for c in range(4):
+                Vm[a, c] = A2[a, c]
+                W[a, c] = A2[a, c]
+        # the three largest eigenvalues l0 >= l1 >= l2 (the first index wins ties)
+        i0 = 0
+        for i in range(1, 4):
+            if Nm[i, i] > Nm[i0, i0]:
+                i0 = i
+        l1 = -np.inf
+        l2 = -np.inf
         for i in range(4):
-            lam[i] = Nm[i, i]
-        order = np.argsort(-lam)
-        l0, l1, l2 = lam[order[0]], lam[order[1]], lam[order[2]]
+            if i != i0:
+                v = Nm[i, i]
+                if v > l1:
+                    l2 = l1
+                    l1 = v
+                elif v > l2:
+                    l2 = v
+        l0 = Nm[i0, i0]
         s1 = 0.5 * (l0 + l1)
         s2 = 0.5 * (l0 + l2)
-        qw = Vm[0, order[0]]
-        qx = Vm[1, order[0]]
-        qy = Vm[2, order[0]]
-        qz = Vm[3, order[0]]
+        qw = Vm[0, i0]
+        qx = Vm[1, i0]
+        qy = Vm[2, i0]
+        qz = Vm[3, i0]
         nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qw /= nq
         qx /= nq
@@ -317,6 +351,11 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
         T_new = np.empty((4, 4))
         Nm = np.empty((4, 4))
         Vm = np.empty((4, 4))
+        Sc = np.empty((3, 3))
+        W = np.empty((4, 4))
+        A2 = np.empty((4, 4))
+        ms = np.empty(3)
+        mt = np.empty(3)
         for b in range(B):
             qm = tm[b] if t2s else sm[b]
             rm = sm[b] if t2s else tm[b]
@@ -327,6 +366,7 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
             for a in range(4):
                 for c in range(4):
                     T_acc[a, c] = 1.0 if a == c else 0.0
+                    W[a, c] = 1.0 if a == c else 0.0
             # step 0: the initial state
             if t2s:
                 nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
@@ -368,18 +408,20 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
                             idx[i] = 0
                             dist[i] = 0.0
                 for i in range(Q):
-                    w[i] = 1.0 if qm[i] else 0.0
-                    if dist[i] > cut:
-                        w[i] = 0.0
-                    j = idx[i]
-                    for a in range(3):
-                        if t2s:
+                    w[i] = 1.0 if (qm[i] and not dist[i] > cut) else 0.0
+                if t2s:
+                    for i in range(Q):
+                        j = idx[i]
+                        for a in range(3):
                             sp[i, a] = src_h[j, a]
                             tp[i, a] = tgt[b, i, a]
-                        else:
+                else:
+                    for i in range(Q):
+                        j = idx[i]
+                        for a in range(3):
                             sp[i, a] = src_h[i, a]
                             tp[i, a] = tgt[b, j, a]
-                ok = procrustes_one(sp, tp, w, Nm, Vm, T_step)
+                ok = procrustes_one(sp, tp, w, Nm, Vm, T_step, Sc, ms, mt, W, A2)
                 for i in range(N):
                     for a in range(3):
                         src_new[i, a] = (src_h[i, 0] * T_step[a, 0] + src_h[i, 1] * T_step[a, 1]
