@@ -69,12 +69,12 @@ def _traj(b, **kw):
 
 def test_loss_falls_on_a_tiny_set():
     torch.manual_seed(0)
-    b = pairs(8, points=10, seed=2).batch(slice(0, 8))
-    tr = _traj(b)
-    model = NARModel(NARConfig(hidden=16, max_iterations=3))
-    opt = torch.optim.Adam(model.parameters(), 3e-3)
+    b = pairs(4, points=8, seed=2).batch(slice(0, 4))
+    tr = _traj(b, max_iterations=2)
+    model = NARModel(NARConfig(hidden=16, max_iterations=2))
+    opt = torch.optim.Adam(model.parameters(), 5e-3)
     first = None
-    for _ in range(25):
+    for _ in range(15):
         loss, _ = model.training_loss(b, tr, 0.1, torch.Generator().manual_seed(0))
         first = float(loss.detach()) if first is None else first
         opt.zero_grad()

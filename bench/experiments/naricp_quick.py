@@ -93,6 +93,8 @@ def main(argv=None) -> None:
     ap.add_argument("--set", nargs="*", default=[], help="extra method overrides key=value (yaml values)")
     ap.add_argument("--workdir", default=".bench/naricp_quick")
     ap.add_argument("--out", default="reports/naricp_quick.json")
+    ap.add_argument("--rotation-max-deg", type=float, default=DATA["rotation_max_deg"])
+    ap.add_argument("--translation-max-m", type=float, default=DATA["translation_max_m"])
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     import yaml
@@ -100,11 +102,12 @@ def main(argv=None) -> None:
     over = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     if a.steps:
         over["steps"] = a.steps
-    train, val, test = (make_split(DATA, DATA["sizes"][s], 1000 * i + a.seed, s) for i, s in
+    data = dict(DATA, rotation_max_deg=a.rotation_max_deg, translation_max_m=a.translation_max_m)
+    train, val, test = (make_split(data, data["sizes"][s], 1000 * i + a.seed, s) for i, s in
                         enumerate(("train", "val", "test")))
     out_path = Path(a.out)
     results = json.loads(out_path.read_text()) if out_path.exists() else {}
-    results["data"] = {k: v for k, v in DATA.items()}
+    results["data"] = dict(data)
     teachers = {}
     test_sh = shuffle_targets(test, 17)
     teachers_sh = {}

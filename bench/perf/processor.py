@@ -7,7 +7,9 @@ dense CLRS implementation of the same computation (``(B, L, L, L, F)`` triplets 
 One *training step* = ``--steps`` recurrent processor steps on random embeddings,
 a loss on the node and edge outputs, backward, Adam. Every (implementation, size)
 runs in a fresh subprocess so its peak resident memory (``ru_maxrss``, minus the
-memory held before the first step) is its own. The naive implementation is skipped
+memory held before the first step) is its own; the child allocates large blocks
+through ``mmap`` (``MALLOC_MMAP_THRESHOLD_``) so that freed memory leaves the
+process and the peak RSS is the peak of live memory, not of allocator caching. The naive implementation is skipped
 above ``--naive-max`` nodes per cloud (its triplet tensor alone is
 ``B * L^3 * F * 4`` bytes; the estimate is printed). Ends with one JSON line.
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -105,7 +108,9 @@ def main(argv=None) -> None:
             cmd = [sys.executable, "-m", "bench.perf.processor", "--child", impl, str(n), "--hidden", str(a.hidden),
                    "--batch", str(a.batch), "--steps", str(a.steps), "--reps", str(a.reps), "--threads", str(a.threads),
                    "--child-mem-gib", str(a.child_mem_gib)]
-            out = subprocess.run(cmd, capture_output=True, text=True)
+            # large blocks through mmap, returned to the OS when freed: peak RSS ~ peak live memory
+            env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "65536"}
+            out = subprocess.run(cmd, capture_output=True, text=True, env=env)
             if out.returncode != 0:
                 row = {"impl": impl, "nodes": f"2x{n}", "n": n, "error": out.stderr.strip().splitlines()[-1:]}
             else:

@@ -10,7 +10,7 @@ use_pos: false            # CLRS node positions; off: the synthetic builder keep
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
 residual_positions: true
 descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
-alpha: 1.0
+alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
 teacher_forcing: 0.1
 lr: 1.0e-3
 batch_size: 8
@@ -25,6 +25,7 @@ presets:
     checkpoint_every: 200
   paper:
     hidden: 256
+    grad_checkpoint: true   # 61 steps x (8, 64, 64, 256) activations: recompute per step instead of holding all
     max_iterations: 30
     steps: 10000
     val_every: 500
