@@ -121,7 +121,9 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
 
     @nj
     def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2):  # pragma: no cover
-        """The nearest-neighbour kernel above for one pair: ``q (Q, 3)``, ``r (R, 3)``."""
+        """The nearest-neighbour kernel above for one pair: ``q (Q, 3)``, ``r (R, 3)``; the
+        running best index is kept as a float64 (exact) so that the compare-and-select
+        works on lanes of one width."""
         Q, R = q.shape[0], r.shape[0]
         cx = 0.0
         cy = 0.0
@@ -138,7 +140,7 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
             qy[i] = q[i, 1] - cy
             qz[i] = q[i, 2] - cz
             bv[i] = np.inf
-            bi[i] = 0
+            bi[i] = 0.0
         for j in range(R):
             if use_mask and not rmask[j]:
                 continue
@@ -149,13 +151,14 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
             ry = -2.0 * y
             rz = -2.0 * z
             rr = x * x + y * y + z * z
+            fj = float(j)
             for i in range(Q):
                 s = qx[i] * rx + qy[i] * ry + qz[i] * rz + rr
                 m = s < bv[i]
                 bv[i] = s if m else bv[i]
-                bi[i] = j if m else bi[i]
+                bi[i] = fj if m else bi[i]
         for i in range(Q):
-            k = bi[i]
+            k = int(bi[i])
             out_i[i] = k
             if bv[i] == np.inf:
                 out_d2[i] = np.inf
@@ -325,9 +328,93 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
         return has_weight and (s2 > 1e-6 * scale) and (s1 > eps)
 
     @nj
+    def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
+        """``bench.icp.steps.p2l_transform`` for one pair: the query side's motion ``U``
+        (in ``T``) minimising ``sum w (n_r . (U q - r))^2``, linearised, one Cholesky solve
+        with the pivot guard of ``solve_normal_equations``; Euler update
+        ``R = Rz(g) Ry(b) Rx(a)``. Returns ok (False: ``U`` is the identity)."""
+        K = qp.shape[0]
+        J = np.empty(6)
+        for a in range(6):
+            JTr[a] = 0.0
+            for c in range(6):
+                JTJ[a, c] = 0.0
+        for k in range(K):
+            wk = w[k]
+            if wk == 0.0:
+                continue
+            qx, qy, qz = qp[k, 0], qp[k, 1], qp[k, 2]
+            nx, ny, nz = nr[k, 0], nr[k, 1], nr[k, 2]
+            res = (qx - rp[k, 0]) * nx + (qy - rp[k, 1]) * ny + (qz - rp[k, 2]) * nz
+            J[0] = qy * nz - qz * ny
+            J[1] = qz * nx - qx * nz
+            J[2] = qx * ny - qy * nx
+            J[3] = nx
+            J[4] = ny
+            J[5] = nz
+            for a in range(6):
+                ja = J[a] * wk
+                JTr[a] += ja * res
+                for c in range(a + 1):
+                    JTJ[a, c] += ja * J[c]
+        ok = True
+        top = 0.0
+        low = np.inf
+        for j in range(6):
+            d = JTJ[j, j]
+            for c in range(j):
+                d -= L[j, c] * L[j, c]
+            if not d > 0.0 or not np.isfinite(d):
+                ok = False
+                break
+            top = max(top, d)
+            low = min(low, d)
+            L[j, j] = np.sqrt(d)
+            for i in range(j + 1, 6):
+                v = JTJ[i, j]
+                for c in range(j):
+                    v -= L[i, c] * L[j, c]
+                L[i, j] = v / L[j, j]
+        if ok:
+            ok = low > 1e-12 * top and top > 0.0
+        for a in range(4):
+            for c in range(4):
+                T[a, c] = 1.0 if a == c else 0.0
+        if not ok:
+            return False
+        x = np.empty(6)
+        for i in range(6):  # L y = JTr
+            v = JTr[i]
+            for c in range(i):
+                v -= L[i, c] * x[c]
+            x[i] = v / L[i, i]
+        for i in range(5, -1, -1):  # L^T x = y
+            v = x[i]
+            for c in range(i + 1, 6):
+                v -= L[c, i] * x[c]
+            x[i] = v / L[i, i]
+        al, be, ga = -x[0], -x[1], -x[2]
+        ca, sa, cb, sb, cg, sg = np.cos(al), np.sin(al), np.cos(be), np.sin(be), np.cos(ga), np.sin(ga)
+        T[0, 0] = cg * cb
+        T[0, 1] = cg * sb * sa - sg * ca
+        T[0, 2] = cg * sb * ca + sg * sa
+        T[1, 0] = sg * cb
+        T[1, 1] = sg * sb * sa + cg * ca
+        T[1, 2] = sg * sb * ca - cg * sa
+        T[2, 0] = -sb
+        T[2, 1] = cb * sa
+        T[2, 2] = cb * ca
+        T[0, 3] = -x[3]
+        T[1, 3] = -x[4]
+        T[2, 3] = -x[5]
+        return True
+
+    @nj
     def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
             rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg,
-            src_final, T_final, corr_final, iterations, degenerate):  # pragma: no cover
+            src_final, T_final, corr_final, iterations, degenerate, p2l, n0):  # pragma: no cover
+        """``p2l``: point-to-plane with the reference normals ``n0 (B, R, 3)`` (of the
+        unmoved reference cloud; the source's rotate with it under ``t2s``), else P2P."""
         B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
         Q = M if t2s else N
         R = N if t2s else M
@@ -336,7 +423,7 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
         qy = np.empty(Q)
         qz = np.empty(Q)
         bv = np.empty(Q)
-        bi = np.empty(Q, dtype=np.int64)
+        bi = np.empty(Q)
         idx = np.empty(Q, dtype=np.int64)
         d2 = np.empty(Q)
         dist = np.empty(Q)
@@ -356,6 +443,12 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
         A2 = np.empty((4, 4))
         ms = np.empty(3)
         mt = np.empty(3)
+        nr = np.empty((Q, 3))
+        JTJ = np.empty((6, 6))
+        JTr = np.empty(6)
+        Lc = np.empty((6, 6))
+        U = np.empty((4, 4))
+        dv = np.empty(3)
         for b in range(B):
             qm = tm[b] if t2s else sm[b]
             rm = sm[b] if t2s else tm[b]
@@ -421,7 +514,28 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
                         for a in range(3):
                             sp[i, a] = src_h[i, a]
                             tp[i, a] = tgt[b, j, a]
-                ok = procrustes_one(sp, tp, w, Nm, Vm, T_step, Sc, ms, mt, W, A2)
+                if p2l:
+                    # reference normals (the source's turn with it), then the query side's step
+                    for i in range(Q):
+                        j = idx[i]
+                        for a in range(3):
+                            if t2s:
+                                nr[i, a] = (n0[b, j, 0] * T_acc[a, 0] + n0[b, j, 1] * T_acc[a, 1]
+                                            + n0[b, j, 2] * T_acc[a, 2])
+                            else:
+                                nr[i, a] = n0[b, j, a]
+                    if t2s:
+                        ok = p2l_one(tp, sp, nr, w, JTJ, JTr, Lc, U)
+                        for a in range(3):  # T_step = U^-1
+                            for c in range(3):
+                                T_step[a, c] = U[c, a]
+                            T_step[a, 3] = -(U[0, a] * U[0, 3] + U[1, a] * U[1, 3] + U[2, a] * U[2, 3])
+                            T_step[3, a] = 0.0
+                        T_step[3, 3] = 1.0
+                    else:
+                        ok = p2l_one(sp, tp, nr, w, JTJ, JTr, Lc, T_step)
+                else:
+                    ok = procrustes_one(sp, tp, w, Nm, Vm, T_step, Sc, ms, mt, W, A2)
                 for i in range(N):
                     for a in range(3):
                         src_new[i, a] = (src_h[i, 0] * T_step[a, 0] + src_h[i, 1] * T_step[a, 1]
@@ -441,7 +555,18 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
                             m_a = src_new[i, a]
                         d = m_a - tp[i, a]
                         e2 += d * d
-                    err += w[i] * e2
+                        dv[a] = d
+                    if p2l:  # squared point-to-plane distance, the normal moved with the step
+                        pe = 0.0
+                        for a in range(3):
+                            if t2s:
+                                na = nr[i, 0] * T_step[a, 0] + nr[i, 1] * T_step[a, 1] + nr[i, 2] * T_step[a, 2]
+                            else:
+                                na = nr[i, a]
+                            pe += dv[a] * na
+                        err += w[i] * (pe * pe)
+                    else:
+                        err += w[i] * e2
                     dpost[i] = np.sqrt(e2) if qm[i] else 0.0
                 if np.isnan(err):
                     err = np.inf
@@ -501,8 +626,9 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
     return run
 
 
-def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype):
-    """A whole P2P ICP run per pair (``bench.icp.teacher`` semantics for hints P2/P12), on
+def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype, normals=None):
+    """A whole P2P ICP run per pair (point-to-plane when ``normals (B, R, 3)``, the
+    reference cloud's, are given) (``bench.icp.teacher`` semantics for hints P2/P12), on
     contiguous float64 arrays ``src (B, N, 3)``, ``tgt (B, M, 3)``, bool masks. Returns a dict
     of numpy arrays (``rec_*`` padded to ``1 + S * max_it`` steps)."""
     global _p2p_kernel
@@ -524,5 +650,6 @@ def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype
     _p2p_kernel(src, tgt, sm, tm, bool(t2s), int(max_it), float(tol), float(cut), bool(with_p1), bool(with_p2),
                 o["rec_src"], o["rec_corr"], o["rec_dist"], o["rec_err"], o["rec_iter"], o["rec_phase"],
                 o["rec_T"], o["rec_deg"], o["src_final"], o["T_final"], o["corr_final"], o["iterations"],
-                o["degenerate"])
+                o["degenerate"], normals is not None,
+                normals if normals is not None else np.zeros((1, 1, 3)))
     return o

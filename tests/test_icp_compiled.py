@@ -1,4 +1,4 @@
-"""The compiled P2P teacher (``bench._kernels.run_p2p``, taken on CPU for hints P2/P12)
+"""The compiled P2P / point-to-plane teacher (``bench._kernels.run_p2p``, taken on CPU for hints P2/P12)
 records the same trajectory as the batched torch teacher (its reference): both
 directions, padded clouds, early stops, a distance cut-off, float32 input, ground truth."""
 from __future__ import annotations
@@ -53,18 +53,20 @@ def make(B=16, N=40, M=37, seed=0, noise=0.1, dtype=torch.float64):
     return PairBatch(src=src.to(dtype), tgt=tgt.to(dtype), T_gt=T.to(dtype))
 
 
+@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp"])
 @pytest.mark.parametrize("hints", ["P12", "P2"])
 @pytest.mark.parametrize("direction", ["tgt_to_src", "src_to_tgt"])
-def test_compiled_p2p_equals_torch_teacher(direction, hints):
+def test_compiled_equals_torch_teacher(direction, hints, alg):
     batch = make(M=40)
-    cfg = TeacherConfig("p2p_icp", 12, direction=direction, hints=hints)
+    cfg = TeacherConfig(alg, 12, direction=direction, hints=hints)
     assert _compiled_ok(batch, cfg)
     a, b = run_icp(batch, cfg), torch_run(batch, cfg)
     assert b.iterations.min() < 12  # both stop rules occur
     assert_same(a, b, 1e-9)
 
 
-def test_compiled_p2p_masks_cutoff_and_float32():
+@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp"])
+def test_compiled_masks_cutoff_and_float32(alg):
     batch = make(seed=1)
     g = torch.Generator().manual_seed(5)
     sm = torch.rand(16, 40, generator=g) < 0.85
@@ -73,7 +75,7 @@ def test_compiled_p2p_masks_cutoff_and_float32():
     tm[:, :5] = True
     padded = batch.replace(src=batch.src.masked_fill(~sm[..., None], 0.0), src_mask=sm, tgt_mask=tm)
     for direction in ("tgt_to_src", "src_to_tgt"):
-        cfg = TeacherConfig("p2p_icp", 10, direction=direction, max_correspondence_distance=8.0)
+        cfg = TeacherConfig(alg, 10, direction=direction, max_correspondence_distance=8.0)
         a, b = run_icp(padded, cfg), torch_run(padded, cfg)
         # a rank-deficient step leaves the rotation undetermined (SVD and Horn's quaternion
         # may pick different ones): compare the pairs that never had one, flags everywhere
@@ -82,7 +84,7 @@ def test_compiled_p2p_masks_cutoff_and_float32():
         assert fine.sum() >= 8
         assert_same(a, b, 1e-9, fine)
     b32 = make(seed=2, dtype=torch.float32)
-    cfg = TeacherConfig("p2p_icp", 10)
+    cfg = TeacherConfig(alg, 10)
     a, b = run_icp(b32, cfg), torch_run(b32, cfg)
     assert a.src_h.dtype == torch.float32
     assert_same(a, b, 1e-4)

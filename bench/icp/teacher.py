@@ -215,11 +215,11 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None
 
 def _compiled_ok(batch: PairBatch, cfg: TeacherConfig) -> bool:
     """The compiled CPU path (``bench._kernels``: whole runs per pair, no per-op overhead)
-    covers P2P under the P2/P12 hints; everything else runs the batched torch code below,
+    covers P2P and point-to-plane under the P2/P12 hints; everything else runs the batched torch code below,
     which is also its reference (tests/test_icp_compiled.py)."""
     from .. import _kernels
 
-    return (cfg.algorithm == "p2p_icp" and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
+    return (cfg.algorithm in ("p2p_icp", "p2l_icp") and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
             and not batch.src.requires_grad and _kernels.available())
 
 
@@ -235,8 +235,12 @@ def _run_compiled(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     src0 = batch.src.detach().to(f64).contiguous()
     tgt = batch.tgt.detach().to(f64).contiguous()
     np_dtype = torch.empty((), dtype=out_dtype).numpy().dtype
+    n_ref0 = None
+    if cfg.algorithm == "p2l_icp":  # the reference cloud's normals, once (as the batched teacher)
+        n_ref0 = (normals(src0, cfg.k_normals, sm) if t2s else normals(tgt, cfg.k_normals, tm)).contiguous().numpy()
     o = _kernels.run_p2p(src0.numpy(), tgt.numpy(), sm.contiguous().numpy(), tm.contiguous().numpy(), t2s,
-                         int(cfg.max_iterations), float(cfg.tolerance), cut, cfg.hints == "P12", True, np_dtype)
+                         int(cfg.max_iterations), float(cfg.tolerance), cut, cfg.hints == "P12", True, np_dtype,
+                         normals=n_ref0)
     o = {k: torch.from_numpy(v) for k, v in o.items()}
     iterations = o["iterations"]
     lengths = 1 + S * iterations
