@@ -653,3 +653,92 @@ def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype
                 o["degenerate"], normals is not None,
                 normals if normals is not None else np.zeros((1, 1, 3)))
     return o
+
+
+# ----------------------------------------------------------------------------- k-NN covariances
+
+_cov_kernel = None
+
+
+def _compile_cov():
+    import numba
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False)
+    def cov(x, k, mask, use_mask, out):  # pragma: no cover - compiled
+        """``bench.geometry.local_covariances``: for every point of ``x (B, N, 3)`` the
+        covariance (divided by ``k``) of its ``k`` nearest real points (itself included;
+        where fewer than ``k`` exist, the nearest one repeated) -> ``out (B, N, 3, 3)``.
+        Selection by insertion into a sorted list (ties to the lower index)."""
+        B, N = x.shape[0], x.shape[1]
+        ke = min(k, N)
+        d2 = np.empty(N)
+        bd = np.empty(ke + 1)
+        bi = np.empty(ke + 1, dtype=np.int64)
+        for b in range(B):
+            for i in range(N):
+                xi0, xi1, xi2 = x[b, i, 0], x[b, i, 1], x[b, i, 2]
+                for j in range(N):
+                    e0 = x[b, j, 0] - xi0
+                    e1 = x[b, j, 1] - xi1
+                    e2 = x[b, j, 2] - xi2
+                    d2[j] = e0 * e0 + e1 * e1 + e2 * e2
+                    if use_mask and not mask[b, j]:
+                        d2[j] = np.inf
+                n = 0
+                for j in range(N):
+                    v = d2[j]
+                    if n == ke and not v < bd[ke - 1]:
+                        continue
+                    p = n if n < ke else ke - 1
+                    while p > 0 and v < bd[p - 1]:
+                        bd[p] = bd[p - 1]
+                        bi[p] = bi[p - 1]
+                        p -= 1
+                    bd[p] = v
+                    bi[p] = j
+                    if n < ke:
+                        n += 1
+                m0 = 0.0
+                m1 = 0.0
+                m2 = 0.0
+                for t in range(k):
+                    j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
+                    m0 += x[b, j, 0]
+                    m1 += x[b, j, 1]
+                    m2 += x[b, j, 2]
+                m0 /= k
+                m1 /= k
+                m2 /= k
+                c00 = c01 = c02 = c11 = c12 = c22 = 0.0
+                for t in range(k):
+                    j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
+                    a0 = x[b, j, 0] - m0
+                    a1 = x[b, j, 1] - m1
+                    a2 = x[b, j, 2] - m2
+                    c00 += a0 * a0
+                    c01 += a0 * a1
+                    c02 += a0 * a2
+                    c11 += a1 * a1
+                    c12 += a1 * a2
+                    c22 += a2 * a2
+                out[b, i, 0, 0] = c00 / k
+                out[b, i, 0, 1] = out[b, i, 1, 0] = c01 / k
+                out[b, i, 0, 2] = out[b, i, 2, 0] = c02 / k
+                out[b, i, 1, 1] = c11 / k
+                out[b, i, 1, 2] = out[b, i, 2, 1] = c12 / k
+                out[b, i, 2, 2] = c22 / k
+
+    return cov
+
+
+def local_covariances_f64(x: np.ndarray, k: int, mask: np.ndarray | None) -> np.ndarray:
+    """Numba k-NN covariances on a contiguous float64 ``x (B, N, 3)``; see
+    ``bench.geometry.local_covariances``."""
+    global _cov_kernel
+    if _cov_kernel is None:
+        _cov_kernel = _compile_cov()
+    B, N = x.shape[:2]
+    out = np.empty((B, N, 3, 3), dtype=np.float64)
+    use_mask = mask is not None
+    _cov_kernel(x, int(k), mask if use_mask else np.ones((1, 1), dtype=np.bool_), use_mask, out)
+    return out

@@ -280,6 +280,13 @@ def gather_points(x: Tensor, idx: Tensor) -> Tensor:
 def local_covariances(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
     """Covariance of each point's ``k`` nearest neighbours (itself included),
     normalised by the neighbour count as Open3D does: ``(B, N, 3)`` -> ``(B, N, 3, 3)``."""
+    if (x.device.type == "cpu" and x.dtype == torch.float64 and x.shape[1] > 0
+            and not (torch.is_grad_enabled() and x.requires_grad)):
+        from . import _kernels
+
+        if _kernels.available():  # the same neighbours and sums, compiled (no N x N matrix)
+            m = None if mask is None else mask.to(torch.bool).contiguous().numpy()
+            return torch.from_numpy(_kernels.local_covariances_f64(x.detach().contiguous().numpy(), k, m))
     _, idx = knn(x, k, mask=mask)
     nb = gather_points(x, idx)  # (B, N, k, 3)
     mu = nb.mean(-2, keepdim=True)

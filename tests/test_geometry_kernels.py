@@ -46,3 +46,23 @@ def test_compiled_nn_ties_go_to_lowest_index():
     d, i = nearest_neighbor(q, r)
     assert i.tolist() == [[0, 0, 3]]
     assert torch.allclose(d, torch.tensor([[1.0, 0.0, 1.0]], dtype=torch.float64))
+
+
+def test_compiled_local_covariances_equal_torch_path():
+    from bench.geometry import local_covariances
+
+    g = torch.Generator().manual_seed(1)
+    x = torch.rand(5, 30, 3, generator=g, dtype=torch.float64) * 80 - 40
+    m = torch.rand(5, 30, generator=g) < 0.6
+    m[:, :2] = True
+    m[4, 2:] = False  # two real points: fewer than k neighbours, the nearest repeated
+    for mask in (None, m):
+        for k in (3, 10, 40):
+            a = local_covariances(x, k, mask)
+            old = _kernels._nb
+            _kernels._nb = False
+            try:
+                b = local_covariances(x, k, mask)
+            finally:
+                _kernels._nb = old
+            assert torch.allclose(a, b, rtol=0, atol=1e-9), (k, (a - b).abs().max())
