@@ -39,6 +39,8 @@ class NARConfig:
     hidden: int = 64
     processor: str = "triplet_mpnn"
     triplet_fts: int = 8
+    #: node-message reduction of the MPNN processors: "max" (CLRS, the paper) or "mean" (ablation)
+    aggregation: str = "max"
     use_ln: bool = True
     heads: int = 1
     feat_dim: int = 0
@@ -54,6 +56,9 @@ class NARConfig:
     #: recompute each step's activations in backward (torch.utils.checkpoint): peak memory of one
     #: step instead of all of them, for large graphs; same numbers
     grad_checkpoint: bool = False
+    #: stop-flag loss: "mask" (weighted BCE with the sequence's w_pos: the paper's termination
+    #: paragraph, "a separate mask probe") or "categorical" (plain CE, the probe table)
+    stop_loss: str = "mask"
     #: weight of the output (and ground-truth step) losses relative to the hint losses
     output_weight: float = 1.0
 
@@ -76,7 +81,7 @@ class NARModel(nn.Module):
         H = cfg.hidden
         self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
-                                        heads=cfg.heads)
+                                        heads=cfg.heads, aggregation=cfg.aggregation)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
         self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions)
 
@@ -134,6 +139,8 @@ class NARModel(nn.Module):
                 gt_adj = correspondences(moved, batch.tgt, ctx.src_mask, ctx.tgt_mask, cfg.direction)[2]
         node_mask = ctx.src_mask[..., None]
         prev = None
+        stop_p: list[Tensor] = []
+        stop_y: list[Tensor] = []
         for s in range(S):
             if s > 0:
                 teacher = teacher_state(traj, min(s, Hn - 1), ctx.scale, cfg.max_iterations)
@@ -158,7 +165,11 @@ class NARModel(nn.Module):
                 terms["error"].append(cfg.alpha * (dec.error - y.error).square() * v)
                 terms["iter"].append(cfg.alpha * (dec.iter - y.iter).square() * v)
                 terms["phase"].append(categorical_loss(dec.phase_logits, y.phase) * v)
-                terms["stop"].append(categorical_loss(dec.stop_logits, y.stop) * v)
+                if cfg.stop_loss == "categorical":
+                    terms["stop"].append(categorical_loss(dec.stop_logits, y.stop) * v)
+                else:
+                    stop_p.append(torch.softmax(dec.stop_logits, -1)[:, 1])
+                    stop_y.append(y.stop[:, 1])
                 counts.append(v)
             term = s == (lengths - 2).clamp_min(0)
             if term.any():
@@ -172,6 +183,12 @@ class NARModel(nn.Module):
                           + mask_loss(out_prob, gt_adj, ctx.emask, gstep))
                     gt_losses.append(lg * gstep.to(lg.dtype))
         B = batch.batch_size
+        if stop_p:  # weighted BCE over every valid (pair, step) of the sequence at once
+            p, y, v = torch.stack(stop_p), torch.stack(stop_y), torch.stack(counts)
+            w_pos = ((1 - y) * v).sum() / ((y * v).sum() + 1e-7)
+            p = p.clamp(1e-7, 1 - 1e-7)
+            bce = -(w_pos * y * torch.log(p) + (1 - y) * torch.log(1 - p)) * v
+            terms["stop"] = [bce]
         n_valid = torch.stack(counts).sum() if counts else hidden.new_zeros(())
         metrics: dict[str, float] = {}
         hint_loss = hidden.new_zeros(())

@@ -40,6 +40,12 @@ Tensor = torch.Tensor
 NEG = -1e9
 
 
+def _masked_mean(x: Tensor, mask: Tensor, dim: int) -> Tensor:
+    """Mean of ``x`` over ``dim`` where ``mask`` is True; 0 where none is."""
+    m = mask.to(x.dtype)
+    return (x * m).sum(dim) / m.sum(dim).clamp_min(1)
+
+
 def _masked_max(x: Tensor, mask: Tensor, dim: int) -> Tensor:
     """Max of ``x`` over ``dim`` where ``mask`` (broadcastable, bool) is True; 0 where none is."""
     out = x.masked_fill(~mask, NEG).amax(dim)
@@ -72,9 +78,13 @@ class MPNN(_Base):
 
     restrict_to_adj = False
 
-    def __init__(self, hidden: int, use_ln: bool = True, use_triplets: bool = False, triplet_fts: int = 8):
+    def __init__(self, hidden: int, use_ln: bool = True, use_triplets: bool = False, triplet_fts: int = 8,
+                 aggregation: str = "max"):
         super().__init__(hidden, use_ln)
         H = hidden
+        if aggregation not in ("max", "mean"):
+            raise ValueError(f"aggregation must be 'max' or 'mean', got {aggregation!r}")
+        self.reduce = _masked_max if aggregation == "max" else _masked_mean
         self.m_recv = nn.Linear(2 * H, H)
         self.m_send = nn.Linear(2 * H, H)
         self.m_e = nn.Linear(H, H)
@@ -100,9 +110,9 @@ class MPNN(_Base):
         zs, zt = z[:, :N], z[:, N:]
         base = self.m_e(edge_fts) + self.m_g(graph_fts)[:, None, None, :]  # (B,N,M,H)
         to_src = self.msg_mlp(torch.relu(base + self.m_recv(zs)[:, :, None] + self.m_send(zt)[:, None, :]))
-        agg_src = _masked_max(to_src, emask[..., None], 2)  # (B,N,H)
+        agg_src = self.reduce(to_src, emask[..., None], 2)  # (B,N,H)
         to_tgt = self.msg_mlp(torch.relu(base + self.m_recv(zt)[:, None, :] + self.m_send(zs)[:, :, None]))
-        agg_tgt = _masked_max(to_tgt, emask[..., None], 1)  # (B,M,H)
+        agg_tgt = self.reduce(to_tgt, emask[..., None], 1)  # (B,M,H)
         return torch.cat([agg_src, agg_tgt], 1)
 
     # -- triplets -------------------------------------------------------------------
@@ -131,8 +141,8 @@ class MPNN(_Base):
 class TripletMPNN(MPNN):
     """MPNN + triplet edge embeddings (the paper's processor; triplet features 8)."""
 
-    def __init__(self, hidden: int, use_ln: bool = True, triplet_fts: int = 8):
-        super().__init__(hidden, use_ln, use_triplets=True, triplet_fts=triplet_fts)
+    def __init__(self, hidden: int, use_ln: bool = True, triplet_fts: int = 8, aggregation: str = "max"):
+        super().__init__(hidden, use_ln, use_triplets=True, triplet_fts=triplet_fts, aggregation=aggregation)
 
 
 class PGN(MPNN):
@@ -206,9 +216,9 @@ def make_processor(name: str, hidden: int, **kw) -> nn.Module:
     if cls in (GAT, GATv2):
         kw = {k: v for k, v in kw.items() if k in ("use_ln", "heads")}
     elif cls is TripletMPNN:
-        kw = {k: v for k, v in kw.items() if k in ("use_ln", "triplet_fts")}
+        kw = {k: v for k, v in kw.items() if k in ("use_ln", "triplet_fts", "aggregation")}
     else:
-        kw = {k: v for k, v in kw.items() if k in ("use_ln",)}
+        kw = {k: v for k, v in kw.items() if k in ("use_ln", "aggregation")}
     return cls(hidden, **kw)
 
 
