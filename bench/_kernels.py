@@ -114,6 +114,54 @@ def nearest_neighbor_f64(q: np.ndarray, r: np.ndarray, ref_mask: np.ndarray | No
 _p2p_kernel = None
 
 
+def _make_jacobi(nj):
+    @nj
+    def jacobi_sym(A, V):  # pragma: no cover
+        """Cyclic Jacobi on a symmetric ``A (n, n)`` in place: ``A`` -> diagonal eigenvalues,
+        ``V`` -> eigenvectors (columns)."""
+        n = A.shape[0]
+        for i in range(n):
+            for j in range(n):
+                V[i, j] = 1.0 if i == j else 0.0
+        scale = 0.0
+        for i in range(n):
+            for j in range(n):
+                scale += A[i, j] * A[i, j]
+        for _sweep in range(50):
+            off = 0.0
+            for i in range(n):
+                for j in range(i + 1, n):
+                    off += A[i, j] * A[i, j]
+            if off <= 1e-34 * scale or off == 0.0:
+                break
+            for p in range(n):
+                for q in range(p + 1, n):
+                    apq = A[p, q]
+                    if apq == 0.0:
+                        continue
+                    theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                    t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    c = 1.0 / np.sqrt(t * t + 1.0)
+                    s = t * c
+                    for k in range(n):
+                        akp = A[k, p]
+                        akq = A[k, q]
+                        A[k, p] = c * akp - s * akq
+                        A[k, q] = s * akp + c * akq
+                    for k in range(n):
+                        apk = A[p, k]
+                        aqk = A[q, k]
+                        A[p, k] = c * apk - s * aqk
+                        A[q, k] = s * apk + c * aqk
+                    for k in range(n):
+                        vkp = V[k, p]
+                        vkq = V[k, q]
+                        V[k, p] = c * vkp - s * vkq
+                        V[k, q] = s * vkp + c * vkq
+
+    return jacobi_sym
+
+
 def _compile_p2p():  # noqa: C901 - one compiled unit
     import numba
 
@@ -168,49 +216,7 @@ def _compile_p2p():  # noqa: C901 - one compiled unit
                 dz = qz[i] - (r[k, 2] - cz)
                 out_d2[i] = dx * dx + dy * dy + dz * dz
 
-    @nj
-    def jacobi_sym(A, V):  # pragma: no cover
-        """Cyclic Jacobi on a symmetric ``A (n, n)`` in place: ``A`` -> diagonal eigenvalues,
-        ``V`` -> eigenvectors (columns)."""
-        n = A.shape[0]
-        for i in range(n):
-            for j in range(n):
-                V[i, j] = 1.0 if i == j else 0.0
-        scale = 0.0
-        for i in range(n):
-            for j in range(n):
-                scale += A[i, j] * A[i, j]
-        for _sweep in range(50):
-            off = 0.0
-            for i in range(n):
-                for j in range(i + 1, n):
-                    off += A[i, j] * A[i, j]
-            if off <= 1e-34 * scale or off == 0.0:
-                break
-            for p in range(n):
-                for q in range(p + 1, n):
-                    apq = A[p, q]
-                    if apq == 0.0:
-                        continue
-                    theta = (A[q, q] - A[p, p]) / (2.0 * apq)
-                    t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                    c = 1.0 / np.sqrt(t * t + 1.0)
-                    s = t * c
-                    for k in range(n):
-                        akp = A[k, p]
-                        akq = A[k, q]
-                        A[k, p] = c * akp - s * akq
-                        A[k, q] = s * akp + c * akq
-                    for k in range(n):
-                        apk = A[p, k]
-                        aqk = A[q, k]
-                        A[p, k] = c * apk - s * aqk
-                        A[q, k] = s * apk + c * aqk
-                    for k in range(n):
-                        vkp = V[k, p]
-                        vkq = V[k, q]
-                        V[k, p] = c * vkp - s * vkq
-                        V[k, q] = s * vkp + c * vkq
+    jacobi_sym = _make_jacobi(nj)
 
     @nj
     def procrustes_one(sp, tp, w, Nm, Vm, T, S, ms, mt, W, A2):  # pragma: no cover
@@ -741,4 +747,59 @@ def local_covariances_f64(x: np.ndarray, k: int, mask: np.ndarray | None) -> np.
     out = np.empty((B, N, 3, 3), dtype=np.float64)
     use_mask = mask is not None
     _cov_kernel(x, int(k), mask if use_mask else np.ones((1, 1), dtype=np.bool_), use_mask, out)
+    return out
+
+
+# ----------------------------------------------------------------------------- normals
+
+_normals_kernel = None
+
+
+def _compile_normals():
+    import numba
+
+    nj = numba.njit(cache=True, nogil=True, boundscheck=False)
+    jacobi_sym = _make_jacobi(nj)
+
+    @nj
+    def nrm(C, out):  # pragma: no cover - compiled
+        """``bench.geometry.normals`` from covariances ``C (P, 3, 3)``: the eigenvector of
+        the smallest eigenvalue (cyclic Jacobi), ``+z`` where the largest eigenvalue is
+        <= 1e-12, flipped so that its largest-magnitude component (first on ties) is positive."""
+        A = np.empty((3, 3))
+        V = np.empty((3, 3))
+        for p in range(C.shape[0]):
+            for a in range(3):
+                for c in range(3):
+                    A[a, c] = C[p, a, c]
+            jacobi_sym(A, V)
+            i0 = 0
+            top = A[0, 0]
+            for i in range(1, 3):
+                if A[i, i] < A[i0, i0]:
+                    i0 = i
+                top = max(top, A[i, i])
+            n0, n1, n2 = V[0, i0], V[1, i0], V[2, i0]
+            if top <= 1e-12:
+                n0, n1, n2 = 0.0, 0.0, 1.0
+            big = n0
+            if abs(n1) > abs(big):
+                big = n1
+            if abs(n2) > abs(big) and abs(n2) > abs(n0):
+                big = n2
+            sg = -1.0 if big < 0 else 1.0
+            out[p, 0] = n0 * sg
+            out[p, 1] = n1 * sg
+            out[p, 2] = n2 * sg
+
+    return nrm
+
+
+def normals_from_cov_f64(C: np.ndarray) -> np.ndarray:
+    """Numba normals from contiguous float64 covariances ``C (P, 3, 3)`` -> ``(P, 3)``."""
+    global _normals_kernel
+    if _normals_kernel is None:
+        _normals_kernel = _compile_normals()
+    out = np.empty((C.shape[0], 3), dtype=np.float64)
+    _normals_kernel(C, out)
     return out

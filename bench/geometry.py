@@ -303,6 +303,12 @@ def normals(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
     Fallback: where the neighbourhood is degenerate (all neighbours identical,
     covariance ~0) the normal is ``(0, 0, 1)``."""
     C = local_covariances(x, k, mask)
+    if C.device.type == "cpu" and C.dtype == torch.float64 and not (torch.is_grad_enabled() and C.requires_grad):
+        from . import _kernels
+
+        if _kernels.available():  # the same rule with a compiled 3x3 Jacobi instead of LAPACK
+            flat = C.detach().reshape(-1, 3, 3).contiguous().numpy()
+            return torch.from_numpy(_kernels.normals_from_cov_f64(flat)).reshape(*C.shape[:-2], 3)
     evals, evecs = torch.linalg.eigh(C.double())
     n = evecs[..., :, 0].to(x.dtype)  # smallest eigenvalue's eigenvector
     degenerate = evals[..., 2] <= 1e-12 * evals[..., 2].new_ones(()).clamp_min(1.0)

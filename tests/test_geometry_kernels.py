@@ -66,3 +66,20 @@ def test_compiled_local_covariances_equal_torch_path():
             finally:
                 _kernels._nb = old
             assert torch.allclose(a, b, rtol=0, atol=1e-9), (k, (a - b).abs().max())
+
+
+def test_compiled_normals_equal_torch_path_and_keep_the_fallback():
+    from bench.geometry import normals
+
+    g = torch.Generator().manual_seed(2)
+    x = torch.rand(4, 40, 3, generator=g, dtype=torch.float64) * 80 - 40
+    x[3] = 0.0  # all points identical: the +z fallback
+    a = normals(x, 10)
+    old = _kernels._nb
+    _kernels._nb = False
+    try:
+        b = normals(x, 10)
+    finally:
+        _kernels._nb = old
+    assert torch.allclose(a, b, rtol=0, atol=1e-9)
+    assert torch.equal(a[3], torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64).expand(40, 3))
