@@ -77,6 +77,7 @@ def test_geometry_only_31_frames_gives_aligned_pairs_in_every_band(tmp_path):
            "fixed_nodes": {"n": 96, "mode": "mask"}}
     out = ko.build(cfg, seed=0, cache_dir=tmp_path, progress=False)
     assert set(out) == {"kitti_objects@1.6", "kitti_objects@11.3", "kitti_objects@24"}
+    pooled = []
     for name, splits in out.items():
         centre = float(name.split("@")[1])
         res, res0, dists = [], [], []
@@ -96,6 +97,9 @@ def test_geometry_only_31_frames_gives_aligned_pairs_in_every_band(tmp_path):
         limit = 0.3 if centre < 20 else 0.45
         assert len(res) >= 10 and np.median(res) < limit, (name, len(res), np.median(res))
         assert len(res0) < 0.5 * len(res), (name, len(res0), len(res))  # without T almost nothing matches
+        pooled += res
+    # the issue's figure: over all the 31 frames' pairs, the median residual is under 0.3 m
+    assert np.median(pooled) < 0.3, np.median(pooled)
 
 
 @needs_data
