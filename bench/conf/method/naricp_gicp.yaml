@@ -6,6 +6,8 @@ hidden: 64
 processor: triplet_mpnn   # triplet_mpnn | mpnn | pgn | gat | gatv2 (the paper's ablation)
 triplet_fts: 8
 use_ln: true
+aggregation: max          # node-message reduction: max (CLRS, the paper) | mean (ablation)
+stop_loss: mask           # stop flag: mask (weighted BCE, the paper's termination paragraph) | categorical (CE)
 use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
 residual_positions: true

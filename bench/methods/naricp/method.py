@@ -35,8 +35,8 @@ class NARICP(Trainable):
 
     teacher: ``algorithm``, ``hints``, ``max_iterations``, ``tolerance``, ``direction``,
     ``k_normals``; model: ``hidden``, ``processor``, ``triplet_fts``, ``heads``,
-    ``use_ln``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
-    ``output_weight``, ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
+    ``use_ln``, ``aggregation``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
+    ``stop_loss``, ``descriptor_k``, ``grad_checkpoint``, ``output_weight``, ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
     ``plus`` (ground-truth step), ``termination`` (learned stop; False = NAR-CLRS),
     ``max_steps`` (inference cap); training: ``steps``, ``batch_size``, ``lr``,
     ``teacher_forcing`` (P_T), ``grad_clip``, ``val_every``, ``checkpoint_every``."""
