@@ -39,7 +39,8 @@ class NARICP(Trainable):
     ``stop_loss``, ``descriptor_k``, ``grad_checkpoint``, ``output_weight``, ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
     ``plus`` (ground-truth step), ``termination`` (learned stop; False = NAR-CLRS),
     ``max_steps`` (inference cap); training: ``steps``, ``batch_size``, ``lr``,
-    ``teacher_forcing`` (P_T), ``grad_clip``, ``val_every``, ``checkpoint_every``."""
+    ``teacher_forcing`` (P_T), ``grad_clip``, ``val_every``, ``checkpoint_every``, ``log_every``
+    (training losses go to ``log`` every that many steps)."""
 
     name = "naricp"
     kind = "learned"
@@ -51,7 +52,7 @@ class NARICP(Trainable):
                  plus: bool = False, termination: bool = True, max_steps: int | None = None,
                  use_features: bool = False, steps: int = 1000, batch_size: int = 8, lr: float = 1e-3,
                  teacher_forcing: float = 0.1, grad_clip: float = 1.0, val_every: int = 100,
-                 checkpoint_every: int = 100, traj_batch_size: int = 256, **model: Any):
+                 checkpoint_every: int = 100, log_every: int = 10, traj_batch_size: int = 256, **model: Any):
         unknown = set(model) - _MODEL_KEYS
         if unknown:
             raise TypeError(f"unknown config key(s) {sorted(unknown)}")
@@ -64,7 +65,8 @@ class NARICP(Trainable):
         self.use_features = bool(use_features)
         self.train_cfg = dict(steps=int(steps), batch_size=int(batch_size), lr=float(lr),
                               teacher_forcing=float(teacher_forcing), grad_clip=float(grad_clip),
-                              val_every=int(val_every), checkpoint_every=int(checkpoint_every))
+                              val_every=int(val_every), checkpoint_every=int(checkpoint_every),
+                              log_every=int(log_every))
         self.traj_batch_size = int(traj_batch_size)
         self.model_kw = dict(model)
         self.model: NARModel | None = None
@@ -84,7 +86,8 @@ class NARICP(Trainable):
 
     def config_key(self) -> str:
         return config_hash({"teacher": self.teacher_cfg, "model": self.model_kw, "plus": self.plus,
-                            "train": self.train_cfg, "features": self.use_features})
+                            "train": {k: v for k, v in self.train_cfg.items() if k != "log_every"},
+                            "features": self.use_features})
 
     def num_parameters(self) -> int:
         return 0 if self.model is None else sum(p.numel() for p in self.model.parameters())
@@ -154,7 +157,7 @@ class NARICP(Trainable):
         out = run_train(model, loss_fn, batch_for_step, val_fn,
                         TrainConfig(steps=tc["steps"], lr=tc["lr"], grad_clip=tc["grad_clip"],
                                     val_every=tc["val_every"], checkpoint_every=tc["checkpoint_every"],
-                                    seed=seed, progress=progress, key=key),
+                                    log_every=tc["log_every"], seed=seed, progress=progress, key=key),
                         log, checkpoint_dir)
         model.eval()
         return out
