@@ -1,0 +1,675 @@
+"""The numba kernels of ``bench._kernels`` (imported only where numba is available).
+
+Module-level functions so that numba caches their machine code on disk (``cache=True``:
+``__pycache__`` next to this file); see ``bench._kernels`` for the wrappers and contracts.
+"""
+# ruff: noqa
+import numba
+import numpy as np
+
+nj = numba.njit(cache=True, nogil=True, boundscheck=False)
+
+
+@nj
+def nn(q, r, ref_mask, use_mask, out_v, out_i):  # pragma: no cover - compiled
+    """``q (B, N, 3)``, ``r (B, M, 3)`` float64, ``ref_mask (B, M)`` bool (read when
+    ``use_mask``) -> ``out_v (B, N)`` squared distance, ``out_i (B, N)`` int64 index.
+    Scores ``|r|^2 - 2 q.r`` on clouds centred on the reference's mean (the torch
+    twin's formula); the loop runs over reference points outside and queries inside,
+    so the compare-and-select vectorises across queries. Strict ``<`` in index order:
+    ties go to the lowest index. The distance is recomputed from the chosen pair."""
+    B, N, M = q.shape[0], q.shape[1], r.shape[1]
+    qx = np.empty(N)
+    qy = np.empty(N)
+    qz = np.empty(N)
+    bv = np.empty(N)
+    bi = np.empty(N, dtype=np.int64)
+    for b in range(B):
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        for j in range(M):
+            cx += r[b, j, 0]
+            cy += r[b, j, 1]
+            cz += r[b, j, 2]
+        cx /= M
+        cy /= M
+        cz /= M
+        for i in range(N):
+            qx[i] = q[b, i, 0] - cx
+            qy[i] = q[b, i, 1] - cy
+            qz[i] = q[b, i, 2] - cz
+            bv[i] = np.inf
+            bi[i] = 0
+        for j in range(M):
+            if use_mask and not ref_mask[b, j]:
+                continue
+            x = r[b, j, 0] - cx
+            y = r[b, j, 1] - cy
+            z = r[b, j, 2] - cz
+            rx = -2.0 * x
+            ry = -2.0 * y
+            rz = -2.0 * z
+            rr = x * x + y * y + z * z
+            for i in range(N):
+                s = qx[i] * rx + qy[i] * ry + qz[i] * rz + rr
+                m = s < bv[i]
+                bv[i] = s if m else bv[i]
+                bi[i] = j if m else bi[i]
+        for i in range(N):
+            k = bi[i]
+            out_i[b, i] = k
+            if bv[i] == np.inf:
+                out_v[b, i] = np.inf
+            else:
+                dx = qx[i] - (r[b, k, 0] - cx)
+                dy = qy[i] - (r[b, k, 1] - cy)
+                dz = qz[i] - (r[b, k, 2] - cz)
+                out_v[b, i] = dx * dx + dy * dy + dz * dz
+
+
+@nj
+def jacobi_sym(A, V):  # pragma: no cover
+    """Cyclic Jacobi on a symmetric ``A (n, n)`` in place: ``A`` -> diagonal eigenvalues,
+    ``V`` -> eigenvectors (columns)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            V[i, j] = 1.0 if i == j else 0.0
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale += A[i, j] * A[i, j]
+    for _sweep in range(50):
+        off = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                off += A[i, j] * A[i, j]
+        if off <= 1e-34 * scale or off == 0.0:
+            break
+        for p in range(n):
+            for q in range(p + 1, n):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(n):
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                for k in range(n):
+                    vkp = V[k, p]
+                    vkq = V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+
+
+@nj
+def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2):  # pragma: no cover
+    """The nearest-neighbour kernel above for one pair: ``q (Q, 3)``, ``r (R, 3)``; the
+    running best index is kept as a float64 (exact) so that the compare-and-select
+    works on lanes of one width."""
+    Q, R = q.shape[0], r.shape[0]
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    for j in range(R):
+        cx += r[j, 0]
+        cy += r[j, 1]
+        cz += r[j, 2]
+    cx /= R
+    cy /= R
+    cz /= R
+    for i in range(Q):
+        qx[i] = q[i, 0] - cx
+        qy[i] = q[i, 1] - cy
+        qz[i] = q[i, 2] - cz
+        bv[i] = np.inf
+        bi[i] = 0.0
+    for j in range(R):
+        if use_mask and not rmask[j]:
+            continue
+        x = r[j, 0] - cx
+        y = r[j, 1] - cy
+        z = r[j, 2] - cz
+        rx = -2.0 * x
+        ry = -2.0 * y
+        rz = -2.0 * z
+        rr = x * x + y * y + z * z
+        fj = float(j)
+        for i in range(Q):
+            s = qx[i] * rx + qy[i] * ry + qz[i] * rz + rr
+            m = s < bv[i]
+            bv[i] = s if m else bv[i]
+            bi[i] = fj if m else bi[i]
+    for i in range(Q):
+        k = int(bi[i])
+        out_i[i] = k
+        if bv[i] == np.inf:
+            out_d2[i] = np.inf
+        else:
+            dx = qx[i] - (r[k, 0] - cx)
+            dy = qy[i] - (r[k, 1] - cy)
+            dz = qz[i] - (r[k, 2] - cz)
+            out_d2[i] = dx * dx + dy * dy + dz * dz
+
+
+@nj
+def procrustes_one(sp, tp, w, Nm, Vm, T, S, ms, mt, W, A2):  # pragma: no cover
+    """``bench.geometry.procrustes`` for one pair, by Horn's quaternion (the same
+    optimum as the reflection-fixed SVD): ``sp``, ``tp (K, 3)``, ``w (K,)`` -> ``T (4, 4)``
+    in place (``S (3, 3)``, ``ms``, ``mt (3,)``, ``A2 (4, 4)`` scratch); returns ok.
+    ``W (4, 4)``: the previous call's eigenvectors, a warm start (Jacobi runs on
+    ``W^T N W``, nearly diagonal when ICP's cross-covariance changes little between
+    iterations; the result is the same to rounding), updated in place. Singular values of the cross-covariance from the
+    eigenvalues of Horn's matrix (``s1 = (l0 + l1) / 2``, ``s2 = (l0 + l2) / 2``)."""
+    eps = 1e-12
+    K = sp.shape[0]
+    wsum = 0.0
+    for k in range(K):
+        wsum += max(w[k], 0.0)
+    has_weight = wsum > eps
+    ws = max(wsum, eps)
+    for a in range(3):
+        ms[a] = 0.0
+        mt[a] = 0.0
+        for c in range(3):
+            S[a, c] = 0.0
+    for k in range(K):
+        wn = max(w[k], 0.0) / ws
+        for a in range(3):
+            ms[a] += wn * sp[k, a]
+            mt[a] += wn * tp[k, a]
+    for k in range(K):
+        wn = max(w[k], 0.0) / ws
+        if wn == 0.0:
+            continue
+        for a in range(3):
+            xa = (sp[k, a] - ms[a]) * wn
+            for b in range(3):
+                S[a, b] += xa * (tp[k, b] - mt[b])
+    for a in range(3):
+        for b in range(3):
+            if not np.isfinite(S[a, b]):
+                S[a, b] = 0.0
+    sxx, sxy, sxz = S[0, 0], S[0, 1], S[0, 2]
+    syx, syy, syz = S[1, 0], S[1, 1], S[1, 2]
+    szx, szy, szz = S[2, 0], S[2, 1], S[2, 2]
+    Nm[0, 0] = sxx + syy + szz
+    Nm[0, 1] = Nm[1, 0] = syz - szy
+    Nm[0, 2] = Nm[2, 0] = szx - sxz
+    Nm[0, 3] = Nm[3, 0] = sxy - syx
+    Nm[1, 1] = sxx - syy - szz
+    Nm[1, 2] = Nm[2, 1] = sxy + syx
+    Nm[1, 3] = Nm[3, 1] = szx + sxz
+    Nm[2, 2] = -sxx + syy - szz
+    Nm[2, 3] = Nm[3, 2] = syz + szy
+    Nm[3, 3] = -sxx - syy + szz
+    for a in range(4):  # A2 = N W, then Nm = W^T A2
+        for c in range(4):
+            A2[a, c] = Nm[a, 0] * W[0, c] + Nm[a, 1] * W[1, c] + Nm[a, 2] * W[2, c] + Nm[a, 3] * W[3, c]
+    for a in range(4):
+        for c in range(4):
+            Nm[a, c] = W[0, a] * A2[0, c] + W[1, a] * A2[1, c] + W[2, a] * A2[2, c] + W[3, a] * A2[3, c]
+    for a in range(4):
+        for c in range(a + 1, 4):
+            v = 0.5 * (Nm[a, c] + Nm[c, a])
+            Nm[a, c] = v
+            Nm[c, a] = v
+    jacobi_sym(Nm, Vm)
+    for a in range(4):  # eigenvectors of N: W @ Vm, kept as the next warm start
+        for c in range(4):
+            A2[a, c] = W[a, 0] * Vm[0, c] + W[a, 1] * Vm[1, c] + W[a, 2] * Vm[2, c] + W[a, 3] * Vm[3, c]
+    for a in range(4):
+        for c in range(4):
+            Vm[a, c] = A2[a, c]
+            W[a, c] = A2[a, c]
+    # the three largest eigenvalues l0 >= l1 >= l2 (the first index wins ties)
+    i0 = 0
+    for i in range(1, 4):
+        if Nm[i, i] > Nm[i0, i0]:
+            i0 = i
+    l1 = -np.inf
+    l2 = -np.inf
+    for i in range(4):
+        if i != i0:
+            v = Nm[i, i]
+            if v > l1:
+                l2 = l1
+                l1 = v
+            elif v > l2:
+                l2 = v
+    l0 = Nm[i0, i0]
+    s1 = 0.5 * (l0 + l1)
+    s2 = 0.5 * (l0 + l2)
+    qw = Vm[0, i0]
+    qx = Vm[1, i0]
+    qy = Vm[2, i0]
+    qz = Vm[3, i0]
+    nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw /= nq
+    qx /= nq
+    qy /= nq
+    qz /= nq
+    for a in range(4):
+        for b in range(4):
+            T[a, b] = 1.0 if a == b else 0.0
+    if has_weight:
+        T[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+        T[0, 1] = 2.0 * (qx * qy - qz * qw)
+        T[0, 2] = 2.0 * (qx * qz + qy * qw)
+        T[1, 0] = 2.0 * (qx * qy + qz * qw)
+        T[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+        T[1, 2] = 2.0 * (qy * qz - qx * qw)
+        T[2, 0] = 2.0 * (qx * qz - qy * qw)
+        T[2, 1] = 2.0 * (qy * qz + qx * qw)
+        T[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+        for a in range(3):
+            T[a, 3] = mt[a] - (T[a, 0] * ms[0] + T[a, 1] * ms[1] + T[a, 2] * ms[2])
+    scale = max(s1, eps)
+    return has_weight and (s2 > 1e-6 * scale) and (s1 > eps)
+
+@nj
+def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
+    """``bench.icp.steps.p2l_transform`` for one pair: the query side's motion ``U``
+    (in ``T``) minimising ``sum w (n_r . (U q - r))^2``, linearised, one Cholesky solve
+    with the pivot guard of ``solve_normal_equations``; Euler update
+    ``R = Rz(g) Ry(b) Rx(a)``. Returns ok (False: ``U`` is the identity)."""
+    K = qp.shape[0]
+    J = np.empty(6)
+    for a in range(6):
+        JTr[a] = 0.0
+        for c in range(6):
+            JTJ[a, c] = 0.0
+    for k in range(K):
+        wk = w[k]
+        if wk == 0.0:
+            continue
+        qx, qy, qz = qp[k, 0], qp[k, 1], qp[k, 2]
+        nx, ny, nz = nr[k, 0], nr[k, 1], nr[k, 2]
+        res = (qx - rp[k, 0]) * nx + (qy - rp[k, 1]) * ny + (qz - rp[k, 2]) * nz
+        J[0] = qy * nz - qz * ny
+        J[1] = qz * nx - qx * nz
+        J[2] = qx * ny - qy * nx
+        J[3] = nx
+        J[4] = ny
+        J[5] = nz
+        for a in range(6):
+            ja = J[a] * wk
+            JTr[a] += ja * res
+            for c in range(a + 1):
+                JTJ[a, c] += ja * J[c]
+    ok = True
+    top = 0.0
+    low = np.inf
+    for j in range(6):
+        d = JTJ[j, j]
+        for c in range(j):
+            d -= L[j, c] * L[j, c]
+        if not d > 0.0 or not np.isfinite(d):
+            ok = False
+            break
+        top = max(top, d)
+        low = min(low, d)
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, 6):
+            v = JTJ[i, j]
+            for c in range(j):
+                v -= L[i, c] * L[j, c]
+            L[i, j] = v / L[j, j]
+    if ok:
+        ok = low > 1e-12 * top and top > 0.0
+    for a in range(4):
+        for c in range(4):
+            T[a, c] = 1.0 if a == c else 0.0
+    if not ok:
+        return False
+    x = np.empty(6)
+    for i in range(6):  # L y = JTr
+        v = JTr[i]
+        for c in range(i):
+            v -= L[i, c] * x[c]
+        x[i] = v / L[i, i]
+    for i in range(5, -1, -1):  # L^T x = y
+        v = x[i]
+        for c in range(i + 1, 6):
+            v -= L[c, i] * x[c]
+        x[i] = v / L[i, i]
+    al, be, ga = -x[0], -x[1], -x[2]
+    ca, sa, cb, sb, cg, sg = np.cos(al), np.sin(al), np.cos(be), np.sin(be), np.cos(ga), np.sin(ga)
+    T[0, 0] = cg * cb
+    T[0, 1] = cg * sb * sa - sg * ca
+    T[0, 2] = cg * sb * ca + sg * sa
+    T[1, 0] = sg * cb
+    T[1, 1] = sg * sb * sa + cg * ca
+    T[1, 2] = sg * sb * ca - cg * sa
+    T[2, 0] = -sb
+    T[2, 1] = cb * sa
+    T[2, 2] = cb * ca
+    T[0, 3] = -x[3]
+    T[1, 3] = -x[4]
+    T[2, 3] = -x[5]
+    return True
+
+@nj
+def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
+        rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg,
+        src_final, T_final, corr_final, iterations, degenerate, p2l, n0):  # pragma: no cover
+    """``p2l``: point-to-plane with the reference normals ``n0 (B, R, 3)`` (of the
+    unmoved reference cloud; the source's rotate with it under ``t2s``), else P2P."""
+    B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
+    Q = M if t2s else N
+    R = N if t2s else M
+    H = rec_src.shape[1]
+    qx = np.empty(Q)
+    qy = np.empty(Q)
+    qz = np.empty(Q)
+    bv = np.empty(Q)
+    bi = np.empty(Q)
+    idx = np.empty(Q, dtype=np.int64)
+    d2 = np.empty(Q)
+    dist = np.empty(Q)
+    dpost = np.empty(Q)
+    w = np.empty(Q)
+    sp = np.empty((Q, 3))
+    tp = np.empty((Q, 3))
+    src_h = np.empty((N, 3))
+    src_new = np.empty((N, 3))
+    T_acc = np.empty((4, 4))
+    T_step = np.empty((4, 4))
+    T_new = np.empty((4, 4))
+    Nm = np.empty((4, 4))
+    Vm = np.empty((4, 4))
+    Sc = np.empty((3, 3))
+    W = np.empty((4, 4))
+    A2 = np.empty((4, 4))
+    ms = np.empty(3)
+    mt = np.empty(3)
+    nr = np.empty((Q, 3))
+    JTJ = np.empty((6, 6))
+    JTr = np.empty(6)
+    Lc = np.empty((6, 6))
+    U = np.empty((4, 4))
+    dv = np.empty(3)
+    for b in range(B):
+        qm = tm[b] if t2s else sm[b]
+        rm = sm[b] if t2s else tm[b]
+        use_rm = not rm.all()
+        for i in range(N):
+            for a in range(3):
+                src_h[i, a] = src[b, i, a]
+        for a in range(4):
+            for c in range(4):
+                T_acc[a, c] = 1.0 if a == c else 0.0
+                W[a, c] = 1.0 if a == c else 0.0
+        # step 0: the initial state
+        if t2s:
+            nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+        else:
+            nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+        for i in range(Q):
+            if qm[i]:
+                dist[i] = np.sqrt(max(d2[i], 0.0))
+            else:
+                idx[i] = 0
+                dist[i] = 0.0
+        h = 0
+        for i in range(N):
+            for a in range(3):
+                rec_src[b, h, i, a] = src_h[i, a]
+        for i in range(Q):
+            rec_corr[b, h, i] = idx[i]
+            rec_dist[b, h, i] = dist[i]
+            corr_final[b, i] = idx[i]
+        rec_err[b, h] = np.inf
+        rec_iter[b, h] = 0
+        rec_phase[b, h] = 1
+        rec_T[b, h] = T_acc
+        rec_deg[b, h] = False
+        h += 1
+        error = np.inf
+        deg_any = False
+        its = 0
+        for k in range(max_it):
+            if k > 0:
+                if t2s:
+                    nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                else:
+                    nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                for i in range(Q):
+                    if qm[i]:
+                        dist[i] = np.sqrt(max(d2[i], 0.0))
+                    else:
+                        idx[i] = 0
+                        dist[i] = 0.0
+            for i in range(Q):
+                w[i] = 1.0 if (qm[i] and not dist[i] > cut) else 0.0
+            if t2s:
+                for i in range(Q):
+                    j = idx[i]
+                    for a in range(3):
+                        sp[i, a] = src_h[j, a]
+                        tp[i, a] = tgt[b, i, a]
+            else:
+                for i in range(Q):
+                    j = idx[i]
+                    for a in range(3):
+                        sp[i, a] = src_h[i, a]
+                        tp[i, a] = tgt[b, j, a]
+            if p2l:
+                # reference normals (the source's turn with it), then the query side's step
+                for i in range(Q):
+                    j = idx[i]
+                    for a in range(3):
+                        if t2s:
+                            nr[i, a] = (n0[b, j, 0] * T_acc[a, 0] + n0[b, j, 1] * T_acc[a, 1]
+                                        + n0[b, j, 2] * T_acc[a, 2])
+                        else:
+                            nr[i, a] = n0[b, j, a]
+                if t2s:
+                    ok = p2l_one(tp, sp, nr, w, JTJ, JTr, Lc, U)
+                    for a in range(3):  # T_step = U^-1
+                        for c in range(3):
+                            T_step[a, c] = U[c, a]
+                        T_step[a, 3] = -(U[0, a] * U[0, 3] + U[1, a] * U[1, 3] + U[2, a] * U[2, 3])
+                        T_step[3, a] = 0.0
+                    T_step[3, 3] = 1.0
+                else:
+                    ok = p2l_one(sp, tp, nr, w, JTJ, JTr, Lc, T_step)
+            else:
+                ok = procrustes_one(sp, tp, w, Nm, Vm, T_step, Sc, ms, mt, W, A2)
+            for i in range(N):
+                for a in range(3):
+                    src_new[i, a] = (src_h[i, 0] * T_step[a, 0] + src_h[i, 1] * T_step[a, 1]
+                                     + src_h[i, 2] * T_step[a, 2]) + T_step[a, 3]
+            for a in range(4):
+                for c in range(4):
+                    T_new[a, c] = (T_step[a, 0] * T_acc[0, c] + T_step[a, 1] * T_acc[1, c]
+                                   + T_step[a, 2] * T_acc[2, c] + T_step[a, 3] * T_acc[3, c])
+            err = 0.0
+            for i in range(Q):
+                e2 = 0.0
+                for a in range(3):
+                    if t2s:
+                        m_a = (sp[i, 0] * T_step[a, 0] + sp[i, 1] * T_step[a, 1]
+                               + sp[i, 2] * T_step[a, 2]) + T_step[a, 3]
+                    else:
+                        m_a = src_new[i, a]
+                    d = m_a - tp[i, a]
+                    e2 += d * d
+                    dv[a] = d
+                if p2l:  # squared point-to-plane distance, the normal moved with the step
+                    pe = 0.0
+                    for a in range(3):
+                        if t2s:
+                            na = nr[i, 0] * T_step[a, 0] + nr[i, 1] * T_step[a, 1] + nr[i, 2] * T_step[a, 2]
+                        else:
+                            na = nr[i, a]
+                        pe += dv[a] * na
+                    err += w[i] * (pe * pe)
+                else:
+                    err += w[i] * e2
+                dpost[i] = np.sqrt(e2) if qm[i] else 0.0
+            if np.isnan(err):
+                err = np.inf
+            deg = not ok
+            deg_any = deg_any or deg
+            if with_p1:
+                for i in range(N):
+                    for a in range(3):
+                        rec_src[b, h, i, a] = src_h[i, a]
+                for i in range(Q):
+                    rec_corr[b, h, i] = idx[i]
+                    rec_dist[b, h, i] = dist[i]
+                rec_err[b, h] = error
+                rec_iter[b, h] = k
+                rec_phase[b, h] = 0
+                rec_T[b, h] = T_acc
+                rec_deg[b, h] = deg
+                h += 1
+            if with_p2:
+                for i in range(N):
+                    for a in range(3):
+                        rec_src[b, h, i, a] = src_new[i, a]
+                for i in range(Q):
+                    rec_corr[b, h, i] = idx[i]
+                    rec_dist[b, h, i] = dpost[i]
+                rec_err[b, h] = err
+                rec_iter[b, h] = k + 1
+                rec_phase[b, h] = 1
+                rec_T[b, h] = T_new
+                rec_deg[b, h] = deg
+                h += 1
+            its += 1
+            error = err
+            src_h[:, :] = src_new
+            T_acc[:, :] = T_new
+            for i in range(Q):
+                corr_final[b, i] = idx[i]
+            if err <= tol:
+                break
+        # padding: repeat the last valid step
+        for hh in range(h, H):
+            rec_src[b, hh] = rec_src[b, h - 1]
+            rec_corr[b, hh] = rec_corr[b, h - 1]
+            rec_dist[b, hh] = rec_dist[b, h - 1]
+            rec_err[b, hh] = rec_err[b, h - 1]
+            rec_iter[b, hh] = rec_iter[b, h - 1]
+            rec_phase[b, hh] = rec_phase[b, h - 1]
+            rec_T[b, hh] = rec_T[b, h - 1]
+            rec_deg[b, hh] = rec_deg[b, h - 1]
+        for i in range(N):
+            for a in range(3):
+                src_final[b, i, a] = src_h[i, a]
+        T_final[b] = T_acc
+        iterations[b] = its
+        degenerate[b] = deg_any
+
+
+@nj
+def cov(x, k, mask, use_mask, out):  # pragma: no cover - compiled
+    """``bench.geometry.local_covariances``: for every point of ``x (B, N, 3)`` the
+    covariance (divided by ``k``) of its ``k`` nearest real points (itself included;
+    where fewer than ``k`` exist, the nearest one repeated) -> ``out (B, N, 3, 3)``.
+    Selection by insertion into a sorted list (ties to the lower index)."""
+    B, N = x.shape[0], x.shape[1]
+    ke = min(k, N)
+    d2 = np.empty(N)
+    bd = np.empty(ke + 1)
+    bi = np.empty(ke + 1, dtype=np.int64)
+    for b in range(B):
+        for i in range(N):
+            xi0, xi1, xi2 = x[b, i, 0], x[b, i, 1], x[b, i, 2]
+            for j in range(N):
+                e0 = x[b, j, 0] - xi0
+                e1 = x[b, j, 1] - xi1
+                e2 = x[b, j, 2] - xi2
+                d2[j] = e0 * e0 + e1 * e1 + e2 * e2
+                if use_mask and not mask[b, j]:
+                    d2[j] = np.inf
+            n = 0
+            for j in range(N):
+                v = d2[j]
+                if n == ke and not v < bd[ke - 1]:
+                    continue
+                p = n if n < ke else ke - 1
+                while p > 0 and v < bd[p - 1]:
+                    bd[p] = bd[p - 1]
+                    bi[p] = bi[p - 1]
+                    p -= 1
+                bd[p] = v
+                bi[p] = j
+                if n < ke:
+                    n += 1
+            m0 = 0.0
+            m1 = 0.0
+            m2 = 0.0
+            for t in range(k):
+                j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
+                m0 += x[b, j, 0]
+                m1 += x[b, j, 1]
+                m2 += x[b, j, 2]
+            m0 /= k
+            m1 /= k
+            m2 /= k
+            c00 = c01 = c02 = c11 = c12 = c22 = 0.0
+            for t in range(k):
+                j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
+                a0 = x[b, j, 0] - m0
+                a1 = x[b, j, 1] - m1
+                a2 = x[b, j, 2] - m2
+                c00 += a0 * a0
+                c01 += a0 * a1
+                c02 += a0 * a2
+                c11 += a1 * a1
+                c12 += a1 * a2
+                c22 += a2 * a2
+            out[b, i, 0, 0] = c00 / k
+            out[b, i, 0, 1] = out[b, i, 1, 0] = c01 / k
+            out[b, i, 0, 2] = out[b, i, 2, 0] = c02 / k
+            out[b, i, 1, 1] = c11 / k
+            out[b, i, 1, 2] = out[b, i, 2, 1] = c12 / k
+            out[b, i, 2, 2] = c22 / k
+
+
+
+@nj
+def nrm(C, out):  # pragma: no cover - compiled
+    """``bench.geometry.normals`` from covariances ``C (P, 3, 3)``: the eigenvector of
+    the smallest eigenvalue (cyclic Jacobi), ``+z`` where the largest eigenvalue is
+    <= 1e-12, flipped so that its largest-magnitude component (first on ties) is positive."""
+    A = np.empty((3, 3))
+    V = np.empty((3, 3))
+    for p in range(C.shape[0]):
+        for a in range(3):
+            for c in range(3):
+                A[a, c] = C[p, a, c]
+        jacobi_sym(A, V)
+        i0 = 0
+        top = A[0, 0]
+        for i in range(1, 3):
+            if A[i, i] < A[i0, i0]:
+                i0 = i
+            top = max(top, A[i, i])
+        n0, n1, n2 = V[0, i0], V[1, i0], V[2, i0]
+        if top <= 1e-12:
+            n0, n1, n2 = 0.0, 0.0, 1.0
+        big = n0
+        if abs(n1) > abs(big):
+            big = n1
+        if abs(n2) > abs(big) and abs(n2) > abs(n0):
+            big = n2
+        sg = -1.0 if big < 0 else 1.0
+        out[p, 0] = n0 * sg
+        out[p, 1] = n1 * sg
+        out[p, 2] = n2 * sg
+
