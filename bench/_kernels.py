@@ -89,3 +89,10 @@ def normals_from_cov_f64(C: np.ndarray) -> np.ndarray:
     out = np.empty((C.shape[0], 3), dtype=np.float64)
     _k().nrm(C, out)
     return out
+
+
+def cloud_stats_f64(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Numba per-cloud input statistics ``(B, 5)``; see ``_numba_kernels.cloud_stats``."""
+    out = np.empty((x.shape[0], 5), dtype=np.float64)
+    _k().cloud_stats(x, m, out)
+    return out

@@ -673,3 +673,73 @@ def nrm(C, out):  # pragma: no cover - compiled
         out[p, 1] = n1 * sg
         out[p, 2] = n2 * sg
 
+
+
+@nj
+def cloud_stats(x, m, out):  # pragma: no cover - compiled
+    """Per cloud of ``x (B, N, 3)`` with mask ``m (B, N)``: ``out (B, 5)`` = real points,
+    real points with a NaN/inf coordinate, largest |coordinate| of the real points (NaN as
+    0, inf as the largest float, as ``torch.nan_to_num``), and the two largest singular
+    values of the centred real points from the eigenvalues of their 3x3 Gram matrix (an
+    estimate: accurate to ~1e-8 of the largest; callers re-check small ones exactly)."""
+    A = np.empty((3, 3))
+    V = np.empty((3, 3))
+    big = np.finfo(np.float64).max
+    for b in range(x.shape[0]):
+        cnt = 0
+        bad = 0
+        amax = 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for i in range(x.shape[1]):
+            if not m[b, i]:
+                continue
+            cnt += 1
+            fin = True
+            for a in range(3):
+                v = x[b, i, a]
+                if not np.isfinite(v):
+                    fin = False
+                    v = 0.0 if np.isnan(v) else big
+                amax = max(amax, abs(v))
+            if not fin:
+                bad += 1
+            else:
+                s0 += x[b, i, 0]
+                s1 += x[b, i, 1]
+                s2 += x[b, i, 2]
+        out[b, 0] = cnt
+        out[b, 1] = bad
+        out[b, 2] = amax
+        out[b, 3] = 0.0
+        out[b, 4] = 0.0
+        if bad > 0 or cnt == 0:
+            continue
+        s0 /= cnt
+        s1 /= cnt
+        s2 /= cnt
+        for a in range(3):
+            for c in range(3):
+                A[a, c] = 0.0
+        for i in range(x.shape[1]):
+            if not m[b, i]:
+                continue
+            d0 = x[b, i, 0] - s0
+            d1 = x[b, i, 1] - s1
+            d2 = x[b, i, 2] - s2
+            A[0, 0] += d0 * d0
+            A[0, 1] += d0 * d1
+            A[0, 2] += d0 * d2
+            A[1, 1] += d1 * d1
+            A[1, 2] += d1 * d2
+            A[2, 2] += d2 * d2
+        A[1, 0] = A[0, 1]
+        A[2, 0] = A[0, 2]
+        A[2, 1] = A[1, 2]
+        jacobi_sym(A, V)
+        l0 = max(A[0, 0], max(A[1, 1], A[2, 2]))
+        l2 = min(A[0, 0], min(A[1, 1], A[2, 2]))
+        l1 = A[0, 0] + A[1, 1] + A[2, 2] - l0 - l2
+        out[b, 3] = np.sqrt(max(l0, 0.0))
+        out[b, 4] = np.sqrt(max(l1, 0.0))

@@ -101,3 +101,32 @@ def test_compiled_p2p_degenerate_step_is_flagged_and_finite():
     R = tr.T_final[:, :3, :3]
     assert torch.allclose(R @ R.mT, torch.eye(3, dtype=torch.float64).expand(2, 3, 3), atol=1e-9)
     assert torch.allclose(torch.det(R), torch.ones(2, dtype=torch.float64))
+
+
+def test_batch_problems_fast_path_gives_the_torch_messages():
+    from bench.icp.teacher import batch_problems
+
+    g = torch.Generator().manual_seed(7)
+    src = torch.rand(9, 12, 3, generator=g, dtype=torch.float64) * 10
+    tgt = src.clone()
+    src[1, 3, 0] = float("nan")
+    tgt[2] = torch.linspace(0, 1, 12, dtype=torch.float64)[:, None] * torch.tensor([1.0, 2.0, 3.0])  # a line
+    tgt[3] = 5.0  # identical points
+    d = torch.linspace(0, 1, 12, dtype=torch.float64)[:, None] * torch.tensor([1.0, 2.0, 3.0])
+    src[4] = d + 1e-7 * torch.randn(12, 3, generator=g, dtype=torch.float64)  # nearly a line: fine
+    src[5] = d + 1e-11 * torch.randn(12, 3, generator=g, dtype=torch.float64)  # a line to 1e-11: flagged
+    src[6, :, 2] = 0.0  # flat: fine
+    tgt[7, 5] = float("inf")
+    sm = torch.ones(9, 12, dtype=torch.bool)
+    sm[8, 2:] = False  # two real points
+    src[8, 2:] = float("nan")  # padding may hold anything
+    batch = PairBatch(src=src, tgt=tgt, src_mask=sm)
+    fast = batch_problems(batch)
+    old = _kernels._nb
+    _kernels._nb = False
+    try:
+        slow = batch_problems(batch)
+    finally:
+        _kernels._nb = old
+    assert fast == slow
+    assert {b for b, _ in fast} == {1, 2, 3, 5, 7, 8}
