@@ -189,7 +189,8 @@ def nearest_neighbor(
 
     Args:
         query: ``(B, N, 3)``; ref: ``(B, M, 3)``; ref_mask: ``(B, M)`` bool.
-        chunk: query points per block, bounding memory to ``B * chunk * M``.
+        chunk: query points per block, bounding memory to ``B * chunk * M`` (torch path;
+            on CPU in float64 a compiled kernel runs instead, with no score matrix).
     Returns:
         squared distances ``(B, N)`` and indices ``(B, N)`` into ``ref``.
         Ties go to the lowest index (as a k-d tree scanning in order would); candidates
