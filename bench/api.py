@@ -126,8 +126,9 @@ class Registration:
         src_final: ``(B, N, 3)`` optional predicted moved source (NAR models).
         adj: ``(B, N, M)`` optional final correspondences (bool or probability).
         steps: ``(B,)`` optional iterations / processor steps taken per pair.
-        trace: optional per-step predicted moved source, ``(B, T, N, 3)``, with
-            ``steps`` giving the valid length of each pair.
+        trace: optional per-step moved source, ``(B, T, N, 3)``: after each ICP
+            iteration (teachers) or each transform-phase processor step (NAR models).
+        trace_steps: ``(B,)`` valid length of ``trace`` per pair (None: ``steps``).
         seconds: wall-clock seconds the method spent on the whole batch.
         info: free-form diagnostics (never used by metrics).
     """
@@ -138,6 +139,7 @@ class Registration:
     adj: Tensor | None = None
     steps: Tensor | None = None
     trace: Tensor | None = None
+    trace_steps: Tensor | None = None
     seconds: float | None = None
     info: Mapping[str, Any] = field(default_factory=dict)
 

@@ -59,7 +59,15 @@ class Evaluation:
     src_final: torch.Tensor | None = None
     adj: torch.Tensor | None = None
     trace: torch.Tensor | None = None
+    trace_steps: torch.Tensor | None = None
     errors: list[str] = field(default_factory=list)
+
+    def trace_lengths(self) -> torch.Tensor:
+        """Valid steps of ``trace`` per pair: ``trace_steps``, else ``steps``, else all."""
+        for t in (self.trace_steps, self.steps):
+            if t is not None:
+                return t
+        return torch.full((self.T.shape[0],), self.trace.shape[1] if self.trace is not None else 0)
 
 
 def _register_safely(method: Method, batch) -> tuple[Registration, list[str]]:
@@ -105,7 +113,7 @@ def _concat(regs: list[Registration]) -> Registration:
     return Registration(
         T_tgt_src=torch.cat([r.T_tgt_src for r in regs]),
         ok=torch.cat([r.ok_mask for r in regs]),
-        src_final=cat("src_final"), adj=cat("adj"), steps=cat("steps"),
+        src_final=cat("src_final"), adj=cat("adj"), steps=cat("steps"), trace_steps=cat("trace_steps"),
         trace=_pad_cat([r.trace for r in regs]),
         seconds=sum(r.seconds or 0.0 for r in regs),
     )
@@ -137,12 +145,13 @@ def evaluate(method: Method, test: PairSet, batch_size: int, device: str = "cpu"
             adj=None if reg.adj is None else reg.adj.detach().cpu(),
             steps=None if reg.steps is None else reg.steps.detach().cpu(),
             trace=None if reg.trace is None else reg.trace.detach().cpu(),
+            trace_steps=None if reg.trace_steps is None else reg.trace_steps.detach().cpu(),
         ))
         seconds += [dt / batch.batch_size] * batch.batch_size
     r = _concat(regs)
     ok = r.ok_mask & torch.isfinite(r.T_tgt_src).flatten(1).all(-1)
     return Evaluation(T=r.T_tgt_src, ok=ok, seconds=np.asarray(seconds), steps=r.steps,
-                      src_final=r.src_final, adj=r.adj, trace=r.trace, errors=errors)
+                      src_final=r.src_final, adj=r.adj, trace=r.trace, trace_steps=r.trace_steps, errors=errors)
 
 
 def pair_table(test: PairSet, ev: Evaluation, teacher: Evaluation | None, direction: str) -> dict[str, np.ndarray]:
@@ -180,9 +189,7 @@ def cell_metrics(cols: Mapping[str, np.ndarray], ev: Evaluation, teacher: Evalua
     out["model/params"] = float(method.num_parameters())
     step_values = None
     if teacher is not None and ev.trace is not None and teacher.trace is not None:
-        steps = ev.steps if ev.steps is not None else torch.full((len(test),), ev.trace.shape[1])
-        tsteps = teacher.steps if teacher.steps is not None else torch.full((len(test),), teacher.trace.shape[1])
-        per = M.step_mse(ev.trace, steps, teacher.trace, tsteps, test.src_mask)
+        per = M.step_mse(ev.trace, ev.trace_lengths(), teacher.trace, teacher.trace_lengths(), test.src_mask)
         step_values = np.concatenate(per) if per else np.zeros(0)
         for k, v in M.box_stats(step_values).items():
             out[f"step/mse_{k}"] = v

@@ -231,7 +231,7 @@ class NARICP(Trainable):
         ok = ok & finite & teacher_ok.to(ok.device)
         return Registration(
             T_tgt_src=T, ok=ok, src_final=src_final, adj=r["adj"], steps=r["steps"], trace=trace,
-            seconds=time.perf_counter() - t0,
+            trace_steps=trace_steps, seconds=time.perf_counter() - t0,
             info={"trace_steps": trace_steps, "hint_steps": r["hint_steps"], "stop_prob": r["stop_prob"]},
         )
 
