@@ -5,10 +5,11 @@ defaults:
   # one file per paper table: bench run experiment=algorithms
   - experiment: null
 
-# registry names (bench list); each has bench/conf/method/<name>.yaml
-methods: [identity, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp]
-# dataset names; each has bench/conf/data/<name>.yaml
-datasets: [synthetic]
+# registry names (bench list); each has bench/conf/method/<name>.yaml. The default quick suite:
+# the floor, the trusted peers and our teachers (the NAR-*ICP models train in experiment=...)
+methods: [identity, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp]
+# dataset names; each has bench/conf/data/<name>.yaml (street_sim: simulated KITTI-like centroid pairs)
+datasets: [synthetic, street_sim]
 seed: 0
 device: cpu
 # root of a SemanticKITTI copy (folder holding sequences/), for datasets=[kitti_objects]
