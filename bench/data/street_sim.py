@@ -203,10 +203,15 @@ def _split_pairs(cfg: dict[str, Any], seed: int, split: str, size: int, band: tu
 
 
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
-    """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (meta ``simulated: True``)."""
+    """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (meta ``simulated: True``); a band whose
+    value is null is left out."""
     cfg = dict(cfg)
     key = config_hash({"cfg": cfg, "seed": seed, "v": 1})
-    bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()}
+    # a band set to null is dropped (``+data_overrides.street_sim.bands={"1.6": null}``: config merges cannot delete keys)
+    bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()
+             if v is not None}
+    if not bands:
+        raise BenchError(f"data {NAME}: every band is null")
     sizes = cfg.get("sizes", {"train": 200, "val": 32, "test": 64})
     classes = list(cfg.get("classes", CLASSES))
     fixed = cfg.get("fixed_nodes", {})
