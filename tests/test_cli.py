@@ -10,7 +10,7 @@ from conftest import run_cli
 
 import torch
 
-SMALL = ["+data_overrides.synthetic.sizes={train: 2, val: 2, test: 4}", "+data_overrides.synthetic.num_points=16",
+SMALL = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 2, val: 2, test: 4}", "+data_overrides.synthetic.num_points=16",
          "progress=false"]
 
 

@@ -4,7 +4,7 @@ import pytest
 from bench.tracking import SUITE_TAG, Tracker, default_uri
 from conftest import run_cli
 
-SMALL = ["methods=[identity]", "progress=false", "+data_overrides.synthetic.sizes={train: 2, val: 2, test: 4}",
+SMALL = ["methods=[identity]", "datasets=[synthetic]", "progress=false", "+data_overrides.synthetic.sizes={train: 2, val: 2, test: 4}",
          "+data_overrides.synthetic.num_points=8"]
 
 

@@ -19,6 +19,7 @@ sys.path.insert(0, str(HERE))
 import _fault_methods  # noqa: E402
 
 SIZES = "+data_overrides={synthetic: {sizes: {train: 16, val: 4, test: 8}}}"
+DATA = "datasets=[synthetic]"
 
 
 def _same_results(a: dict, b: dict) -> None:
@@ -57,7 +58,7 @@ def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch)
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     _fault_methods.install(monkeypatch)
-    args = ["methods=[identity,slow_identity,o3d_p2p]", "progress=false", "seed=5", SIZES]
+    args = ["methods=[identity,slow_identity,o3d_p2p]", "progress=false", "seed=5", SIZES, DATA]
     monkeypatch.setenv("BENCH_FAULT_CFG", json.dumps({"slow_identity": {"interrupt": True}}))
     with pytest.raises(KeyboardInterrupt):
         run(compose([*args, f"workdir={tmp_path / 'a'}"]))
@@ -117,7 +118,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 240) -> None:
 
 @pytest.mark.slow
 def test_sigkill_in_training_and_sigterm_in_evaluation_then_resume(tmp_path):
-    args = ["methods=[o3d_p2p,toy_translation,slow_identity]", "progress=false", "seed=11", SIZES]
+    args = ["methods=[o3d_p2p,toy_translation,slow_identity]", "progress=false", "seed=11", SIZES, DATA]
     toy = {"steps": 30, "checkpoint_every": 5}
     work = tmp_path / "killed"
 
@@ -170,7 +171,7 @@ def test_truncated_checkpoint_and_cache_on_resume(tmp_path, monkeypatch, capfd):
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     _fault_methods.install(monkeypatch)
     toy = {"steps": 20, "checkpoint_every": 5}
-    args = ["methods=[identity,toy_translation]", "progress=false", "seed=4", SIZES]
+    args = ["methods=[identity,toy_translation]", "progress=false", "seed=4", SIZES, DATA]
     monkeypatch.setenv("BENCH_FAULT_CFG", json.dumps({"toy_translation": {**toy, "interrupt_at_step": 13}}))
     with pytest.raises(KeyboardInterrupt):
         run(compose([*args, f"workdir={tmp_path / 'a'}"]))

@@ -11,7 +11,7 @@ from bench.cli import compose
 from bench.runner import run
 from bench.tracking import Tracker, default_uri
 
-SMALL = ["+data_overrides.synthetic.sizes={train: 4, val: 2, test: 6}", "+data_overrides.synthetic.num_points=24",
+SMALL = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 4, val: 2, test: 6}", "+data_overrides.synthetic.num_points=24",
          "progress=false"]
 
 

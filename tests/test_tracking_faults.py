@@ -18,6 +18,7 @@ sys.path.insert(0, str(HERE))
 from conftest import free_port, start_mlflow_server, stop  # noqa: E402
 
 SIZES = "+data_overrides={synthetic: {sizes: {train: 8, val: 4, test: 8}}}"
+DATA = "datasets=[synthetic]"
 
 
 def _bench(args: list[str], workdir: Path, uri: str | None, cfg: dict | None = None,
@@ -61,7 +62,7 @@ def test_server_missing_then_dying_mid_suite_then_sync(tmp_path):
     methods = "methods=[identity,slow_identity,o3d_p2p]"
 
     # A. no server at all: the whole suite goes to the fallback store
-    out, err = _done(_bench([methods, "progress=false", "seed=1", SIZES], work, uri))
+    out, err = _done(_bench([methods, "progress=false", "seed=1", SIZES, DATA], work, uri))
     res_a = json.loads(out.strip().splitlines()[-1])
     fb = work / ".bench" / "fallback" / "mlflow.db"
     assert f"does not answer {uri}/health" in err and str(fb) in err and "bench sync" in err
@@ -78,7 +79,7 @@ def test_server_missing_then_dying_mid_suite_then_sync(tmp_path):
     shutil.rmtree(work / "marks")
     proc, _ = start_mlflow_server(tmp_path / "server", port)
     try:
-        p = _bench([methods, "progress=false", "seed=2", SIZES], work, uri, {"slow_identity": {"sleep_s": 4}})
+        p = _bench([methods, "progress=false", "seed=2", SIZES, DATA], work, uri, {"slow_identity": {"sleep_s": 4}})
         t0 = time.time()
         while not (work / "marks" / "slow-register").exists():
             assert p.poll() is None and time.time() - t0 < 240, p.stderr.read()[-3000:] if p.poll() else "timeout"
@@ -138,7 +139,7 @@ def test_two_suites_at_once_on_one_sqlite_store(tmp_path):
     from mlflow.tracking import MlflowClient
 
     work = tmp_path / "shared"
-    procs = [_bench([f"methods=[identity,o3d_p2p]", "progress=false", f"seed={s}", SIZES], work, None)
+    procs = [_bench([f"methods=[identity,o3d_p2p]", "progress=false", f"seed={s}", SIZES, DATA], work, None)
              for s in (1, 2)]
     outs = [_done(p) for p in procs]
     res = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
