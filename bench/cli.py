@@ -165,9 +165,11 @@ def cmd_register(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import render
+    from .tracking import resolve_uri
 
-    paths = render(uri=args.tracking_uri, suite=args.suite, out_dir=args.out, experiment=args.experiment)
-    for p in paths:
+    uri = resolve_uri(args.tracking_uri, args.workdir)
+    out = args.out or str(Path(args.workdir) / "reports")
+    for p in render(uri=uri, suite=args.suite, out_dir=out, experiment=args.experiment):
         print(p)
     return 0
 
@@ -190,8 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
     rep.add_argument("--suite", default="last", help="suite run id, or 'last' (default)")
-    rep.add_argument("--out", default="reports")
-    rep.add_argument("--tracking-uri", default=None)
+    rep.add_argument("--workdir", default=".", help="the suite's workdir (holds mlflow.db); default: here")
+    rep.add_argument("--out", default=None, help="output folder (default: <workdir>/reports)")
+    rep.add_argument("--tracking-uri", default=None, help="default: $MLFLOW_TRACKING_URI, else <workdir>/mlflow.db")
     rep.add_argument("--experiment", default="bench")
     for module in _HOOKS.values():
         try:

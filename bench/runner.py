@@ -378,8 +378,9 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         tracker.end(suite_id, status)
         if tracker.notice():
             _log(tracker.notice())
-    report_hint = workdir / "reports"
-    _log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {tracker.uri}; `bench report` renders {report_hint}")
+    hint = "bench report" if workdir.resolve() == Path.cwd().resolve() else f"bench report --workdir {workdir}"
+    _log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {tracker.uri}; "
+         f"`{hint}` renders its tables into {workdir / 'reports'}")
     return {"suite_run_id": suite_id, "results": results}
 
 
