@@ -1,8 +1,10 @@
 # @package _global_
-# The "+" claim (P12 hints variant) at CPU scale on the SIMULATED street (reports/naricp_claim.md): naricp_p2pv2_plus with the
+# The "+" claim at CPU scale on the SIMULATED street (reports/naricp_claim.md): naricp_p2pv2_plus with the
 # semantic one-hot classes as node features against its teacher p2p_icp (same 10 iterations, same test pairs),
 # at 11.3 m only, where ICP from the identity barely moves. Other bands dropped (null) to keep it to one
 # training; 32 nodes per scan (scans hold ~36 objects; a random subset is kept) so that it trains in minutes.
+# Won here (2-core CPU, seed 0, ~5 min): 3.28 m / 3.59 deg against the teacher's 10.57 m / 6.46 deg; read it with
+# the constant-motion prior (0.39 m / 2.74 deg, python -m bench.experiments.naricp_claim_prior): see the report.
 methods: [p2p_icp, naricp_p2pv2_plus]
 datasets: [street_sim]
 data_overrides:
