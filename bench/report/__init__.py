@@ -142,17 +142,19 @@ def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
         return None
     datasets = sorted({r["dataset"] for r in ok})
     methods = sorted({r["method"] for r in ok})
-    fig, axes = plt.subplots(1, 2, figsize=(max(8, 1.2 * len(methods) * len(datasets)), 4.2))
+    width = min(16.0, max(7.0, 1.5 + 0.3 * len(methods) * len(datasets)))
+    fig, axes = plt.subplots(2, 1, figsize=(width, 7.5), sharex=True)
     width = 0.8 / max(1, len(datasets))
     for ax, key, title in ((axes[0], "gt/rte_m", "RTE$^{GT}$ (m)"), (axes[1], "gt/rre_deg", "RRE$^{GT}$ (deg)")):
         for d_i, ds in enumerate(datasets):
             vals = [next((r.get(key, np.nan) for r in ok if r["method"] == m and r["dataset"] == ds), np.nan) for m in methods]
             ax.bar(np.arange(len(methods)) + d_i * width, vals, width, label=ds)
         ax.set_xticks(np.arange(len(methods)) + width * (len(datasets) - 1) / 2)
-        ax.set_xticklabels(methods, rotation=45, ha="right", fontsize=8)
+        ax.set_xticklabels(methods, rotation=30, ha="right", fontsize=8)
         ax.set_yscale("log")
+        ax.grid(axis="y", alpha=0.3)
         ax.set_title(title + " (mean over all pairs, lower is better)", fontsize=9)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, ncol=min(4, len(datasets)))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
