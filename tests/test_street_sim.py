@@ -59,3 +59,15 @@ def test_occlusion_hides_objects_behind_a_facade():
     seen = ss.observe(world, 0, np.random.default_rng(0), range_m=50.0, miss_prob=0.0)
     assert sorted(seen.classes.tolist()) == [50, 80]  # the pole behind the building is hidden
     assert seen.centroids[seen.classes == 80][0, 1] > 15
+
+
+def test_node_order_does_not_give_away_correspondences(tmp_path):
+    """Both scans of a street list objects in world order; the builder shuffles the target."""
+    from bench.config import data_config
+    from bench.data import street_sim
+
+    cfg = data_config("street_sim", "quick", {"sizes": {"train": 4, "val": 2, "test": 16}})
+    for name, sp in street_sim.build(cfg, 0, tmp_path, progress=False).items():
+        a = sp.test.adj_gt
+        on_diagonal = a.diagonal(dim1=1, dim2=2).sum().item() / max(1, a.sum().item())
+        assert on_diagonal < 0.1, (name, on_diagonal)

@@ -76,7 +76,8 @@ def _fix(obj: Objects, n: int, mode: str, rng: np.random.Generator, cols: dict[i
 
 def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int = 64, mode: str = "repeat",
                  seed: int = 0, meta: dict[str, Any] | None = None) -> PairSet:
-    """``P`` pairs padded to ``n`` nodes each side (seeded), with ``adj_gt`` and one-hot features."""
+    """``P`` pairs padded to ``n`` nodes each side (seeded), with ``adj_gt`` and one-hot features.
+    The target's nodes are shuffled: scans of one street list their objects in the same order."""
     cols = class_index(classes)
     F = len(classes)
     rng = np.random.default_rng(seed)
@@ -88,6 +89,8 @@ def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int =
     for k, p in enumerate(pairs):
         src[k], sm[k], sf[k] = _fix(p.src, n, mode, rng, cols, F)
         tgt[k], tm[k], tf[k] = _fix(p.tgt, n, mode, rng, cols, F)
+        order = rng.permutation(n)  # node order must not hint at correspondences (both scans list objects alike)
+        tgt[k], tm[k], tf[k] = tgt[k][order], tm[k][order], tf[k][order]
         T[k] = p.T_tgt_src
     src_t = torch.as_tensor(src, dtype=torch.float32)
     tgt_t = torch.as_tensor(tgt, dtype=torch.float32)

@@ -245,7 +245,7 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     root = _root(cfg)
     cfg["root"] = str(root.resolve())
     cache_dir = Path(cache_dir)
-    key = config_hash({"cfg": cfg, "seed": seed, "v": 1})
+    key = config_hash({"cfg": cfg, "seed": seed, "v": 2})  # v2: shuffled target nodes
     return {f"{NAME}@{v}": Splits(**{k: _from(d[k]) for k in SPLITS}) for v, d in
             cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key)).items()}
 

@@ -206,7 +206,7 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (meta ``simulated: True``); a band whose
     value is null is left out."""
     cfg = dict(cfg)
-    key = config_hash({"cfg": cfg, "seed": seed, "v": 1})
+    key = config_hash({"cfg": cfg, "seed": seed, "v": 2})  # v2: shuffled target nodes
     # a band set to null is dropped (``+data_overrides.street_sim.bands={"1.6": null}``: config merges cannot delete keys)
     bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()
              if v is not None}
