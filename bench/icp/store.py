@@ -6,7 +6,6 @@ This is the I/O edge of ``bench.icp``; the teachers themselves (``teacher.py``) 
 from __future__ import annotations
 
 import hashlib
-import sys
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, Sequence
@@ -129,18 +128,17 @@ def trajectories_for(
     key = cache.config_hash({"teacher": cfg_d, "pairs": pairs_fingerprint(pairs), "format": STORE_FORMAT})
 
     def build() -> dict[str, Any]:
+        from tqdm.auto import tqdm
+
         parts = []
         n = len(pairs)
-        for i, s in enumerate(range(0, n, batch_size)):
-            batch = pairs.batch(slice(s, min(n, s + batch_size)))
-            if device is not None:
-                batch = batch.to(device)
-            tr = run_icp(batch, cfg)
-            parts.append(_to_cpu(tr))
-            if progress:
-                print(f"\rbench: {cfg.algorithm} trajectories {min(n, s + batch_size)}/{n}", end="", file=sys.stderr)
-        if progress and n:
-            print(file=sys.stderr)
+        with tqdm(total=n, desc=f"{cfg.algorithm} trajectories", unit="pair", disable=not progress, leave=False) as bar:
+            for s in range(0, n, batch_size):
+                batch = pairs.batch(slice(s, min(n, s + batch_size)))
+                if device is not None:
+                    batch = batch.to(device)
+                parts.append(_to_cpu(run_icp(batch, cfg)))
+                bar.update(batch.batch_size)
         return _compact(trim_steps(concat(parts)))
 
     if cache_dir is None:
