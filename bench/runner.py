@@ -420,6 +420,7 @@ def _run_cell(tracker, suite_id: str, key: str, name: str, cls: type[Method], mc
                                 params)
     try:
         method = cls(**mcfg)
+        tracker.set_tags(run_id, {"bench.prepares": method.prepares})
         device = cfg.get("device", "cpu")
         if isinstance(method, Trainable):
             ckpt = Path(cfg["workdir"]) / ".bench" / "checkpoints" / suite_id / name / vname.replace("@", "_at_")
