@@ -184,7 +184,7 @@ def parse_ply(data: bytes, name: str = "cloud.ply") -> np.ndarray:
     if "vertex" not in names:
         raise _fail(name, "wrong PLY header: no 'vertex' element")
     vi = names.index("vertex")
-    vcount, vprops = elements[vi][1], elements[vi][2]
+    vprops = elements[vi][2]
     pnames = [p[0] for p in vprops]
     for axis in "xyz":
         if axis not in pnames:

@@ -304,7 +304,7 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     under the suite's id), and the results equal an uninterrupted run's."""
     import signal
 
-    from .tracking import Tracker, finite, provenance, resolve_uri
+    from .tracking import Tracker, provenance, resolve_uri
 
     cfg = _as_dict(cfg)
     workdir = Path(cfg["workdir"])

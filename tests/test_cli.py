@@ -4,7 +4,6 @@ import json
 import numpy as np
 import pytest
 
-from bench import geometry as G
 from bench.metrics import rre_deg, rte_m
 from conftest import run_cli
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 import pytest
 import torch
 
-from bench.api import PairBatch
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.icp import TeacherConfig, run_icp
 from bench.methods.naricp.model import NARConfig, NARModel

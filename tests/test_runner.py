@@ -1,9 +1,6 @@
 """The runner end to end into a temporary SQLite store, read back from MLflow."""
-import json
 
-import numpy as np
 import pytest
-import torch
 
 from bench import registry
 from bench.api import BenchError, Method, Registration

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     out = build(cfg, args.seed, Path(args.out), progress=not args.quiet)
     wall = time.perf_counter() - t0
-    pairs, nodes, classes, meta0 = {}, [], {}, None
+    pairs, meta0 = {}, None
     for name, splits in out.items():
         band = name.split("@", 1)[1]
         pairs[band] = sum(len(ps) for _, ps in splits.items())
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone door (``python -m bench.data.cli kitti ...``) until ``bench/cli.py`` wires it."""
+    """Stand-alone door: ``python -m bench.data.cli kitti ...`` (same as ``bench data kitti``)."""
     parser = argparse.ArgumentParser(prog="bench")
     add_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["data", *(argv if argv is not None else sys.argv[1:])])

@@ -429,7 +429,6 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             T_step = torch.where(active[:, None, None], T_step, eye)
         src_new = apply_transform(T_step, src_h)
         T_new = T_step @ T_acc
-        R_new = T_new[:, :3, :3]
 
         # ---- error e^(t) of the moved source over this iteration's correspondences
         a_s = apply_transform(T_step, s_pts) if t2s else src_new

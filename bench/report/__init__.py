@@ -45,7 +45,7 @@ def _fmt(row: dict[str, Any], key: str, fmt: str) -> str:
 
 def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "bench"):
     """The suite run and a list of cell rows ``{method, dataset, kind, status, metrics...}``."""
-    from ..tracking import CELL_TAG, Tracker, resolve_uri
+    from ..tracking import Tracker, resolve_uri
 
     tracker = Tracker(resolve_uri(uri), experiment, fallback=False)
     suite_id = tracker.last_suite() if suite == "last" else suite

@@ -9,7 +9,7 @@ rigid and the transform can be recovered after unscaling. Distances are divided 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import torch
 
