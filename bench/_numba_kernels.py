@@ -285,11 +285,38 @@ def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
     with the pivot guard of ``solve_normal_equations``; Euler update
     ``R = Rz(g) Ry(b) Rx(a)``. Returns ok (False: ``U`` is the identity)."""
     K = qp.shape[0]
-    J = np.empty(6)
     for a in range(6):
         JTr[a] = 0.0
         for c in range(6):
             JTJ[a, c] = 0.0
+    # the sums on scalars (registers), in the same order as the array version
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    r3 = 0.0
+    r4 = 0.0
+    r5 = 0.0
+    h00 = 0.0
+    h10 = 0.0
+    h11 = 0.0
+    h20 = 0.0
+    h21 = 0.0
+    h22 = 0.0
+    h30 = 0.0
+    h31 = 0.0
+    h32 = 0.0
+    h33 = 0.0
+    h40 = 0.0
+    h41 = 0.0
+    h42 = 0.0
+    h43 = 0.0
+    h44 = 0.0
+    h50 = 0.0
+    h51 = 0.0
+    h52 = 0.0
+    h53 = 0.0
+    h54 = 0.0
+    h55 = 0.0
     for k in range(K):
         wk = w[k]
         if wk == 0.0:
@@ -297,17 +324,73 @@ def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
         qx, qy, qz = qp[k, 0], qp[k, 1], qp[k, 2]
         nx, ny, nz = nr[k, 0], nr[k, 1], nr[k, 2]
         res = (qx - rp[k, 0]) * nx + (qy - rp[k, 1]) * ny + (qz - rp[k, 2]) * nz
-        J[0] = qy * nz - qz * ny
-        J[1] = qz * nx - qx * nz
-        J[2] = qx * ny - qy * nx
-        J[3] = nx
-        J[4] = ny
-        J[5] = nz
-        for a in range(6):
-            ja = J[a] * wk
-            JTr[a] += ja * res
-            for c in range(a + 1):
-                JTJ[a, c] += ja * J[c]
+        j0 = qy * nz - qz * ny
+        j1 = qz * nx - qx * nz
+        j2 = qx * ny - qy * nx
+        j3 = nx
+        j4 = ny
+        j5 = nz
+        ja = j0 * wk
+        r0 += ja * res
+        h00 += ja * j0
+        ja = j1 * wk
+        r1 += ja * res
+        h10 += ja * j0
+        h11 += ja * j1
+        ja = j2 * wk
+        r2 += ja * res
+        h20 += ja * j0
+        h21 += ja * j1
+        h22 += ja * j2
+        ja = j3 * wk
+        r3 += ja * res
+        h30 += ja * j0
+        h31 += ja * j1
+        h32 += ja * j2
+        h33 += ja * j3
+        ja = j4 * wk
+        r4 += ja * res
+        h40 += ja * j0
+        h41 += ja * j1
+        h42 += ja * j2
+        h43 += ja * j3
+        h44 += ja * j4
+        ja = j5 * wk
+        r5 += ja * res
+        h50 += ja * j0
+        h51 += ja * j1
+        h52 += ja * j2
+        h53 += ja * j3
+        h54 += ja * j4
+        h55 += ja * j5
+    JTr[0] = r0
+    JTJ[0, 0] = h00
+    JTr[1] = r1
+    JTJ[1, 0] = h10
+    JTJ[1, 1] = h11
+    JTr[2] = r2
+    JTJ[2, 0] = h20
+    JTJ[2, 1] = h21
+    JTJ[2, 2] = h22
+    JTr[3] = r3
+    JTJ[3, 0] = h30
+    JTJ[3, 1] = h31
+    JTJ[3, 2] = h32
+    JTJ[3, 3] = h33
+    JTr[4] = r4
+    JTJ[4, 0] = h40
+    JTJ[4, 1] = h41
+    JTJ[4, 2] = h42
+    JTJ[4, 3] = h43
+    JTJ[4, 4] = h44
+    JTr[5] = r5
+    JTJ[5, 0] = h50
+    JTJ[5, 1] = h51
+    JTJ[5, 2] = h52
+    JTJ[5, 3] = h53
+    JTJ[5, 4] = h54
+    JTJ[5, 5] = h55
+
     ok = True
     top = 0.0
     low = np.inf
@@ -333,9 +416,9 @@ def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
             T[a, c] = 1.0 if a == c else 0.0
     if not ok:
         return False
-    x = np.empty(6)
+    x = JTr  # solved in place (no allocation per call)
     for i in range(6):  # L y = JTr
-        v = JTr[i]
+        v = x[i]
         for c in range(i):
             v -= L[i, c] * x[c]
         x[i] = v / L[i, i]
@@ -576,57 +659,127 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
 
 
 @nj
-def cov(x, k, mask, use_mask, out):  # pragma: no cover - compiled
+def kth_smallest(cur, lo, hi, n, kk):  # pragma: no cover - compiled
+    """The ``kk``-th smallest (0-based) of ``cur[:n]`` (clobbered; ``lo``, ``hi`` scratch of
+    length ``n``): quickselect with branch-free three-way partitions around a median of
+    three, then ranks by counting once at most 8 are left. Always terminates (NaN too)."""
+    while n > 8:
+        x0, x1, x2 = cur[0], cur[n >> 1], cur[n - 1]
+        mn = min(x0, x1)
+        mx = max(x0, x1)
+        p = max(mn, min(mx, x2))
+        nl = 0
+        nh = 0
+        for j in range(n):
+            v = cur[j]
+            lo[nl] = v
+            hi[nh] = v
+            nl += v < p
+            nh += v > p
+        if kk < nl:
+            for j in range(nl):
+                cur[j] = lo[j]
+            n = nl
+        elif kk < n - nh:
+            return p
+        else:
+            kk -= n - nh
+            for j in range(nh):
+                cur[j] = hi[j]
+            n = nh
+    for j in range(n):
+        v = cur[j]
+        lt = 0
+        le = 0
+        for l in range(n):
+            lt += cur[l] < v
+            le += cur[l] <= v
+        if lt <= kk and kk < le:
+            return v
+    return cur[0]
+
+
+@nj
+def cov(x, k, mask, use_mask, out):
     """``bench.geometry.local_covariances``: for every point of ``x (B, N, 3)`` the
     covariance (divided by ``k``) of its ``k`` nearest real points (itself included;
     where fewer than ``k`` exist, the nearest one repeated) -> ``out (B, N, 3, 3)``.
-    Selection by insertion into a sorted list (ties to the lower index)."""
+    Neighbours: the ``k`` smallest squared distances, ties to the lower index (the set an
+    index-ordered stable insertion keeps). Per point: its row of distances (coordinates
+    copied to x/y/z arrays so the row vectorises; masked points at +inf), the ``k``-th
+    smallest by quickselect, then one branch-free pass in index order collecting those
+    below it and the first ties at it; mean and covariance over that index list."""
     B, N = x.shape[0], x.shape[1]
     ke = min(k, N)
-    d2 = np.empty(N)
-    bd = np.empty(ke + 1)
-    bi = np.empty(ke + 1, dtype=np.int64)
+    px = np.empty(N)
+    py = np.empty(N)
+    pz = np.empty(N)
+    mk = np.zeros(N)
+    row = np.empty(N)
+    cur = np.empty(N)
+    lo = np.empty(N)
+    hi = np.empty(N)
+    eq = np.empty(N, dtype=np.int64)
+    sel = np.empty(max(k, N), dtype=np.int64)
     for b in range(B):
+        for j in range(N):
+            px[j] = x[b, j, 0]
+            py[j] = x[b, j, 1]
+            pz[j] = x[b, j, 2]
+            if use_mask:
+                mk[j] = 0.0 if mask[b, j] else np.inf
         for i in range(N):
-            xi0, xi1, xi2 = x[b, i, 0], x[b, i, 1], x[b, i, 2]
+            xi0, xi1, xi2 = px[i], py[i], pz[i]
             for j in range(N):
-                e0 = x[b, j, 0] - xi0
-                e1 = x[b, j, 1] - xi1
-                e2 = x[b, j, 2] - xi2
-                d2[j] = e0 * e0 + e1 * e1 + e2 * e2
-                if use_mask and not mask[b, j]:
-                    d2[j] = np.inf
+                e0 = px[j] - xi0
+                e1 = py[j] - xi1
+                e2 = pz[j] - xi2
+                v = (e0 * e0 + e1 * e1 + e2 * e2) + mk[j]
+                row[j] = v
+                cur[j] = v
+            t = kth_smallest(cur, lo, hi, N, ke - 1)
             n = 0
+            ne = 0
             for j in range(N):
-                v = d2[j]
-                if n == ke and not v < bd[ke - 1]:
-                    continue
-                p = n if n < ke else ke - 1
-                while p > 0 and v < bd[p - 1]:
-                    bd[p] = bd[p - 1]
-                    bi[p] = bi[p - 1]
-                    p -= 1
-                bd[p] = v
-                bi[p] = j
-                if n < ke:
-                    n += 1
+                v = row[j]
+                sel[n] = j
+                eq[ne] = j
+                n += v < t
+                ne += v == t
+            if not t < np.inf:
+                ne = 0
+            for l in range(min(ne, ke - n)):
+                sel[n + l] = eq[l]
+            n += max(0, min(ne, ke - n))
+            if n < k:
+                best = np.inf
+                jb = 0
+                for j in range(N):
+                    if row[j] < best:
+                        best = row[j]
+                        jb = j
+                if n == 0:
+                    sel[0] = jb
+                    n = 1
+                for t2 in range(n, k):
+                    sel[t2] = jb
             m0 = 0.0
             m1 = 0.0
             m2 = 0.0
-            for t in range(k):
-                j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
-                m0 += x[b, j, 0]
-                m1 += x[b, j, 1]
-                m2 += x[b, j, 2]
+            for t2 in range(k):
+                j = sel[t2]
+                m0 += px[j]
+                m1 += py[j]
+                m2 += pz[j]
             m0 /= k
             m1 /= k
             m2 /= k
             c00 = c01 = c02 = c11 = c12 = c22 = 0.0
-            for t in range(k):
-                j = bi[t] if (t < ke and bd[t] < np.inf) else bi[0]
-                a0 = x[b, j, 0] - m0
-                a1 = x[b, j, 1] - m1
-                a2 = x[b, j, 2] - m2
+            for t2 in range(k):
+                j = sel[t2]
+                a0 = px[j] - m0
+                a1 = py[j] - m1
+                a2 = pz[j] - m2
                 c00 += a0 * a0
                 c01 += a0 * a1
                 c02 += a0 * a2
@@ -641,26 +794,150 @@ def cov(x, k, mask, use_mask, out):  # pragma: no cover - compiled
             out[b, i, 2, 2] = c22 / k
 
 
+@nj
+def jacobi3(a00, a01, a02, a10, a11, a12, a20, a21, a22):  # pragma: no cover
+    """``jacobi_sym`` for one 3x3 matrix, unrolled on scalars (the same rotations in the
+    same order, so the same bits): returns the diagonal after the sweeps (eigenvalues)
+    and the eigenvectors ``V`` row-major, ``(l0, l1, l2, v00, v01, ..., v22)``."""
+    v00, v01, v02 = 1.0, 0.0, 0.0
+    v10, v11, v12 = 0.0, 1.0, 0.0
+    v20, v21, v22 = 0.0, 0.0, 1.0
+    scale = 0.0
+    scale += a00 * a00
+    scale += a01 * a01
+    scale += a02 * a02
+    scale += a10 * a10
+    scale += a11 * a11
+    scale += a12 * a12
+    scale += a20 * a20
+    scale += a21 * a21
+    scale += a22 * a22
+    for _sweep in range(50):
+        off = 0.0
+        off += a01 * a01
+        off += a02 * a02
+        off += a12 * a12
+        if off <= 1e-34 * scale or off == 0.0:
+            break
+        apq = a01
+        if apq != 0.0:
+            theta = (a11 - a00) / (2.0 * apq)
+            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            akp, akq = a00, a01
+            a00 = c * akp - s * akq
+            a01 = s * akp + c * akq
+            akp, akq = a10, a11
+            a10 = c * akp - s * akq
+            a11 = s * akp + c * akq
+            akp, akq = a20, a21
+            a20 = c * akp - s * akq
+            a21 = s * akp + c * akq
+            apk, aqk = a00, a10
+            a00 = c * apk - s * aqk
+            a10 = s * apk + c * aqk
+            apk, aqk = a01, a11
+            a01 = c * apk - s * aqk
+            a11 = s * apk + c * aqk
+            apk, aqk = a02, a12
+            a02 = c * apk - s * aqk
+            a12 = s * apk + c * aqk
+            vkp, vkq = v00, v01
+            v00 = c * vkp - s * vkq
+            v01 = s * vkp + c * vkq
+            vkp, vkq = v10, v11
+            v10 = c * vkp - s * vkq
+            v11 = s * vkp + c * vkq
+            vkp, vkq = v20, v21
+            v20 = c * vkp - s * vkq
+            v21 = s * vkp + c * vkq
+        apq = a02
+        if apq != 0.0:
+            theta = (a22 - a00) / (2.0 * apq)
+            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            akp, akq = a00, a02
+            a00 = c * akp - s * akq
+            a02 = s * akp + c * akq
+            akp, akq = a10, a12
+            a10 = c * akp - s * akq
+            a12 = s * akp + c * akq
+            akp, akq = a20, a22
+            a20 = c * akp - s * akq
+            a22 = s * akp + c * akq
+            apk, aqk = a00, a20
+            a00 = c * apk - s * aqk
+            a20 = s * apk + c * aqk
+            apk, aqk = a01, a21
+            a01 = c * apk - s * aqk
+            a21 = s * apk + c * aqk
+            apk, aqk = a02, a22
+            a02 = c * apk - s * aqk
+            a22 = s * apk + c * aqk
+            vkp, vkq = v00, v02
+            v00 = c * vkp - s * vkq
+            v02 = s * vkp + c * vkq
+            vkp, vkq = v10, v12
+            v10 = c * vkp - s * vkq
+            v12 = s * vkp + c * vkq
+            vkp, vkq = v20, v22
+            v20 = c * vkp - s * vkq
+            v22 = s * vkp + c * vkq
+        apq = a12
+        if apq != 0.0:
+            theta = (a22 - a11) / (2.0 * apq)
+            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            akp, akq = a01, a02
+            a01 = c * akp - s * akq
+            a02 = s * akp + c * akq
+            akp, akq = a11, a12
+            a11 = c * akp - s * akq
+            a12 = s * akp + c * akq
+            akp, akq = a21, a22
+            a21 = c * akp - s * akq
+            a22 = s * akp + c * akq
+            apk, aqk = a10, a20
+            a10 = c * apk - s * aqk
+            a20 = s * apk + c * aqk
+            apk, aqk = a11, a21
+            a11 = c * apk - s * aqk
+            a21 = s * apk + c * aqk
+            apk, aqk = a12, a22
+            a12 = c * apk - s * aqk
+            a22 = s * apk + c * aqk
+            vkp, vkq = v01, v02
+            v01 = c * vkp - s * vkq
+            v02 = s * vkp + c * vkq
+            vkp, vkq = v11, v12
+            v11 = c * vkp - s * vkq
+            v12 = s * vkp + c * vkq
+            vkp, vkq = v21, v22
+            v21 = c * vkp - s * vkq
+            v22 = s * vkp + c * vkq
+    return a00, a11, a22, v00, v01, v02, v10, v11, v12, v20, v21, v22
+
 
 @nj
 def nrm(C, out):  # pragma: no cover - compiled
     """``bench.geometry.normals`` from covariances ``C (P, 3, 3)``: the eigenvector of
-    the smallest eigenvalue (cyclic Jacobi), ``+z`` where the largest eigenvalue is
+    the smallest eigenvalue (cyclic Jacobi, ``jacobi3``), ``+z`` where the largest eigenvalue is
     <= 1e-12, flipped so that its largest-magnitude component (first on ties) is positive."""
-    A = np.empty((3, 3))
-    V = np.empty((3, 3))
     for p in range(C.shape[0]):
-        for a in range(3):
-            for c in range(3):
-                A[a, c] = C[p, a, c]
-        jacobi_sym(A, V)
-        i0 = 0
-        top = A[0, 0]
-        for i in range(1, 3):
-            if A[i, i] < A[i0, i0]:
-                i0 = i
-            top = max(top, A[i, i])
-        n0, n1, n2 = V[0, i0], V[1, i0], V[2, i0]
+        l0, l1, l2, v00, v01, v02, v10, v11, v12, v20, v21, v22 = jacobi3(
+            C[p, 0, 0], C[p, 0, 1], C[p, 0, 2], C[p, 1, 0], C[p, 1, 1], C[p, 1, 2],
+            C[p, 2, 0], C[p, 2, 1], C[p, 2, 2])
+        n0, n1, n2 = v00, v10, v20
+        lo = l0
+        if l1 < lo:
+            n0, n1, n2 = v01, v11, v21
+            lo = l1
+        if l2 < lo:
+            n0, n1, n2 = v02, v12, v22
+        top = max(max(l0, l1), l2)
         if top <= 1e-12:
             n0, n1, n2 = 0.0, 0.0, 1.0
         big = n0
