@@ -114,10 +114,13 @@ def jacobi_sym(A, V):  # pragma: no cover
 
 
 @nj
-def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2):  # pragma: no cover
+def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs):  # pragma: no cover
     """The nearest-neighbour kernel above for one pair: ``q (Q, 3)``, ``r (R, 3)``; the
     running best index is kept as a float64 (exact) so that the compare-and-select
-    works on lanes of one width."""
+    works on lanes of one width. ``rs (5, R)`` scratch: the real reference points
+    (``-2 x``, ``-2 y``, ``-2 z``, ``|x|^2``, index) in index order, then the query loop
+    takes them 4 at a time (register-blocked: each query's running best is loaded
+    and stored once per block, the scores and strict ``<`` in index order unchanged)."""
     Q, R = q.shape[0], r.shape[0]
     cx = 0.0
     cy = 0.0
@@ -135,22 +138,56 @@ def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2):  # pragma:
         qz[i] = q[i, 2] - cz
         bv[i] = np.inf
         bi[i] = 0.0
+    nr = 0
     for j in range(R):
         if use_mask and not rmask[j]:
             continue
         x = r[j, 0] - cx
         y = r[j, 1] - cy
         z = r[j, 2] - cz
-        rx = -2.0 * x
-        ry = -2.0 * y
-        rz = -2.0 * z
-        rr = x * x + y * y + z * z
-        fj = float(j)
+        rs[0, nr] = -2.0 * x
+        rs[1, nr] = -2.0 * y
+        rs[2, nr] = -2.0 * z
+        rs[3, nr] = x * x + y * y + z * z
+        rs[4, nr] = float(j)
+        nr += 1
+    j = 0
+    while j + 4 <= nr:
+        x0, y0, z0, w0, f0 = rs[0, j + 0], rs[1, j + 0], rs[2, j + 0], rs[3, j + 0], rs[4, j + 0]
+        x1, y1, z1, w1, f1 = rs[0, j + 1], rs[1, j + 1], rs[2, j + 1], rs[3, j + 1], rs[4, j + 1]
+        x2, y2, z2, w2, f2 = rs[0, j + 2], rs[1, j + 2], rs[2, j + 2], rs[3, j + 2], rs[4, j + 2]
+        x3, y3, z3, w3, f3 = rs[0, j + 3], rs[1, j + 3], rs[2, j + 3], rs[3, j + 3], rs[4, j + 3]
+        for i in range(Q):
+            a, b_, c = qx[i], qy[i], qz[i]
+            v = bv[i]
+            k = bi[i]
+            s = a * x0 + b_ * y0 + c * z0 + w0
+            m = s < v
+            v = s if m else v
+            k = f0 if m else k
+            s = a * x1 + b_ * y1 + c * z1 + w1
+            m = s < v
+            v = s if m else v
+            k = f1 if m else k
+            s = a * x2 + b_ * y2 + c * z2 + w2
+            m = s < v
+            v = s if m else v
+            k = f2 if m else k
+            s = a * x3 + b_ * y3 + c * z3 + w3
+            m = s < v
+            v = s if m else v
+            k = f3 if m else k
+            bv[i] = v
+            bi[i] = k
+        j += 4
+    while j < nr:
+        rx, ry, rz, rr, fj = rs[0, j], rs[1, j], rs[2, j], rs[3, j], rs[4, j]
         for i in range(Q):
             s = qx[i] * rx + qy[i] * ry + qz[i] * rz + rr
             m = s < bv[i]
             bv[i] = s if m else bv[i]
             bi[i] = fj if m else bi[i]
+        j += 1
     for i in range(Q):
         k = int(bi[i])
         out_i[i] = k
@@ -458,6 +495,7 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
     qz = np.empty(Q)
     bv = np.empty(Q)
     bi = np.empty(Q)
+    rs = np.empty((5, R))
     idx = np.empty(Q, dtype=np.int64)
     d2 = np.empty(Q)
     dist = np.empty(Q)
@@ -482,7 +520,8 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
     JTr = np.empty(6)
     Lc = np.empty((6, 6))
     U = np.empty((4, 4))
-    dv = np.empty(3)
+    e2s = np.empty(Q)
+    pes = np.empty(Q)
     for b in range(B):
         qm = tm[b] if t2s else sm[b]
         rm = sm[b] if t2s else tm[b]
@@ -496,9 +535,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 W[a, c] = 1.0 if a == c else 0.0
         # step 0: the initial state
         if t2s:
-            nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+            nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
         else:
-            nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+            nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
         for i in range(Q):
             if qm[i]:
                 dist[i] = np.sqrt(max(d2[i], 0.0))
@@ -525,9 +564,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
         for k in range(max_it):
             if k > 0:
                 if t2s:
-                    nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                    nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
                 else:
-                    nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2)
+                    nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
                 for i in range(Q):
                     if qm[i]:
                         dist[i] = np.sqrt(max(d2[i], 0.0))
@@ -578,30 +617,43 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 for c in range(4):
                     T_new[a, c] = (T_step[a, 0] * T_acc[0, c] + T_step[a, 1] * T_acc[1, c]
                                    + T_step[a, 2] * T_acc[2, c] + T_step[a, 3] * T_acc[3, c])
+            # the step's error: the per-point terms in branch-free loops (they vectorise; the
+            # same expressions as one loop over the axes), then their weighted sum in order
+            t00, t01, t02, t03 = T_step[0, 0], T_step[0, 1], T_step[0, 2], T_step[0, 3]
+            t10, t11, t12, t13 = T_step[1, 0], T_step[1, 1], T_step[1, 2], T_step[1, 3]
+            t20, t21, t22, t23 = T_step[2, 0], T_step[2, 1], T_step[2, 2], T_step[2, 3]
+            if t2s:
+                for i in range(Q):
+                    s0, s1, s2 = sp[i, 0], sp[i, 1], sp[i, 2]
+                    e_x = ((s0 * t00 + s1 * t01 + s2 * t02) + t03) - tp[i, 0]
+                    e_y = ((s0 * t10 + s1 * t11 + s2 * t12) + t13) - tp[i, 1]
+                    e_z = ((s0 * t20 + s1 * t21 + s2 * t22) + t23) - tp[i, 2]
+                    e2 = e_x * e_x + e_y * e_y + e_z * e_z
+                    e2s[i] = e2
+                    dpost[i] = np.sqrt(e2) if qm[i] else 0.0
+                    if p2l:  # squared point-to-plane distance, the normal moved with the step
+                        m0, m1, m2 = nr[i, 0], nr[i, 1], nr[i, 2]
+                        pe = (e_x * (m0 * t00 + m1 * t01 + m2 * t02) + e_y * (m0 * t10 + m1 * t11 + m2 * t12)
+                              + e_z * (m0 * t20 + m1 * t21 + m2 * t22))
+                        pes[i] = pe * pe
+            else:
+                for i in range(Q):
+                    e_x = src_new[i, 0] - tp[i, 0]
+                    e_y = src_new[i, 1] - tp[i, 1]
+                    e_z = src_new[i, 2] - tp[i, 2]
+                    e2 = e_x * e_x + e_y * e_y + e_z * e_z
+                    e2s[i] = e2
+                    dpost[i] = np.sqrt(e2) if qm[i] else 0.0
+                    if p2l:
+                        pe = e_x * nr[i, 0] + e_y * nr[i, 1] + e_z * nr[i, 2]
+                        pes[i] = pe * pe
             err = 0.0
-            for i in range(Q):
-                e2 = 0.0
-                for a in range(3):
-                    if t2s:
-                        m_a = (sp[i, 0] * T_step[a, 0] + sp[i, 1] * T_step[a, 1]
-                               + sp[i, 2] * T_step[a, 2]) + T_step[a, 3]
-                    else:
-                        m_a = src_new[i, a]
-                    d = m_a - tp[i, a]
-                    e2 += d * d
-                    dv[a] = d
-                if p2l:  # squared point-to-plane distance, the normal moved with the step
-                    pe = 0.0
-                    for a in range(3):
-                        if t2s:
-                            na = nr[i, 0] * T_step[a, 0] + nr[i, 1] * T_step[a, 1] + nr[i, 2] * T_step[a, 2]
-                        else:
-                            na = nr[i, a]
-                        pe += dv[a] * na
-                    err += w[i] * (pe * pe)
-                else:
-                    err += w[i] * e2
-                dpost[i] = np.sqrt(e2) if qm[i] else 0.0
+            if p2l:
+                for i in range(Q):
+                    err += w[i] * pes[i]
+            else:
+                for i in range(Q):
+                    err += w[i] * e2s[i]
             if np.isnan(err):
                 err = np.inf
             deg = not ok
@@ -795,149 +847,149 @@ def cov(x, k, mask, use_mask, out):
 
 
 @nj
-def jacobi3(a00, a01, a02, a10, a11, a12, a20, a21, a22):  # pragma: no cover
-    """``jacobi_sym`` for one 3x3 matrix, unrolled on scalars (the same rotations in the
-    same order, so the same bits): returns the diagonal after the sweeps (eigenvalues)
-    and the eigenvectors ``V`` row-major, ``(l0, l1, l2, v00, v01, ..., v22)``."""
-    v00, v01, v02 = 1.0, 0.0, 0.0
-    v10, v11, v12 = 0.0, 1.0, 0.0
-    v20, v21, v22 = 0.0, 0.0, 1.0
-    scale = 0.0
-    scale += a00 * a00
-    scale += a01 * a01
-    scale += a02 * a02
-    scale += a10 * a10
-    scale += a11 * a11
-    scale += a12 * a12
-    scale += a20 * a20
-    scale += a21 * a21
-    scale += a22 * a22
-    for _sweep in range(50):
-        off = 0.0
-        off += a01 * a01
-        off += a02 * a02
-        off += a12 * a12
-        if off <= 1e-34 * scale or off == 0.0:
-            break
-        apq = a01
-        if apq != 0.0:
-            theta = (a11 - a00) / (2.0 * apq)
-            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-            c = 1.0 / np.sqrt(t * t + 1.0)
-            s = t * c
-            akp, akq = a00, a01
-            a00 = c * akp - s * akq
-            a01 = s * akp + c * akq
-            akp, akq = a10, a11
-            a10 = c * akp - s * akq
-            a11 = s * akp + c * akq
-            akp, akq = a20, a21
-            a20 = c * akp - s * akq
-            a21 = s * akp + c * akq
-            apk, aqk = a00, a10
-            a00 = c * apk - s * aqk
-            a10 = s * apk + c * aqk
-            apk, aqk = a01, a11
-            a01 = c * apk - s * aqk
-            a11 = s * apk + c * aqk
-            apk, aqk = a02, a12
-            a02 = c * apk - s * aqk
-            a12 = s * apk + c * aqk
-            vkp, vkq = v00, v01
-            v00 = c * vkp - s * vkq
-            v01 = s * vkp + c * vkq
-            vkp, vkq = v10, v11
-            v10 = c * vkp - s * vkq
-            v11 = s * vkp + c * vkq
-            vkp, vkq = v20, v21
-            v20 = c * vkp - s * vkq
-            v21 = s * vkp + c * vkq
-        apq = a02
-        if apq != 0.0:
-            theta = (a22 - a00) / (2.0 * apq)
-            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-            c = 1.0 / np.sqrt(t * t + 1.0)
-            s = t * c
-            akp, akq = a00, a02
-            a00 = c * akp - s * akq
-            a02 = s * akp + c * akq
-            akp, akq = a10, a12
-            a10 = c * akp - s * akq
-            a12 = s * akp + c * akq
-            akp, akq = a20, a22
-            a20 = c * akp - s * akq
-            a22 = s * akp + c * akq
-            apk, aqk = a00, a20
-            a00 = c * apk - s * aqk
-            a20 = s * apk + c * aqk
-            apk, aqk = a01, a21
-            a01 = c * apk - s * aqk
-            a21 = s * apk + c * aqk
-            apk, aqk = a02, a22
-            a02 = c * apk - s * aqk
-            a22 = s * apk + c * aqk
-            vkp, vkq = v00, v02
-            v00 = c * vkp - s * vkq
-            v02 = s * vkp + c * vkq
-            vkp, vkq = v10, v12
-            v10 = c * vkp - s * vkq
-            v12 = s * vkp + c * vkq
-            vkp, vkq = v20, v22
-            v20 = c * vkp - s * vkq
-            v22 = s * vkp + c * vkq
-        apq = a12
-        if apq != 0.0:
-            theta = (a22 - a11) / (2.0 * apq)
-            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-            c = 1.0 / np.sqrt(t * t + 1.0)
-            s = t * c
-            akp, akq = a01, a02
-            a01 = c * akp - s * akq
-            a02 = s * akp + c * akq
-            akp, akq = a11, a12
-            a11 = c * akp - s * akq
-            a12 = s * akp + c * akq
-            akp, akq = a21, a22
-            a21 = c * akp - s * akq
-            a22 = s * akp + c * akq
-            apk, aqk = a10, a20
-            a10 = c * apk - s * aqk
-            a20 = s * apk + c * aqk
-            apk, aqk = a11, a21
-            a11 = c * apk - s * aqk
-            a21 = s * apk + c * aqk
-            apk, aqk = a12, a22
-            a12 = c * apk - s * aqk
-            a22 = s * apk + c * aqk
-            vkp, vkq = v01, v02
-            v01 = c * vkp - s * vkq
-            v02 = s * vkp + c * vkq
-            vkp, vkq = v11, v12
-            v11 = c * vkp - s * vkq
-            v12 = s * vkp + c * vkq
-            vkp, vkq = v21, v22
-            v21 = c * vkp - s * vkq
-            v22 = s * vkp + c * vkq
-    return a00, a11, a22, v00, v01, v02, v10, v11, v12, v20, v21, v22
+def _evec_of(a00, a01, a02, a11, a12, a22, ev):  # pragma: no cover - compiled
+    """Unit eigenvector of the symmetric 3x3 for eigenvalue ``ev`` (taken as simple): the
+    largest of the three cross products of the rows of ``A - ev I``."""
+    r00 = a00 - ev
+    r11 = a11 - ev
+    r22 = a22 - ev
+    # row0 = (r00, a01, a02), row1 = (a01, r11, a12), row2 = (a02, a12, r22)
+    x0 = a01 * a12 - a02 * r11
+    x1 = a02 * a01 - r00 * a12
+    x2 = r00 * r11 - a01 * a01
+    y0 = a01 * r22 - a02 * a12
+    y1 = a02 * a02 - r00 * r22
+    y2 = r00 * a12 - a01 * a02
+    z0 = r11 * r22 - a12 * a12
+    z1 = a12 * a02 - a01 * r22
+    z2 = a01 * a12 - r11 * a02
+    d0 = x0 * x0 + x1 * x1 + x2 * x2
+    d1 = y0 * y0 + y1 * y1 + y2 * y2
+    d2 = z0 * z0 + z1 * z1 + z2 * z2
+    if d0 >= d1 and d0 >= d2:
+        s = 1.0 / np.sqrt(d0)
+        return x0 * s, x1 * s, x2 * s
+    if d1 >= d2:
+        s = 1.0 / np.sqrt(d1)
+        return y0 * s, y1 * s, y2 * s
+    s = 1.0 / np.sqrt(d2)
+    return z0 * s, z1 * s, z2 * s
+
+
+@nj
+def _evec_in_complement(a00, a01, a02, a11, a12, a22, w0, w1, w2, ev):  # pragma: no cover
+    """Unit eigenvector for ``ev`` orthogonal to the unit eigenvector ``w``: the 2x2 problem
+    on an orthonormal basis ``U``, ``V`` of ``w``'s complement (Eberly, robust 3x3)."""
+    if abs(w0) > abs(w1):
+        il = 1.0 / np.sqrt(w0 * w0 + w2 * w2)
+        u0, u1, u2 = -w2 * il, 0.0, w0 * il
+    else:
+        il = 1.0 / np.sqrt(w1 * w1 + w2 * w2)
+        u0, u1, u2 = 0.0, w2 * il, -w1 * il
+    v0 = w1 * u2 - w2 * u1
+    v1 = w2 * u0 - w0 * u2
+    v2 = w0 * u1 - w1 * u0
+    au0 = a00 * u0 + a01 * u1 + a02 * u2
+    au1 = a01 * u0 + a11 * u1 + a12 * u2
+    au2 = a02 * u0 + a12 * u1 + a22 * u2
+    av0 = a00 * v0 + a01 * v1 + a02 * v2
+    av1 = a01 * v0 + a11 * v1 + a12 * v2
+    av2 = a02 * v0 + a12 * v1 + a22 * v2
+    m00 = u0 * au0 + u1 * au1 + u2 * au2 - ev
+    m01 = u0 * av0 + u1 * av1 + u2 * av2
+    m11 = v0 * av0 + v1 * av1 + v2 * av2 - ev
+    b00, b01, b11 = abs(m00), abs(m01), abs(m11)
+    if b00 >= b11:
+        if max(b00, b01) > 0.0:
+            if b00 >= b01:
+                m01 /= m00
+                m00 = 1.0 / np.sqrt(1.0 + m01 * m01)
+                m01 *= m00
+            else:
+                m00 /= m01
+                m01 = 1.0 / np.sqrt(1.0 + m00 * m00)
+                m00 *= m01
+            return m01 * u0 - m00 * v0, m01 * u1 - m00 * v1, m01 * u2 - m00 * v2
+        return u0, u1, u2
+    if max(b11, b01) > 0.0:
+        if b11 >= b01:
+            m01 /= m11
+            m11 = 1.0 / np.sqrt(1.0 + m01 * m01)
+            m01 *= m11
+        else:
+            m11 /= m01
+            m01 = 1.0 / np.sqrt(1.0 + m11 * m11)
+            m11 *= m01
+        return m11 * u0 - m01 * v0, m11 * u1 - m01 * v1, m11 * u2 - m01 * v2
+    return u0, u1, u2
+
+
+@nj
+def min_eig3(a00, a01, a02, a11, a12, a22):  # pragma: no cover
+    """Closed form for a symmetric 3x3 (upper triangle given): ``(n0, n1, n2, top)``, the unit
+    eigenvector of the smallest eigenvalue and the largest eigenvalue. The eigenvalues by the
+    trigonometric formula on the matrix scaled by its largest |entry|; the eigenvector of the
+    well-separated extreme one by cross products of the rows of ``A - l I``, the others in its
+    orthogonal complement (Eberly, "A Robust Eigensolver for 3x3 Symmetric Matrices", the
+    scheme of Open3D's ``FastEigen3x3`` for its normals). A diagonal matrix gives the axis of
+    its smallest entry (first on ties), the zero matrix ``(1, 0, 0)`` with ``top = 0``, NaN or
+    inf entries NaN."""
+    sc = max(max(max(abs(a00), abs(a01)), max(abs(a02), abs(a11))), max(abs(a12), abs(a22)))
+    if sc == 0.0:  # the zero matrix
+        return 1.0, 0.0, 0.0, 0.0
+    if not sc < np.inf:  # NaN or inf entries: NaN out
+        return np.nan, np.nan, np.nan, np.nan
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    if off == 0.0:  # diagonal: the axis of the smallest entry, first on ties
+        n0, n1, n2, lo = 1.0, 0.0, 0.0, a00
+        if a11 < lo:
+            n0, n1, n2, lo = 0.0, 1.0, 0.0, a11
+        if a22 < lo:
+            n0, n1, n2 = 0.0, 0.0, 1.0
+        return n0, n1, n2, max(max(a00, a11), a22)
+    inv = 1.0 / sc
+    a00 *= inv
+    a01 *= inv
+    a02 *= inv
+    a11 *= inv
+    a12 *= inv
+    a22 *= inv
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    b00 = a00 - q
+    b11 = a11 - q
+    b22 = a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    c00 = b11 * b22 - a12 * a12
+    c01 = a01 * b22 - a12 * a02
+    c02 = a01 * a12 - b11 * a02
+    hd = 0.5 * (b00 * c00 - a01 * c01 + a02 * c02) / (p * p * p)
+    hd = min(max(hd, -1.0), 1.0)
+    ang = np.arccos(hd) / 3.0
+    beta2 = 2.0 * np.cos(ang)
+    beta0 = 2.0 * np.cos(ang + 2.09439510239319549)
+    beta1 = -(beta0 + beta2)
+    e0 = q + p * beta0
+    e1 = q + p * beta1
+    e2 = q + p * beta2
+    if hd < 0.0:  # the smallest is the well-separated one
+        n0, n1, n2 = _evec_of(a00, a01, a02, a11, a12, a22, e0)
+    else:  # the largest is: it first, then the middle in its complement, the smallest by cross product
+        w0, w1, w2 = _evec_of(a00, a01, a02, a11, a12, a22, e2)
+        v0, v1, v2 = _evec_in_complement(a00, a01, a02, a11, a12, a22, w0, w1, w2, e1)
+        n0 = v1 * w2 - v2 * w1
+        n1 = v2 * w0 - v0 * w2
+        n2 = v0 * w1 - v1 * w0
+    return n0, n1, n2, e2 * sc
 
 
 @nj
 def nrm(C, out):  # pragma: no cover - compiled
     """``bench.geometry.normals`` from covariances ``C (P, 3, 3)``: the eigenvector of
-    the smallest eigenvalue (cyclic Jacobi, ``jacobi3``), ``+z`` where the largest eigenvalue is
+    the smallest eigenvalue (closed form, ``min_eig3``), ``+z`` where the largest eigenvalue is
     <= 1e-12, flipped so that its largest-magnitude component (first on ties) is positive."""
     for p in range(C.shape[0]):
-        l0, l1, l2, v00, v01, v02, v10, v11, v12, v20, v21, v22 = jacobi3(
-            C[p, 0, 0], C[p, 0, 1], C[p, 0, 2], C[p, 1, 0], C[p, 1, 1], C[p, 1, 2],
-            C[p, 2, 0], C[p, 2, 1], C[p, 2, 2])
-        n0, n1, n2 = v00, v10, v20
-        lo = l0
-        if l1 < lo:
-            n0, n1, n2 = v01, v11, v21
-            lo = l1
-        if l2 < lo:
-            n0, n1, n2 = v02, v12, v22
-        top = max(max(l0, l1), l2)
+        n0, n1, n2, top = min_eig3(C[p, 0, 0], C[p, 0, 1], C[p, 0, 2], C[p, 1, 1], C[p, 1, 2], C[p, 2, 2])
         if top <= 1e-12:
             n0, n1, n2 = 0.0, 0.0, 1.0
         big = n0
@@ -949,7 +1001,6 @@ def nrm(C, out):  # pragma: no cover - compiled
         out[p, 0] = n0 * sg
         out[p, 1] = n1 * sg
         out[p, 2] = n2 * sg
-
 
 
 @nj

@@ -307,7 +307,7 @@ def normals(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
     if C.device.type == "cpu" and C.dtype == torch.float64 and not (torch.is_grad_enabled() and C.requires_grad):
         from . import _kernels
 
-        if _kernels.available():  # the same rule with a compiled 3x3 Jacobi instead of LAPACK
+        if _kernels.available():  # the same rule with a compiled closed-form 3x3 eigensolver instead of LAPACK
             flat = C.detach().reshape(-1, 3, 3).contiguous().numpy()
             return torch.from_numpy(_kernels.normals_from_cov_f64(flat)).reshape(*C.shape[:-2], 3)
     evals, evecs = torch.linalg.eigh(C.double())
