@@ -41,11 +41,14 @@ def _padded_batch():
     return b
 
 
-@pytest.mark.parametrize("processor", sorted(PROCESSORS))
-def test_padded_nodes_have_no_influence(processor):
+@pytest.mark.parametrize("processor,options", [(p, {}) for p in sorted(PROCESSORS)] + [
+    ("triplet_mpnn", {"descriptor_edges": True, "out_positions": "pointer"}),
+    ("mpnn", {"descriptor_edges": True, "out_positions": "pointer"})])
+def test_padded_nodes_have_no_influence(processor, options):
     torch.manual_seed(0)
     b = _padded_batch()
-    model = NARModel(NARConfig(hidden=16, processor=processor, plus=True, feat_dim=2, descriptor_k=3)).eval()
+    model = NARModel(NARConfig(hidden=16, processor=processor, plus=True, feat_dim=2, descriptor_k=3,
+                               **options)).eval()
     g = torch.Generator().manual_seed(5)
     feat_s, feat_t = torch.randn(*b.src.shape[:2], 2, generator=g), torch.randn(*b.tgt.shape[:2], 2, generator=g)
     b = b.replace(src_feat=feat_s, tgt_feat=feat_t)
@@ -143,3 +146,38 @@ def test_gradient_checkpointing_gives_the_same_loss_and_gradients():
     assert abs(grads[0][0] - grads[1][0]) < 1e-6
     for g0, g1 in zip(grads[0][1], grads[1][1]):
         torch.testing.assert_close(g0, g1, atol=1e-5, rtol=1e-4)
+
+
+def test_pointer_positions_put_every_source_node_on_a_target_node():
+    torch.manual_seed(0)
+    b = _padded_batch()
+    model = NARModel(NARConfig(hidden=16, plus=True, descriptor_k=3, descriptor_edges=True,
+                               out_positions="pointer")).eval()
+    r = model.rollout(b, 4)
+    sm, tm = b.masks()
+    d = torch.cdist(r["src_final"], b.tgt).masked_fill(~tm[:, None, :], float("inf")).amin(2)
+    assert (d[sm] < 1e-4).all()  # argmax decoding: on a real target node, never on padding
+    w = r["weights"]
+    assert (w[~sm] == 0).all() and (w[sm] > 0).all() and (w <= 1).all()
+    with pytest.raises(ValueError, match="out_positions"):
+        NARModel(NARConfig(hidden=8, out_positions="nearest"))
+    with pytest.raises(ValueError, match="descriptor_k"):
+        NARModel(NARConfig(hidden=8, descriptor_edges=True))
+
+
+def test_descriptor_differences_vanish_at_the_true_correspondences_whatever_the_motion():
+    from bench.geometry import apply_transform, make_transform, random_rotation
+    from bench.methods.naricp.graph import shape_descriptor
+
+    g = torch.Generator().manual_seed(1)
+    src = torch.rand(2, 12, 3, generator=g) * 80 - 40
+    perm = torch.randperm(12, generator=g)
+    T = make_transform(random_rotation(2, 180, generator=g), torch.randn(2, 3, generator=g) * 5)
+    tgt = apply_transform(T, src)[:, perm]
+    m = torch.ones(2, 12, dtype=torch.bool)
+    one = torch.ones(2)
+    d_src, d_tgt = shape_descriptor(src, m, 4, one), shape_descriptor(tgt, m, 4, one)
+    diff = (d_src[:, :, None] - d_tgt[:, None, :]).abs().sum(-1)  # what the edge probe encodes
+    true = diff[:, perm, torch.arange(12)]  # source perm[j] is target j
+    assert true.max() < 1e-3
+    assert (diff + 1e9 * torch.eye(12)[perm].T[None]).amin() > 1e-2  # every wrong pair differs

@@ -12,6 +12,8 @@ use_pos: false            # CLRS node positions; off: the synthetic builder keep
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
 residual_positions: true
 descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
+descriptor_edges: false   # with descriptor_k > 0: their per-edge differences |d_i - d_j| as a static edge probe (not in the paper)
+out_positions: offset     # offset (regressed, the paper) | pointer (final moved source read off the final correspondences; not in the paper)
 alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
 teacher_forcing: 0.1
 lr: 1.0e-3

@@ -5,7 +5,11 @@ Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge feature
 ``[max over real nodes of h_t, graph_fts]``.
 
 * scalar node (moved source, 3D): ``Linear(h_t)``; with ``residual_positions`` the
-  prediction is an offset added to the current moved source.
+  prediction is an offset added to the current moved source. The output decoder of the
+  final moved source may instead be a pointer (``out_positions="pointer"``): every source
+  node's softmax over the target nodes, with the logits of the final correspondences
+  (``adj_final``, below), weights the target positions, so the final moved source is read
+  off the predicted final correspondences (and both losses train the same logits).
 * mask edge (correspondences): logits ``l1(h_a) + l2(h_b) + l3(e_ab)``. Decoded as a
   pointer (``adj_decoder="pointer"``: softmax over source nodes for every target node,
   the paper's direction, each target has exactly one source) or as independent
@@ -83,8 +87,11 @@ class Decoders(nn.Module):
     final correspondences) used at the terminal and ground-truth steps."""
 
     def __init__(self, hidden: int, edge_dim: int, adj_decoder: str = "pointer",
-                 residual_positions: bool = True):
+                 residual_positions: bool = True, out_positions: str = "offset"):
         super().__init__()
+        if out_positions not in ("offset", "pointer"):
+            raise ValueError(f"out_positions must be 'offset' or 'pointer', got {out_positions!r}")
+        self.out_positions = out_positions
         H = hidden
         nd = 3 * H
         self.adj_decoder = adj_decoder
@@ -100,9 +107,14 @@ class Decoders(nn.Module):
         self.out_adj = _EdgeHead(nd, edge_dim)
 
     def forward(self, h_t: Tensor, e_t: Tensor, graph_fts: Tensor, cur_src: Tensor,
-                src_mask: Tensor, tgt_mask: Tensor) -> tuple[Decoded, Tensor, Tensor, Tensor]:
+                src_mask: Tensor, tgt_mask: Tensor, tgt_s: Tensor | None = None,
+                hard: bool = False) -> tuple[Decoded, Tensor, Tensor, Tensor, Tensor]:
         """Returns the decoded next hints, and the outputs ``src_final (B, N, 3)``,
-        ``adj_final`` logits and probabilities ``(B, N, M)``."""
+        ``adj_final`` logits and probabilities ``(B, N, M)``, and per source node the
+        weight of its final position in the transform recovery ``(B, N)`` (1 for the offset
+        decoder; the pointer's largest probability for the pointer decoder, 0 on padding).
+        ``tgt_s (B, M, 3)``, the scaled target, is needed by the pointer position decoder;
+        ``hard`` decodes its pointer by argmax (inference) instead of the softmax average."""
         N = e_t.shape[1]
         hs, ht = h_t[:, :N], h_t[:, N:]
         mask = torch.cat([src_mask, tgt_mask], 1)
@@ -120,5 +132,18 @@ class Decoders(nn.Module):
             stop_logits=self.stop(pooled, graph_fts),
         )
         out_logits = self.out_adj(hs, ht, e_t)
-        out_src = base + self.out_src(hs)
-        return dec, out_src, out_logits, adj_probabilities(out_logits, src_mask, tgt_mask, self.adj_decoder)
+        if self.out_positions == "offset":
+            out_src = base + self.out_src(hs)
+            out_w = src_mask.to(out_src.dtype)
+        else:
+            if tgt_s is None:
+                raise ValueError("out_positions='pointer' needs the scaled target positions")
+            q = torch.softmax(out_logits.masked_fill(~tgt_mask[:, None, :], NEG), 2)
+            conf, j = q.max(2)
+            out_w = conf * src_mask
+            if hard:  # CLRS decodes pointers by argmax at evaluation
+                out_src = torch.gather(tgt_s, 1, j[..., None].expand(-1, -1, 3))
+            else:
+                out_src = q @ tgt_s
+        out_prob = adj_probabilities(out_logits, src_mask, tgt_mask, self.adj_decoder)
+        return dec, out_src, out_logits, out_prob, out_w

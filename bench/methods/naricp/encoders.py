@@ -4,7 +4,8 @@ Node probes: input coordinates (3), node type (source/target, 2), node position
 (index / L, 1; CLRS's ``pos``, optional), optional node features (F), and the hint
 coordinates (moved source / fixed target, 3). Edge probes: correspondence mask
 ``adj_h`` (1), correspondence distance ``dist`` (1), Euclidean distance between the
-current node positions (1). Graph probes: error (1), iterations (1), phase (2),
+current node positions (1), optionally the shape-descriptor differences of the two ends
+(``k + 1``, static). Graph probes: error (1), iterations (1), phase (2),
 stop (2). Scalar hint encoders get Xavier initialisation (the paper).
 """
 from __future__ import annotations
@@ -26,10 +27,12 @@ def _lin(i: int, o: int, xavier: bool = False) -> nn.Linear:
 
 
 class Encoders(nn.Module):
-    def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True, descriptor_k: int = 0):
+    def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True, descriptor_k: int = 0,
+                 descriptor_edges: bool = False):
         super().__init__()
         H = hidden
         self.descriptor = _lin(descriptor_k + 1, H) if descriptor_k > 0 else None
+        self.desc_edge = _lin(descriptor_k + 1, H, xavier=True) if descriptor_edges else None
         self.use_pos = use_pos
         self.feat_dim = feat_dim
         self.coords_in = _lin(3, H)
@@ -66,14 +69,27 @@ class Encoders(nn.Module):
             x = x + self.feat(torch.cat([src_feat, tgt_feat], 1).to(src_s))
         return x
 
+    def descriptor_edges(self, d_src: Tensor, d_tgt: Tensor, edge_mask: Tensor) -> Tensor:
+        """Static edge embeddings ``(B, N, M, H)`` of the descriptor differences
+        ``|d_i - d_j|`` (``d_src (B, N, k+1)``, ``d_tgt (B, M, k+1)``), zero on padding.
+        Each channel is divided by its mean over the pair's real edges, so a typical
+        (wrong) pair reads about 1 and a true correspondence about 0, whatever the scale
+        of the cloud (the raw differences are ~1e-2 of the pair's span)."""
+        em = edge_mask[..., None].to(d_src.dtype)
+        diff = (d_src[:, :, None] - d_tgt[:, None, :]).abs() * em
+        mean = diff.sum((1, 2), keepdim=True) / em.sum((1, 2), keepdim=True).clamp_min(1)
+        return self.desc_edge(diff / mean.clamp_min(1e-9)) * em
+
     def step(self, static: Tensor, state: HintState, tgt_s: Tensor,
-             edge_mask: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+             edge_mask: Tensor, static_edges: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """Embeddings of one step: nodes ``(B, L, H)``, edges ``(B, N, M, H)``
         (zero on pairs touching padding), graph ``(B, H)``."""
         nodes = static + self.coords_h(torch.cat([state.src_h, tgt_s], 1))
         pd = pairwise_dist(state.src_h, tgt_s)
         edges = self.adj(state.adj[..., None]) + self.dist(state.dist[..., None]) + self.pdist(pd[..., None])
         edges = edges * edge_mask[..., None]
+        if static_edges is not None:
+            edges = edges + static_edges
         graph = (self.error(state.error[:, None]) + self.iter(state.iter[:, None])
                  + self.phase(state.phase) + self.stop(state.stop))
         return nodes, edges, graph

@@ -9,7 +9,8 @@ teacher's trajectory on that pair is long, without learned termination: "last").
 ``fit`` computes the teacher's trajectories itself (``bench.icp.trajectories_for``,
 cached) and trains with :func:`bench.train.train`. ``register`` rolls the model
 out, then recovers ``T_tgt_src`` by SVD (``bench.geometry.procrustes``) between the
-input source and the predicted moved source.
+input source and the predicted moved source (weighted by the pointer's confidence when
+the final positions are decoded as a pointer over the target nodes, ``out_positions``).
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ class NARICP(Trainable):
     teacher: ``algorithm``, ``hints``, ``max_iterations``, ``tolerance``, ``direction``,
     ``k_normals``; model: ``hidden``, ``processor``, ``triplet_fts``, ``heads``,
     ``use_ln``, ``aggregation``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
-    ``stop_loss``, ``descriptor_k``, ``grad_checkpoint``, ``output_weight``, ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
+    ``stop_loss``, ``descriptor_k``, ``descriptor_edges``, ``out_positions``, ``grad_checkpoint``, ``output_weight``, ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
     ``plus`` (ground-truth step), ``termination`` (learned stop; False = NAR-CLRS),
     ``max_steps`` (inference cap); training: ``steps``, ``batch_size``, ``lr``,
     ``teacher_forcing`` (P_T), ``grad_clip``, ``val_every``, ``checkpoint_every``, ``log_every``
@@ -225,7 +226,8 @@ class NARICP(Trainable):
         src_final = r["src_final"]
         finite = torch.isfinite(src_final).all(-1).all(-1)
         finite &= torch.isfinite(batch.src).all(-1).all(-1) & torch.isfinite(batch.tgt).all(-1).all(-1)
-        T, ok = procrustes(torch.nan_to_num(batch.src), torch.nan_to_num(src_final), sm.to(src_final.dtype))
+        w = r["weights"] * sm.to(src_final.dtype)
+        T, ok = procrustes(torch.nan_to_num(batch.src), torch.nan_to_num(src_final), torch.nan_to_num(w))
         T = torch.where(finite[:, None, None], T, torch.eye(4, dtype=T.dtype, device=T.device).expand_as(T))
         trace, trace_steps = self._trace(r, sm)
         ok = ok & finite & teacher_ok.to(ok.device)

@@ -53,6 +53,14 @@ class NARConfig:
     plus: bool = False
     #: > 0: add rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes
     descriptor_k: int = 0
+    #: with ``descriptor_k > 0``: add the per-dimension differences ``|d_i - d_j|`` of the two
+    #: end nodes' shape descriptors as a static edge input probe (not in the paper)
+    descriptor_edges: bool = False
+    #: how the output decoders place the final moved source: "offset" (a regressed offset to the
+    #: current moved source, like every hint step) or "pointer" (each source node's softmax over the
+    #: target nodes with the final correspondences' logits, times the target positions: the moved
+    #: source is read off the predicted final correspondences; not in the paper)
+    out_positions: str = "offset"
     #: recompute each step's activations in backward (torch.utils.checkpoint): peak memory of one
     #: step instead of all of them, for large graphs; same numbers
     grad_checkpoint: bool = False
@@ -69,6 +77,7 @@ class _Ctx:
     src_s: Tensor
     tgt_s: Tensor
     static: Tensor
+    static_edges: Tensor | None
     src_mask: Tensor
     tgt_mask: Tensor
     emask: Tensor
@@ -79,31 +88,38 @@ class NARModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         H = cfg.hidden
-        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k)
+        if cfg.descriptor_edges and cfg.descriptor_k <= 0:
+            raise ValueError("descriptor_edges needs descriptor_k > 0")
+        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k, cfg.descriptor_edges)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
                                         heads=cfg.heads, aggregation=cfg.aggregation)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
-        self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions)
+        self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions, cfg.out_positions)
 
     # ----------------------------------------------------------------- one step
     def _context(self, batch: PairBatch) -> _Ctx:
         scale = Scale.of(batch)
         sm, tm = batch.masks()
         src_s, tgt_s = scale.fwd(batch.src), scale.fwd(batch.tgt)
-        desc = None
+        desc = static_edges = None
+        emask = sm[:, :, None] & tm[:, None, :]
         if self.cfg.descriptor_k > 0:
-            desc = torch.cat([shape_descriptor(batch.src, sm, self.cfg.descriptor_k, scale.span),
-                              shape_descriptor(batch.tgt, tm, self.cfg.descriptor_k, scale.span)], 1)
+            d_src = shape_descriptor(batch.src, sm, self.cfg.descriptor_k, scale.span)
+            d_tgt = shape_descriptor(batch.tgt, tm, self.cfg.descriptor_k, scale.span)
+            desc = torch.cat([d_src, d_tgt], 1)
+            if self.cfg.descriptor_edges:
+                static_edges = self.encoders.descriptor_edges(d_src, d_tgt, emask)
         static = self.encoders.static_nodes(src_s, tgt_s, batch.src_feat, batch.tgt_feat, desc)
-        return _Ctx(scale, src_s, tgt_s, static, sm, tm, sm[:, :, None] & tm[:, None, :])
+        return _Ctx(scale, src_s, tgt_s, static, static_edges, sm, tm, emask)
 
-    def _step(self, ctx: _Ctx, state: HintState, hidden: Tensor):
-        nodes, edges, graph = self.encoders.step(ctx.static, state, ctx.tgt_s, ctx.emask)
+    def _step(self, ctx: _Ctx, state: HintState, hidden: Tensor, hard: bool = False):
+        nodes, edges, graph = self.encoders.step(ctx.static, state, ctx.tgt_s, ctx.emask, ctx.static_edges)
         new_hidden, tri = self.processor(nodes, edges, graph, hidden, ctx.src_mask, ctx.tgt_mask, state.adj)
         h_t = torch.cat([nodes, hidden, new_hidden], -1)
         e_t = edges if tri is None else torch.cat([edges, tri], -1)
-        dec, out_src, out_logits, out_prob = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask, ctx.tgt_mask)
-        return new_hidden, dec, out_src, out_prob
+        dec, out_src, _, out_prob, out_w = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask, ctx.tgt_mask,
+                                                         ctx.tgt_s, hard)
+        return new_hidden, dec, out_src, out_prob, out_w
 
     def _init_hidden(self, batch: PairBatch) -> Tensor:
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
@@ -149,11 +165,11 @@ class NARModel(nn.Module):
             if cfg.grad_checkpoint and torch.is_grad_enabled():
                 from torch.utils.checkpoint import checkpoint
 
-                hidden, dec, out_src, out_prob = checkpoint(
+                hidden, dec, out_src, out_prob, _ = checkpoint(
                     lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
                     *(getattr(state, f) for f in HintState.__dataclass_fields__), use_reentrant=False)
             else:
-                hidden, dec, out_src, out_prob = self._step(ctx, state, hidden)
+                hidden, dec, out_src, out_prob, _ = self._step(ctx, state, hidden)
             prev = dec.as_state()
             valid = (s + 1) < lengths
             if valid.any() and s + 1 < Hn:
@@ -213,6 +229,8 @@ class NARModel(nn.Module):
         model then runs one ground-truth step more.
 
         Returns (metres): ``src_final (B, N, 3)``, ``adj (B, N, M)`` probabilities,
+        ``weights (B, N)`` of the final positions in the transform recovery (the pointer
+        position decoder's confidence; 1 for the offset decoder, 0 on padding),
         ``steps (B,)`` processor steps taken, ``trace (B, S, N, 3)`` the predicted moved
         source after every step, ``phase (B, S)`` its predicted phase, ``stop_prob (B, S)``,
         ``hint_steps (B,)`` the number of hint steps before the ground-truth step."""
@@ -233,12 +251,14 @@ class NARModel(nn.Module):
         hint_steps = torch.zeros(B, dtype=torch.long, device=dev)
         src_out = batch.src.new_zeros(B, N, 3)
         adj_out = batch.src.new_zeros(B, N, M)
+        w_out = batch.src.new_zeros(B, N)
         trace, phase, stop_p = [], [], []
         for s in range(cap + 1):
-            hidden, dec, out_src, out_prob = self._step(ctx, state, hidden)
+            hidden, dec, out_src, out_prob, out_w = self._step(ctx, state, hidden, hard=True)
             if cfg.plus and pending.any():
                 src_out[pending] = out_src[pending]
                 adj_out[pending] = out_prob[pending]
+                w_out[pending] = out_w[pending]
                 steps[pending] = s + 1
                 pending = torch.zeros_like(pending)
             if not active.any():
@@ -257,6 +277,7 @@ class NARModel(nn.Module):
             else:
                 src_out[fire] = out_src[fire]
                 adj_out[fire] = out_prob[fire]
+                w_out[fire] = out_w[fire]
                 steps[fire] = s + 1
             active = active & ~fire
             if not active.any() and not pending.any():
@@ -266,6 +287,7 @@ class NARModel(nn.Module):
         return {
             "src_final": ctx.scale.inv(src_out),
             "adj": adj_out,
+            "weights": w_out,
             "steps": steps,
             "hint_steps": hint_steps,
             "trace": ctx.scale.inv(tr.reshape(B, -1, 3)).reshape(tr.shape),
