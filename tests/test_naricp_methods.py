@@ -163,3 +163,25 @@ def test_log_gets_losses_per_step(tmp_path):
           TrainConfig(steps=4, log_every=1, val_every=2, progress=False), lambda d, s: seen.append((s, dict(d))), None)
     assert [s for s, d in seen if "loss" in d] == [1, 2, 3, 4]
     assert [s for s, d in seen if "val/score" in d] == [2, 4]
+
+
+@pytest.mark.slow
+def test_plus_model_with_descriptor_options_beats_its_teacher_at_large_rotations(tmp_path):
+    """The synthetic claim (experiment=naricp_claim_synthetic) in miniature: at rotations up to
+    90 deg, p2p_icp from the identity often stops in a wrong minimum; a + model with the
+    shape-descriptor probes and the pointer-decoded final positions learns to register them."""
+    from bench import metrics as M
+    from bench.icp import run_icp
+
+    cfg = dict(DEFAULTS, num_points=12, rotation_max_deg=90.0, translation_max_m=5.0)
+    train_set, test = make_split(cfg, 64, 0, "train"), make_split(cfg, 32, 1, "test")
+    m = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick", {
+        "hidden": 16, "steps": 150, "max_iterations": 5, "val_every": 1000, "checkpoint_every": 1000,
+        "descriptor_k": 4, "descriptor_edges": True, "out_positions": "pointer"}))
+    m.fit(train_set, None, {"seed": 0, "progress": False}, None, str(tmp_path / "ck"))
+    b = test.batch(slice(0, len(test)))
+    teacher = run_icp(b, m.teacher_config()).T_final
+    model = m.register(b).T_tgt_src
+    assert float(M.rre_deg(teacher, b.T_gt).mean()) > 10  # the regime: ICP fails on many pairs
+    assert float(M.rre_deg(model, b.T_gt).mean()) < 0.5 * float(M.rre_deg(teacher, b.T_gt).mean())
+    assert float(M.rte_m(model, b.T_gt).mean()) < float(M.rte_m(teacher, b.T_gt).mean())
