@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--threads", type=int, default=1, help="torch threads and OMP_NUM_THREADS for Open3D")
     ap.add_argument("--batch", type=int, default=1000, help="pairs per run_icp call")
     ap.add_argument("--noise", type=float, default=0.1, help="target noise sigma, m (keeps ICP from stopping early)")
-    ap.add_argument("--repeats", type=int, default=2, help="best of this many timings of ours")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="best of this many timings, of ours and of Open3D alike (interleaved)")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
 
@@ -79,13 +80,15 @@ def main(argv: list[str] | None = None) -> dict:
     for alg in ALGORITHMS:
         run_icp(PairBatch(src=src[:8], tgt=tgt[:8]), TeacherConfig(algorithm=alg, max_iterations=2))  # warm-up
         best, best_cpu = float("inf"), float("inf")
+        t_o3d, c_o3d = float("inf"), float("inf")
+        # the same best-of-N for both, interleaved, so load drifting during the run hits both alike
         for _ in range(max(1, args.repeats)):
             t0, c0 = time.perf_counter(), time.process_time()
             iterations = ours(alg)
             best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        open3d(alg, iterations.numpy())
-        t_o3d, c_o3d = time.perf_counter() - t0, time.process_time() - c0
+            t0, c0 = time.perf_counter(), time.process_time()
+            open3d(alg, iterations.numpy())
+            t_o3d, c_o3d = min(t_o3d, time.perf_counter() - t0), min(c_o3d, time.process_time() - c0)
         ours_ps, o3d_ps = P / best, P / t_o3d
         out[alg] = {"pairs_per_s": round(ours_ps, 1), "open3d_pairs_per_s": round(o3d_ps, 1),
                     "ratio": round(ours_ps / o3d_ps, 3),
