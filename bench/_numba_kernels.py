@@ -200,6 +200,184 @@ def nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs):  # pra
             out_d2[i] = dx * dx + dy * dy + dz * dz
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, fastmath={"contract"})
+def top2_f32(q32, r32, nr, Q):  # pragma: no cover - compiled
+    """The float32 pass of ``nn_one32``: ``q32 (6, Q)`` rows x, y, z in, then the best
+    score, the second-best score and the best's index (as float32) out, over the ``nr``
+    references ``r32 (5, R)`` (-2x, -2y, -2z, |x|^2, index), 4 per query pass. The only
+    function here allowed to fuse multiply-adds: its scores need only be within a bound."""
+    qa = q32[0]
+    qb = q32[1]
+    qc = q32[2]
+    b1 = q32[3]
+    b2 = q32[4]
+    bk = q32[5]
+    for i in range(Q):
+        b1[i] = np.float32(np.inf)
+        b2[i] = np.float32(np.inf)
+        bk[i] = np.float32(0.0)
+    j = 0
+    while j + 4 <= nr:
+        x0, y0, z0, w0, f0 = r32[0, j + 0], r32[1, j + 0], r32[2, j + 0], r32[3, j + 0], r32[4, j + 0]
+        x1, y1, z1, w1, f1 = r32[0, j + 1], r32[1, j + 1], r32[2, j + 1], r32[3, j + 1], r32[4, j + 1]
+        x2, y2, z2, w2, f2 = r32[0, j + 2], r32[1, j + 2], r32[2, j + 2], r32[3, j + 2], r32[4, j + 2]
+        x3, y3, z3, w3, f3 = r32[0, j + 3], r32[1, j + 3], r32[2, j + 3], r32[3, j + 3], r32[4, j + 3]
+        for i in range(Q):
+            a, b_, c = qa[i], qb[i], qc[i]
+            v = b1[i]
+            v2 = b2[i]
+            k = bk[i]
+            s = a * x0 + (b_ * y0 + (c * z0 + w0))
+            t = s if s > v else v
+            v2 = t if t < v2 else v2
+            m = s < v
+            v = s if m else v
+            k = f0 if m else k
+            s = a * x1 + (b_ * y1 + (c * z1 + w1))
+            t = s if s > v else v
+            v2 = t if t < v2 else v2
+            m = s < v
+            v = s if m else v
+            k = f1 if m else k
+            s = a * x2 + (b_ * y2 + (c * z2 + w2))
+            t = s if s > v else v
+            v2 = t if t < v2 else v2
+            m = s < v
+            v = s if m else v
+            k = f2 if m else k
+            s = a * x3 + (b_ * y3 + (c * z3 + w3))
+            t = s if s > v else v
+            v2 = t if t < v2 else v2
+            m = s < v
+            v = s if m else v
+            k = f3 if m else k
+            b1[i] = v
+            b2[i] = v2
+            bk[i] = k
+        j += 4
+    while j < nr:
+        x0, y0, z0, w0, f0 = r32[0, j], r32[1, j], r32[2, j], r32[3, j], r32[4, j]
+        for i in range(Q):
+            v = b1[i]
+            s = qa[i] * x0 + (qb[i] * y0 + (qc[i] * z0 + w0))
+            t = s if s > v else v
+            b2[i] = t if t < b2[i] else b2[i]
+            m = s < v
+            b1[i] = s if m else v
+            bk[i] = f0 if m else bk[i]
+        j += 1
+
+
+@nj
+def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, r32):  # pragma: no cover
+    """``nn_one`` (same arguments, same outputs bit for bit) with a float32 pre-pass
+    (``top2_f32``; ``q32 (6, Q)``, ``r32 (5, R)`` float32 scratch). The float32 scores
+    (twice the SIMD lanes) give each query its best and second-best score; where their
+    gap exceeds twice a bound on the error of either score (the float32 one, and the
+    float64 one that ``nn_one`` compares) against the exact score of the float64 inputs,
+    the float64 argmin is that same index and unique (so the tie rule cannot matter);
+    else (ties, near ties) the query is scanned as ``nn_one`` does, in float64, strict
+    ``<`` in index order. The distance is recomputed in float64 from the chosen pair.
+
+    The bound: with ``u = 2^-24`` (float32 rounding), the score ``-2 q.r + |r|^2`` from
+    rounded inputs in at most 3 products and 3 sums is within ``~6.01 u S`` of the exact
+    one, and the float64 one within ``5 * 2^-53 S``, where ``S`` bounds the sum of the
+    terms' magnitudes: ``2 |q| max|r| + max|r|^2 <= |q|^2 + 2 max|r|^2``. Used:
+    ``2^-20 S`` (16 u) plus ``2^-126`` (subnormal products). Non-finite or huge
+    magnitudes take the float64 scan: all of it for the references, per query for
+    the queries (``S > 1e30``)."""
+    Q, R = q.shape[0], r.shape[0]
+    if R >= 16777216:  # indices exact in float32
+        nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs)
+        return
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    for j in range(R):
+        cx += r[j, 0]
+        cy += r[j, 1]
+        cz += r[j, 2]
+    cx /= R
+    cy /= R
+    cz /= R
+    for i in range(Q):
+        qx[i] = q[i, 0] - cx
+        qy[i] = q[i, 1] - cy
+        qz[i] = q[i, 2] - cz
+        q32[0, i] = np.float32(qx[i])
+        q32[1, i] = np.float32(qy[i])
+        q32[2, i] = np.float32(qz[i])
+    nr = 0
+    rmax2 = 0.0
+    bad = False
+    for j in range(R):
+        if use_mask and not rmask[j]:
+            continue
+        x = r[j, 0] - cx
+        y = r[j, 1] - cy
+        z = r[j, 2] - cz
+        w = x * x + y * y + z * z
+        r32[0, nr] = np.float32(-2.0 * x)
+        r32[1, nr] = np.float32(-2.0 * y)
+        r32[2, nr] = np.float32(-2.0 * z)
+        r32[3, nr] = np.float32(w)
+        r32[4, nr] = np.float32(j)
+        rmax2 = w if w > rmax2 else rmax2
+        bad = bad or not w <= 1e30
+        nr += 1
+    if bad:  # a NaN, inf or huge reference: the float64 scan for everything
+        nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs)
+        return
+    if nr == 0:
+        for i in range(Q):
+            out_i[i] = 0
+            out_d2[i] = np.inf
+        return
+    top2_f32(q32, r32, nr, Q)
+    r2 = 2.0 * rmax2
+    nbad = 0
+    for i in range(Q):  # accept, or flag (bv[i] = 1) for the float64 scan
+        a, b_, c = qx[i], qy[i], qz[i]
+        S = (a * a + b_ * b_ + c * c) + r2
+        e2 = 1.9073486328125e-06 * S + 2.350988701644575e-38  # 2 (2^-20 S + 2^-126)
+        ok = (S <= 1e30) & (float(q32[4, i]) - float(q32[3, i]) > e2)
+        out_i[i] = int(q32[5, i])
+        bv[i] = 0.0 if ok else 1.0
+        nbad += 0 if ok else 1
+    for i in range(Q):
+        k = out_i[i]
+        dx = qx[i] - (r[k, 0] - cx)
+        dy = qy[i] - (r[k, 1] - cy)
+        dz = qz[i] - (r[k, 2] - cz)
+        out_d2[i] = dx * dx + dy * dy + dz * dz
+    if nbad == 0:
+        return
+    for i in range(Q):
+        if bv[i] == 0.0:
+            continue
+        # a near tie (or huge): nn_one's float64 scan for this query (the same scores)
+        a, b_, c = qx[i], qy[i], qz[i]
+        v = np.inf
+        k = 0
+        for j in range(R):
+            if use_mask and not rmask[j]:
+                continue
+            x = r[j, 0] - cx
+            y = r[j, 1] - cy
+            z = r[j, 2] - cz
+            s = a * (-2.0 * x) + b_ * (-2.0 * y) + c * (-2.0 * z) + (x * x + y * y + z * z)
+            m = s < v
+            v = s if m else v
+            k = j if m else k
+        out_i[i] = k
+        if v == np.inf:
+            out_d2[i] = np.inf
+        else:
+            dx = a - (r[k, 0] - cx)
+            dy = b_ - (r[k, 1] - cy)
+            dz = c - (r[k, 2] - cz)
+            out_d2[i] = dx * dx + dy * dy + dz * dz
+
 @nj
 def procrustes_one(sp, tp, w, Nm, Vm, T, S, ms, mt, W, A2):  # pragma: no cover
     """``bench.geometry.procrustes`` for one pair, by Horn's quaternion (the same
@@ -496,6 +674,8 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
     bv = np.empty(Q)
     bi = np.empty(Q)
     rs = np.empty((5, R))
+    q32 = np.empty((6, Q), dtype=np.float32)
+    r32 = np.empty((5, R), dtype=np.float32)
     idx = np.empty(Q, dtype=np.int64)
     d2 = np.empty(Q)
     dist = np.empty(Q)
@@ -535,9 +715,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 W[a, c] = 1.0 if a == c else 0.0
         # step 0: the initial state
         if t2s:
-            nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
+            nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
         else:
-            nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
+            nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
         for i in range(Q):
             if qm[i]:
                 dist[i] = np.sqrt(max(d2[i], 0.0))
@@ -564,9 +744,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
         for k in range(max_it):
             if k > 0:
                 if t2s:
-                    nn_one(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
+                    nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
                 else:
-                    nn_one(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs)
+                    nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
                 for i in range(Q):
                     if qm[i]:
                         dist[i] = np.sqrt(max(d2[i], 0.0))

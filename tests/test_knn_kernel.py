@@ -35,3 +35,53 @@ def test_compiled_covariances_keep_the_lowest_index_ties(k):
     for m in (None, mask):
         got = _kernels.local_covariances_f64(np.ascontiguousarray(x), k, m)
         assert np.allclose(got, _reference(x, k, m), rtol=0, atol=1e-12)
+
+
+def _nn_both(q, r, rmask, use_mask):
+    """``nn_one`` (the float64 scan) and ``nn_one32`` (float32 pre-pass) on one pair."""
+    k = _kernels._k()
+    Q, R = len(q), len(r)
+    scratch = [np.empty(Q) for _ in range(5)]
+    i0, d0 = np.empty(Q, np.int64), np.empty(Q)
+    i1, d1 = np.empty(Q, np.int64), np.empty(Q)
+    k.nn_one(q, r, rmask, use_mask, *scratch, i0, d0, np.empty((5, R)))
+    k.nn_one32(q, r, rmask, use_mask, *scratch, i1, d1, np.empty((5, R)),
+               np.empty((6, Q), np.float32), np.empty((5, R), np.float32))
+    return (i0, d0), (i1, d1)
+
+
+@pytest.mark.parametrize("kind", ["uniform", "grid", "copies", "far_grid", "nonfinite"])
+def test_float32_prepass_nn_is_bit_identical_to_the_float64_scan(kind):
+    """The run kernel's NN (``nn_one32``) must give ``nn_one``'s neighbours (ties to the
+    lowest index, on the float64 scores) and distances bit for bit, also where the float32
+    scores cannot tell neighbours apart: exact ties on integer grids, query copies of
+    reference points nudged by 1e-9, grids far from the origin, masks and NaN/inf."""
+    rng = np.random.default_rng(["uniform", "grid", "copies", "far_grid", "nonfinite"].index(kind))
+    n_fallback_cases = 0
+    for t in range(300):
+        Q, R = int(rng.integers(1, 70)), int(rng.integers(1, 70))
+        if kind == "uniform":
+            q, r = rng.random((Q, 3)) * 80 - 40, rng.random((R, 3)) * 80 - 40
+        elif kind == "grid":
+            q, r = np.round(rng.random((Q, 3)) * 4), np.round(rng.random((R, 3)) * 4)
+        elif kind == "copies":
+            r = rng.random((R, 3)) * 10
+            q = r[rng.integers(0, R, Q)] + (rng.random((Q, 3)) < 0.5) * 1e-9
+        elif kind == "far_grid":
+            q = np.round(rng.random((Q, 3)) * 3) * 0.5 + 1e6
+            r = np.round(rng.random((R, 3)) * 3) * 0.5 + 1e6
+        else:
+            q, r = rng.random((Q, 3)), rng.random((R, 3))
+            q[rng.random((Q, 3)) < 0.05] = np.nan
+            r[rng.random((R, 3)) < 0.02] = np.inf
+        rmask = rng.random(R) < 0.7
+        for use_mask in (False, True):
+            (i0, d0), (i1, d1) = _nn_both(q, r, rmask, use_mask)
+            np.testing.assert_array_equal(i1, i0)
+            np.testing.assert_array_equal(d1.view(np.int64), d0.view(np.int64))
+            if kind == "grid" and not use_mask:
+                # ties exist (the float64 rule decides them): the fallback was exercised
+                dd = ((q[:, None] - r[None]) ** 2).sum(-1)
+                n_fallback_cases += int(((dd == dd.min(1, keepdims=True)).sum(1) > 1).any())
+    if kind == "grid":
+        assert n_fallback_cases > 100
