@@ -269,26 +269,39 @@ def top2_f32(q32, r32, nr, Q):  # pragma: no cover - compiled
 
 
 @nj
-def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, r32):  # pragma: no cover
+def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, r32,
+             kp, lb, dl, warm):  # pragma: no cover
     """``nn_one`` (same arguments, same outputs bit for bit) with a float32 pre-pass
-    (``top2_f32``; ``q32 (6, Q)``, ``r32 (5, R)`` float32 scratch). The float32 scores
-    (twice the SIMD lanes) give each query its best and second-best score; where their
-    gap exceeds twice a bound on the error of either score (the float32 one, and the
-    float64 one that ``nn_one`` compares) against the exact score of the float64 inputs,
-    the float64 argmin is that same index and unique (so the tie rule cannot matter);
-    else (ties, near ties) the query is scanned as ``nn_one`` does, in float64, strict
-    ``<`` in index order. The distance is recomputed in float64 from the chosen pair.
+    (``top2_f32``; ``q32 (6, Q)``, ``r32 (5, R)`` float32 scratch) and a warm start
+    (``kp (Q,)`` int64, ``lb (Q,)``, ``dl (Q,)`` float64 state, read when ``warm``).
 
-    The bound: with ``u = 2^-24`` (float32 rounding), the score ``-2 q.r + |r|^2`` from
-    rounded inputs in at most 3 products and 3 sums is within ``~6.01 u S`` of the exact
-    one, and the float64 one within ``5 * 2^-53 S``, where ``S`` bounds the sum of the
-    terms' magnitudes: ``2 |q| max|r| + max|r|^2 <= |q|^2 + 2 max|r|^2``. Used:
-    ``2^-20 S`` (16 u) plus ``2^-126`` (subnormal products). Non-finite or huge
-    magnitudes take the float64 scan: all of it for the references, per query for
-    the queries (``S > 1e30``)."""
+    Float32 pass: the float32 scores (twice the SIMD lanes) give each query its best and
+    second-best score; where their gap exceeds twice a bound on the error of either score
+    (the float32 one, and the float64 one that ``nn_one`` compares) against the exact
+    score of the float64 inputs, the float64 argmin is that same index and unique (so the
+    tie rule cannot matter); else (ties, near ties) the query is scanned as ``nn_one``
+    does, in float64, strict ``<`` in index order. The distance is recomputed in float64
+    from the chosen pair. The bound: with ``u = 2^-24`` (float32 rounding), the score
+    ``-2 q.r + |r|^2`` from rounded inputs in at most 3 products and 3 sums is within
+    ``~6.01 u S`` of the exact one, and the float64 one within ``5 * 2^-53 S``, where ``S``
+    bounds the sum of the terms' magnitudes: ``2 |q| max|r| + max|r|^2 <= |q|^2 + 2 max|r|^2``.
+    Used: ``2^-20 S`` (16 u) plus ``2^-126`` (subnormal products).
+
+    Warm start: on return ``kp`` holds the neighbours and ``lb`` a lower bound on each
+    query's true distance to every other real reference (-1: none). The caller sets
+    ``dl[i]`` to a bound on how far query ``i`` moved relative to the references since
+    (a rigid step moves every point by at most its displacement); when ``warm``, a query
+    whose old neighbour's squared distance (computed now, as reported) stays below
+    ``(lb - dl)^2`` by more than ``2^-24 S`` (orders above every rounding involved) keeps
+    it without a scan: it is still the unique float64 argmin. Non-finite or huge
+    magnitudes take the float64 scan: all of it for the references (``|r|^2 > 1e30``),
+    per query for the queries (``S > 1e30``)."""
     Q, R = q.shape[0], r.shape[0]
     if R >= 16777216:  # indices exact in float32
         nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs)
+        for i in range(Q):
+            kp[i] = out_i[i]
+            lb[i] = -1.0
         return
     cx = 0.0
     cy = 0.0
@@ -304,9 +317,6 @@ def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, 
         qx[i] = q[i, 0] - cx
         qy[i] = q[i, 1] - cy
         qz[i] = q[i, 2] - cz
-        q32[0, i] = np.float32(qx[i])
-        q32[1, i] = np.float32(qy[i])
-        q32[2, i] = np.float32(qz[i])
     nr = 0
     rmax2 = 0.0
     bad = False
@@ -325,37 +335,76 @@ def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, 
         rmax2 = w if w > rmax2 else rmax2
         bad = bad or not w <= 1e30
         nr += 1
-    if bad:  # a NaN, inf or huge reference: the float64 scan for everything
+    if bad or nr == 0:  # a NaN, inf or huge reference (or none): the float64 scan for everything
         nn_one(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs)
-        return
-    if nr == 0:
         for i in range(Q):
-            out_i[i] = 0
-            out_d2[i] = np.inf
+            kp[i] = out_i[i]
+            lb[i] = -1.0
         return
-    top2_f32(q32, r32, nr, Q)
     r2 = 2.0 * rmax2
-    nbad = 0
-    for i in range(Q):  # accept, or flag (bv[i] = 1) for the float64 scan
+    # warm start: keep the old neighbour where the bound proves it; compact the rest
+    nq = 0
+    if not warm:  # every query scanned (a branch-free loop)
+        for i in range(Q):
+            q32[0, i] = np.float32(qx[i])
+            q32[1, i] = np.float32(qy[i])
+            q32[2, i] = np.float32(qz[i])
+            bi[i] = float(i)
+        nq = Q
+    for i in range(Q if warm else 0):
         a, b_, c = qx[i], qy[i], qz[i]
         S = (a * a + b_ * b_ + c * c) + r2
-        e2 = 1.9073486328125e-06 * S + 2.350988701644575e-38  # 2 (2^-20 S + 2^-126)
-        ok = (S <= 1e30) & (float(q32[4, i]) - float(q32[3, i]) > e2)
-        out_i[i] = int(q32[5, i])
-        bv[i] = 0.0 if ok else 1.0
+        keep = False
+        if S <= 1e30:
+            k = kp[i]
+            dx = a - (r[k, 0] - cx)
+            dy = b_ - (r[k, 1] - cy)
+            dz = c - (r[k, 2] - cz)
+            d2 = dx * dx + dy * dy + dz * dz
+            L = lb[i] - dl[i]
+            if L > 0.0 and L * L - d2 > 5.9604644775390625e-08 * S + 1.1754943508222875e-38:
+                keep = True
+                out_i[i] = k
+                out_d2[i] = d2
+                lb[i] = L
+        if not keep:
+            q32[0, nq] = np.float32(a)
+            q32[1, nq] = np.float32(b_)
+            q32[2, nq] = np.float32(c)
+            bi[nq] = float(i)
+            nq += 1
+    if nq == 0:
+        return
+    top2_f32(q32, r32, nr, nq)
+    nbad = 0
+    for t in range(nq):  # accept, or flag (bv[t] = 1) for the float64 scan
+        i = int(bi[t])
+        a, b_, c = qx[i], qy[i], qz[i]
+        qq = a * a + b_ * b_ + c * c
+        S = qq + r2
+        e = 9.5367431640625e-07 * S + 1.1754943508222875e-38  # 2^-20 S + 2^-126
+        s1 = float(q32[3, t])
+        s2 = float(q32[4, t])
+        ok = (S <= 1e30) & (s2 - s1 > 2.0 * e)
+        k = int(q32[5, t])
+        out_i[i] = k
+        kp[i] = k
+        # the second best's true squared distance >= s2 - e + |q|^2 (less a margin for |q|^2)
+        l2 = s2 - e + qq - 9.094947017729282e-13 * S  # 2^-40 S
+        lb[i] = np.sqrt(l2) if (ok and l2 > 0.0) else -1.0
+        bv[t] = 0.0 if ok else 1.0
         nbad += 0 if ok else 1
-    for i in range(Q):
-        k = out_i[i]
-        dx = qx[i] - (r[k, 0] - cx)
-        dy = qy[i] - (r[k, 1] - cy)
-        dz = qz[i] - (r[k, 2] - cz)
+        dx = a - (r[k, 0] - cx)
+        dy = b_ - (r[k, 1] - cy)
+        dz = c - (r[k, 2] - cz)
         out_d2[i] = dx * dx + dy * dy + dz * dz
     if nbad == 0:
         return
-    for i in range(Q):
-        if bv[i] == 0.0:
+    for t in range(nq):
+        if bv[t] == 0.0:
             continue
         # a near tie (or huge): nn_one's float64 scan for this query (the same scores)
+        i = int(bi[t])
         a, b_, c = qx[i], qy[i], qz[i]
         v = np.inf
         k = 0
@@ -370,6 +419,8 @@ def nn_one32(q, r, rmask, use_mask, qx, qy, qz, bv, bi, out_i, out_d2, rs, q32, 
             v = s if m else v
             k = j if m else k
         out_i[i] = k
+        kp[i] = k
+        lb[i] = -1.0
         if v == np.inf:
             out_d2[i] = np.inf
         else:
@@ -676,6 +727,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
     rs = np.empty((5, R))
     q32 = np.empty((6, Q), dtype=np.float32)
     r32 = np.empty((5, R), dtype=np.float32)
+    kp = np.zeros(Q, dtype=np.int64)
+    lb = np.empty(Q)
+    dl = np.empty(Q)
     idx = np.empty(Q, dtype=np.int64)
     d2 = np.empty(Q)
     dist = np.empty(Q)
@@ -715,9 +769,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 W[a, c] = 1.0 if a == c else 0.0
         # step 0: the initial state
         if t2s:
-            nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
+            nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32, kp, lb, dl, False)
         else:
-            nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
+            nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32, kp, lb, dl, False)
         for i in range(Q):
             if qm[i]:
                 dist[i] = np.sqrt(max(d2[i], 0.0))
@@ -744,9 +798,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
         for k in range(max_it):
             if k > 0:
                 if t2s:
-                    nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
+                    nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32, kp, lb, dl, True)
                 else:
-                    nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32)
+                    nn_one32(src_h, tgt[b], rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32, kp, lb, dl, True)
                 for i in range(Q):
                     if qm[i]:
                         dist[i] = np.sqrt(max(d2[i], 0.0))
@@ -866,6 +920,24 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 h += 1
             its += 1
             error = err
+            # how far each query moved relative to the references (the NN's warm start)
+            if t2s:
+                dmax = 0.0
+                for i in range(N):
+                    if rm[i]:
+                        ex = src_new[i, 0] - src_h[i, 0]
+                        ey = src_new[i, 1] - src_h[i, 1]
+                        ez = src_new[i, 2] - src_h[i, 2]
+                        e2 = ex * ex + ey * ey + ez * ez
+                        dmax = e2 if (e2 > dmax or e2 != e2) else dmax  # a NaN sticks
+                for i in range(Q):
+                    dl[i] = np.sqrt(dmax) * (1.0 + 1e-12) + 1e-300
+            else:
+                for i in range(N):
+                    ex = src_new[i, 0] - src_h[i, 0]
+                    ey = src_new[i, 1] - src_h[i, 1]
+                    ez = src_new[i, 2] - src_h[i, 2]
+                    dl[i] = np.sqrt(ex * ex + ey * ey + ez * ez) * (1.0 + 1e-12) + 1e-300
             src_h[:, :] = src_new
             T_acc[:, :] = T_new
             for i in range(Q):

@@ -46,7 +46,8 @@ def _nn_both(q, r, rmask, use_mask):
     i1, d1 = np.empty(Q, np.int64), np.empty(Q)
     k.nn_one(q, r, rmask, use_mask, *scratch, i0, d0, np.empty((5, R)))
     k.nn_one32(q, r, rmask, use_mask, *scratch, i1, d1, np.empty((5, R)),
-               np.empty((6, Q), np.float32), np.empty((5, R), np.float32))
+               np.empty((6, Q), np.float32), np.empty((5, R), np.float32),
+               np.zeros(Q, np.int64), np.empty(Q), np.empty(Q), False)
     return (i0, d0), (i1, d1)
 
 
@@ -85,3 +86,49 @@ def test_float32_prepass_nn_is_bit_identical_to_the_float64_scan(kind):
                 n_fallback_cases += int(((dd == dd.min(1, keepdims=True)).sum(1) > 1).any())
     if kind == "grid":
         assert n_fallback_cases > 100
+
+
+@pytest.mark.parametrize("kind", ["uniform", "grid", "copies"])
+@pytest.mark.parametrize("moving", ["references", "queries"])
+def test_warm_started_nn_stays_bit_identical_under_rigid_steps(kind, moving):
+    """The warm start (keep the old neighbour where the distance bound ``lb - dl`` proves
+    it) must give ``nn_one``'s answers bit for bit over a run of rigid steps, small ones
+    (neighbours kept) and large ones (neighbours change), with masks and exact ties.
+    (Checked to fail when the kernel ignores ``dl`` or halves it.)"""
+    from bench.geometry import random_rotation
+
+    k = _kernels._k()
+    rng = np.random.default_rng(["uniform", "grid", "copies"].index(kind) + 7)
+    gen = __import__("torch").Generator().manual_seed(0)
+    for t in range(40):
+        Q, R = int(rng.integers(2, 70)), int(rng.integers(2, 70))
+        if kind == "uniform":
+            q, r = rng.random((Q, 3)) * 80 - 40, rng.random((R, 3)) * 80 - 40
+        elif kind == "grid":
+            q, r = np.round(rng.random((Q, 3)) * 4), np.round(rng.random((R, 3)) * 4)
+        else:
+            r = rng.random((R, 3)) * 10
+            q = r[rng.integers(0, R, Q)] + (rng.random((Q, 3)) < 0.5) * 1e-9
+        rmask = rng.random(R) < 0.7
+        use_mask = bool(t % 2)
+        scratch = [np.empty(Q) for _ in range(5)]
+        i0, d0, i1, d1 = np.empty(Q, np.int64), np.empty(Q), np.empty(Q, np.int64), np.empty(Q)
+        kp, lb, dl = np.zeros(Q, np.int64), np.empty(Q), np.empty(Q)
+        rs, q32, r32 = np.empty((5, R)), np.empty((6, Q), np.float32), np.empty((5, R), np.float32)
+        for step in range(12):
+            k.nn_one(q, r, rmask, use_mask, *scratch, i0, d0, rs)
+            k.nn_one32(q, r, rmask, use_mask, *scratch, i1, d1, rs, q32, r32, kp, lb, dl, step > 0)
+            np.testing.assert_array_equal(i1, i0)
+            np.testing.assert_array_equal(d1.view(np.int64), d0.view(np.int64))
+            size = 10.0 ** rng.uniform(-6, 0.5)  # rotation (deg) and shift scale of the step
+            Rm = random_rotation(1, size, generator=gen)[0].double().numpy()
+            sh = rng.normal(size=3) * size * 0.1
+            if moving == "references":
+                new = r @ Rm.T + sh
+                disp = np.sqrt(((new - r) ** 2).sum(-1))
+                dl[:] = (disp[rmask] if use_mask and rmask.any() else disp).max(initial=0.0) * (1 + 1e-12)
+                r = new
+            else:
+                new = q @ Rm.T + sh
+                dl[:] = np.sqrt(((new - q) ** 2).sum(-1)) * (1 + 1e-12)
+                q = new
