@@ -47,11 +47,11 @@ def euler_to_transform(x: Tensor) -> Tensor:
     return make_transform(R, x[:, 3:])
 
 
-def inv3_sym(A: Tensor) -> Tensor:
+def inv3_sym(A: Tensor, w: Tensor | None = None) -> Tensor:
     """Inverse of symmetric 3x3 matrices ``(…, 3, 3)`` by cofactors (fast for many tiny
-    matrices). Singular inputs give inf/NaN: callers pass positive-definite sums."""
-    a, b, c = A[..., 0, 0], A[..., 0, 1], A[..., 0, 2]
-    d, e, f = A[..., 1, 1], A[..., 1, 2], A[..., 2, 2]
+    matrices), times the optional weights ``w (…)`` (fused: one pass instead of two).
+    Singular inputs give inf/NaN: callers pass positive-definite sums."""
+    a, b, c, _, d, e, _, _, f = A.reshape(*A.shape[:-2], 9).unbind(-1)
     c00 = d * f - e * e
     c01 = c * e - b * f
     c02 = b * e - c * d
@@ -59,8 +59,9 @@ def inv3_sym(A: Tensor) -> Tensor:
     c12 = b * c - a * e
     c22 = a * d - b * b
     det = a * c00 + b * c01 + c * c02
-    inv = torch.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], -1).reshape(A.shape)
-    return inv / det[..., None, None]
+    s = det.reciprocal() if w is None else w / det
+    inv = torch.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], -1)
+    return (inv * s[..., None]).reshape(A.shape)
 
 
 def solve_normal_equations(JTJ: Tensor, JTr: Tensor) -> tuple[Tensor, Tensor]:
@@ -106,37 +107,48 @@ def p2l_transform(q: Tensor, r: Tensor, n_r: Tensor, w: Tensor) -> tuple[Tensor,
     return solve_normal_equations(JTJ, JTr)
 
 
-def gicp_transform(q: Tensor, r: Tensor, C_q: Tensor, C_r: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
+def gicp_jacobian(q: Tensor) -> Tensor:
+    """The GICP Jacobians ``J_k = [-[q_k]_x, I]`` of query points ``q (B, K, 3)``, stacked
+    as ``(B, 3K, 6)`` (hoisted out of the iterations where the query side is fixed)."""
+    B, K = q.shape[:2]
+    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(B, K, 3, 3)
+    return torch.cat([-skew(q), eye], -1).reshape(B, 3 * K, 6)
+
+
+def gicp_transform(q: Tensor, r: Tensor, C_q: Tensor, C_r: Tensor, w: Tensor,
+                   J: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """Generalised ICP, one Gauss-Newton step on SE(3) (Open3D
     ``TransformationEstimationForGeneralizedICP``): residual ``U q - r`` weighted by
     ``M = (C_q + C_r)^-1``, Jacobian ``J = [-[q]_x, I]``. ``C_q``/``C_r`` are ``(B, K, 3, 3)``
-    (the query covariances already moved with the query). Returns ``U, ok``.
+    (the query covariances already moved with the query); ``J`` optionally
+    :func:`gicp_jacobian` ``(q)``, precomputed. Returns ``U, ok``.
 
     Open3D whitens with ``W = M^(1/2)``; ``J^T W^T W J = J^T M J`` so we use ``M`` directly.
     ``M J = [-M [q]_x, M]`` with ``-M [q]_x = ([q]_x M)^T``, whose rows are ``q x M_j``
     (``M`` is symmetric); the sums over correspondences are then two batched matmuls."""
     B, K = q.shape[:2]
-    M = inv3_sym(C_q + C_r) * w[..., None, None]  # (B, K, 3, 3)
-    M = torch.nan_to_num(M, nan=0.0, posinf=0.0, neginf=0.0)
+    M = torch.nan_to_num(inv3_sym(C_q + C_r, w), nan=0.0, posinf=0.0, neginf=0.0)  # (B, K, 3, 3)
     d = q - r
     Md = dot3(M, d[..., None, :])  # (B, K, 3)
-    MS_neg = torch.linalg.cross(q[..., None, :].expand_as(M), M, dim=-1)  # rows q x M_j: (-M [q]_x)
-    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(B, K, 3, 3)
-    J = torch.cat([-skew(q), eye], -1).reshape(B, 3 * K, 6)
-    MJ = torch.cat([MS_neg, M], -1).reshape(B, 3 * K, 6)
+    if J is None:
+        J = gicp_jacobian(q)
+    MJ = torch.empty(B, K, 3, 6, dtype=M.dtype, device=M.device)
+    torch.linalg.cross(q[..., None, :].expand_as(M), M, dim=-1, out=MJ[..., :3])  # rows q x M_j: (-M [q]_x)
+    MJ[..., 3:] = M
     Jt = J.transpose(1, 2)
-    JTJ = Jt @ MJ  # (B, 6, 6)
+    JTJ = Jt @ MJ.reshape(B, 3 * K, 6)  # (B, 6, 6)
     JTr = (Jt @ Md.reshape(B, 3 * K, 1))[..., 0]  # (B, 6): sum_k J_k^T M_k d_k
     return solve_normal_equations(JTJ, JTr)
 
 
 def rotate_covariances(R: Tensor, C: Tensor) -> Tensor:
-    """``R C_k R^T`` for every ``k``: ``R (B, 3, 3)``, ``C (B, K, 3, 3)`` -> ``(B, K, 3, 3)``,
-    as two batched matmuls over all ``K`` at once."""
+    """``R C_k R^T`` for every ``k``: ``R (B, 3, 3)``, ``C (B, K, 3, 3)`` symmetric ->
+    ``(B, K, 3, 3)``, as two batched matmuls over all ``K`` at once: ``Y_k = C_k R^T``
+    (stacked rows), then ``Y_k^T R^T = R C_k R^T`` (one block transpose)."""
     B, K = C.shape[:2]
-    X = R @ C.permute(0, 2, 1, 3).reshape(B, 3, 3 * K)  # [R C_1 ... R C_K]
-    X = X.reshape(B, 3, K, 3).permute(0, 2, 1, 3).reshape(B, 3 * K, 3)
-    return (X @ R.transpose(1, 2)).reshape(B, K, 3, 3)
+    Rt = R.transpose(1, 2)
+    Y = C.reshape(B, 3 * K, 3) @ Rt  # [C_1 R^T; ...; C_K R^T] = [(R C_1)^T; ...]
+    return (Y.reshape(B, K, 3, 3).transpose(-1, -2).reshape(B, 3 * K, 3) @ Rt).reshape(B, K, 3, 3)
 
 
 # ----------------------------------------------------------------------------- errors (the paper's e^(t))

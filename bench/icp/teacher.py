@@ -326,6 +326,8 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     elif alg == "g_icp":
         C_src0 = regularized_covariances(src0, cfg.k_normals, sm, cfg.gicp_epsilon)
         C_tgt = regularized_covariances(tgt, cfg.k_normals, tm, cfg.gicp_epsilon)
+        C_src_h = C_src0  # the source's covariances at its current pose (R_acc C R_acc^T)
+        J_fixed = steps.gicp_jacobian(tgt) if t2s else None  # the query side (target) never moves
 
     q_full = bool(q_mask.all())
     ref_mask = None if bool((sm if t2s else tm).all()) else (sm if t2s else tm)
@@ -418,11 +420,10 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             U, ok = steps.p2l_transform(q, r, n_ref, w)
             T_step = invert(U) if t2s else U
         else:
-            C_s = gather_points(C_src0.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src0
-            C_s = steps.rotate_covariances(R_acc, C_s)
+            C_s = gather_points(C_src_h.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src_h
             C_t = C_tgt if t2s else gather_points(C_tgt.reshape(B, M, 9), idx).reshape(B, -1, 3, 3)
             C_q, C_r = (C_t, C_s) if t2s else (C_s, C_t)
-            U, ok = steps.gicp_transform(q, r, C_q, C_r, w)
+            U, ok = steps.gicp_transform(q, r, C_q, C_r, w, J_fixed)
             T_step = invert(U) if t2s else U
         if not all_active:
             eye = torch.eye(4, dtype=f64, device=dev).expand(B, 4, 4)
@@ -439,7 +440,11 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             n_new = n_ref @ T_step[:, :3, :3].transpose(-1, -2) if t2s else n_ref
             err = steps.p2l_error(a_s, a_t, n_new, w)
         else:
-            C_i = steps.rotate_covariances(T_step[:, :3, :3], C_s)
+            # the source's covariances at the new pose, rotated from the initial ones (one
+            # rotation per iteration: they are also the next iteration's C_src_h; a frozen
+            # pair's T_step is the identity, so T_new is its T_acc and nothing moves)
+            C_src_h = steps.rotate_covariances(T_new[:, :3, :3], C_src0)
+            C_i = gather_points(C_src_h.reshape(B, N, 9), idx).reshape(B, -1, 3, 3) if t2s else C_src_h
             err = steps.gicp_error(a_s, a_t, C_i, C_t, w)
         err = torch.nan_to_num(err, nan=float("inf"))
         diff = a_s - a_t
