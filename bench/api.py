@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import torch
 
@@ -185,25 +185,41 @@ class Method(ABC):
 LogFn = Callable[[Mapping[str, float], int], None]
 
 
+@dataclass(frozen=True)
+class FitContext:
+    """What the runner hands a learned method's :meth:`Trainable.fit`.
+
+    Attributes:
+        seed: the cell's seed (weights, batch order, teacher forcing all follow from it).
+        device: torch device the method trains on.
+        progress: show progress bars.
+        cache_dir: where derived data (e.g. teacher trajectories) may be cached, or None.
+        checkpoint_dir: where resumable checkpoints go, or None (no checkpoints).
+        log: ``log(metrics, step)`` records training curves (the runner's MLflow logger), or None.
+    """
+
+    seed: int = 0
+    device: str = "cpu"
+    progress: bool = True
+    cache_dir: str | None = None
+    checkpoint_dir: str | None = None
+    log: LogFn | None = None
+
+
 class Trainable(Method):
-    """A method with parameters that must be fitted before it registers."""
+    """A method with parameters that must be fitted before it registers.
+    Most learned methods subclass :class:`bench.methods.learned.LearnedMethod`, which
+    writes ``fit`` once over three hooks (build the model, the loss of a batch, validate)."""
 
     kind = "learned"
 
     @abstractmethod
-    def fit(self, train: Any, val: Any, cfg: Mapping[str, Any], log: LogFn | None = None,
-            checkpoint_dir: str | None = None) -> Mapping[str, float]:
-        """Train on ``train`` (a :class:`bench.data.PairSet`), validate on ``val``.
-        ``log(metrics, step)`` records training curves; ``checkpoint_dir`` is where
-        resumable checkpoints go. Returns final training figures."""
+    def fit(self, train: Any, val: Any, ctx: FitContext) -> Mapping[str, float]:
+        """Train on ``train`` (a :class:`bench.data.PairSet`), validate on ``val`` (or None).
+        Returns final training figures (logged as ``fit/<name>``)."""
 
     @abstractmethod
     def state_dict(self) -> dict[str, Any]: ...
 
     @abstractmethod
     def load_state_dict(self, state: Mapping[str, Any]) -> None: ...
-
-
-def iter_batches(n: int, batch_size: int) -> Iterator[slice]:
-    for start in range(0, n, batch_size):
-        yield slice(start, min(n, start + batch_size))

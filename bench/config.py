@@ -4,9 +4,17 @@
 * ``preset/<quick|paper>.yaml``: global sizes (evaluation batch, ...).
 * ``method/<name>.yaml``: the keyword arguments of method ``<name>``'s constructor,
   plus an optional ``presets:`` mapping ``{quick: {...}, paper: {...}}`` whose
-  entry for the active preset is merged on top.
+  entry for the active preset is merged on top. A preset file (``preset/quick.yaml``,
+  ``preset/paper.yaml``) is a selector: it names which ``presets:`` entry every
+  method and data file applies, and holds the few suite-wide sizes (evaluation batch).
 * ``data/<name>.yaml``: the builder config of dataset ``<name>``, same ``presets:``
   rule.
+* ``include: <path>`` (relative to ``bench/conf``, e.g. ``base/naricp.yaml``): a file
+  that shares most of its keys with others holds only what differs; the included file
+  is merged first, ``presets:`` entries included, and the including file's keys win.
+* A method registered by another package (entry point ``bench.methods``) needs no
+  file here: ``<name>.yaml`` beside the module that defines its class is used, else
+  the constructor's defaults.
 
 User overrides on the command line: ``+method_overrides.<name>.<key>=value`` and
 ``+data_overrides.<name>.<key>=value``, merged last.
@@ -25,12 +33,47 @@ def conf_dir() -> Path:
     return Path(__file__).resolve().parent / "conf"
 
 
+def _read(path: Path, seen: tuple[Path, ...] = ()) -> Any:
+    """A config file with its ``include:`` chain merged in (included first)."""
+    if path in seen:
+        raise BenchError(f"config {path}: include cycle through {', '.join(str(p) for p in seen)}")
+    cfg = OmegaConf.load(path)
+    inc = cfg.pop("include", None) if "include" in cfg else None
+    if inc is None:
+        return cfg
+    base_path = conf_dir() / str(inc)
+    if not base_path.exists():
+        raise BenchError(f"config {path}: include {inc!r} not found (looked for {base_path})")
+    return OmegaConf.merge(_read(base_path, (*seen, path)), cfg)
+
+
+def _plugin_config(name: str) -> Path | None:
+    """``<name>.yaml`` beside the module of an outside method's class (None: built-in or none)."""
+    import inspect
+
+    from . import registry
+
+    table = registry.available()
+    if name not in table or name in registry.BUILTIN:
+        return None
+    path = Path(inspect.getfile(registry.resolve(name))).with_name(f"{name}.yaml")
+    return path if path.exists() else None
+
+
 def _load_group(group: str, name: str, preset: str, overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     path = conf_dir() / group / f"{name}.yaml"
+    if not path.exists() and group == "method":
+        from . import registry
+
+        if name in registry.available() and name not in registry.BUILTIN:  # a plugin: its own file, or defaults
+            found = _plugin_config(name)
+            path = found if found is not None else path
+            if found is None:
+                return dict(overrides or {})
     if not path.exists():
         known = sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
         raise BenchError(f"no config {path} for {group} {name!r}; known: {', '.join(known)}")
-    cfg = OmegaConf.load(path)
+    cfg = _read(path)
     presets = cfg.pop("presets", None) if "presets" in cfg else None
     if presets is not None and preset in presets:
         cfg = OmegaConf.merge(cfg, presets[preset])

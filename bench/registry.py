@@ -10,7 +10,7 @@ import difflib
 import importlib
 from functools import lru_cache
 from importlib import metadata
-from typing import Any
+from typing import Any, Mapping
 
 from .api import BenchError, Method
 
@@ -26,15 +26,16 @@ BUILTIN: dict[str, str] = {
     "p2p_icp": "bench.methods.teachers:P2PICP",
     "p2l_icp": "bench.methods.teachers:P2LICP",
     "g_icp": "bench.methods.teachers:GICP",
-    "naricp_p2pv1": "bench.methods.naricp.method:NARP2Pv1",
-    "naricp_p2pv2": "bench.methods.naricp.method:NARP2Pv2",
-    "naricp_p2l": "bench.methods.naricp.method:NARP2L",
-    "naricp_gicp": "bench.methods.naricp.method:NARGICP",
-    "naricp_p2pv1_plus": "bench.methods.naricp.method:NARP2Pv1Plus",
-    "naricp_p2pv2_plus": "bench.methods.naricp.method:NARP2Pv2Plus",
-    "naricp_p2l_plus": "bench.methods.naricp.method:NARP2LPlus",
-    "naricp_gicp_plus": "bench.methods.naricp.method:NARGICPPlus",
-    "nar_clrs": "bench.methods.naricp.method:NARCLRS",
+    # one class, nine variants: each variant is its config file (algorithm, hints, plus, termination)
+    "naricp_p2pv1": "bench.methods.naricp:NARICP",
+    "naricp_p2pv2": "bench.methods.naricp:NARICP",
+    "naricp_p2l": "bench.methods.naricp:NARICP",
+    "naricp_gicp": "bench.methods.naricp:NARICP",
+    "naricp_p2pv1_plus": "bench.methods.naricp:NARICP",
+    "naricp_p2pv2_plus": "bench.methods.naricp:NARICP",
+    "naricp_p2l_plus": "bench.methods.naricp:NARICP",
+    "naricp_gicp_plus": "bench.methods.naricp:NARICP",
+    "nar_clrs": "bench.methods.naricp:NARICP",
 }
 
 
@@ -79,13 +80,24 @@ def resolve(name: str) -> type[Method]:
     return cls
 
 
-def create(name: str, **cfg: Any) -> Method:
-    """Instantiate method ``name`` with its config keyword arguments."""
+def create(name: str, preset: str = "quick", **overrides: Any) -> Method:
+    """Method ``name`` as configured: its config file (``bench/conf/method/<name>.yaml``
+    at ``preset``) with ``overrides`` on top. Its ``name`` is the registered name, so
+    one class may serve several names (the NAR-*ICP variants are one class and nine files)."""
+    from .config import method_config
+
+    return build(name, method_config(name, preset, overrides))
+
+
+def build(name: str, cfg: Mapping[str, Any]) -> Method:
+    """Method ``name`` from its complete config ``cfg`` (what :func:`bench.config.method_config` gives)."""
     cls = resolve(name)
     try:
-        return cls(**cfg)
-    except TypeError as e:
+        method = cls(**cfg)
+    except (TypeError, ValueError) as e:
         raise BenchError(f"method {name!r}: bad config: {e}") from None
+    method.name = name
+    return method
 
 
 def kind_of(name: str) -> str:

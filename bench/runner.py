@@ -23,7 +23,7 @@ import torch
 
 from . import metrics as M
 from . import registry
-from .api import BenchError, Method, Registration, Trainable
+from .api import BenchError, FitContext, Method, Registration, Trainable
 from .config import data_config, method_config
 from .data import PairSet, Splits
 from .data import registry as data_registry
@@ -419,17 +419,17 @@ def _run_cell(tracker, suite_id: str, key: str, name: str, cls: type[Method], mc
                                  "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
                                 params)
     try:
-        method = cls(**mcfg)
+        method = registry.build(name, mcfg)
         tracker.set_tags(run_id, {"bench.prepares": method.prepares})
         device = cfg.get("device", "cpu")
         if isinstance(method, Trainable):
             ckpt = Path(cfg["workdir"]) / ".bench" / "checkpoints" / suite_id / name / vname.replace("@", "_at_")
             log = lambda m, step: tracker.log_metrics(run_id, finite({f"train/{k}": v for k, v in m.items()}), step)  # noqa: E731
-            fit_cfg = {"seed": seed, "device": device, "progress": progress,
-                       "cache_dir": str(Path(cfg["workdir"]) / ".bench" / "cache")}
+            ctx = FitContext(seed=seed, device=device, progress=progress, log=log, checkpoint_dir=str(ckpt),
+                             cache_dir=str(Path(cfg["workdir"]) / ".bench" / "cache"))
             method.to(device)
             t0 = time.perf_counter()
-            summary = method.fit(splits.train, splits.val, fit_cfg, log, str(ckpt)) or {}
+            summary = method.fit(splits.train, splits.val, ctx) or {}
             tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()},
                                                 "time/fit_s": time.perf_counter() - t0}))
             # the trained method, loadable with `bench register --checkpoint model.pt`

@@ -1,7 +1,8 @@
 """One training loop for every learned method.
 
-``train(module, loss_fn, batch_for_step, val_fn, cfg, log, checkpoint_dir)``: Adam,
-gradient clipping, a tqdm bar, validation every ``val_every`` steps, ``log(metrics,
+``train(module, loss_fn, batch_for_step, val_fn, cfg, log, checkpoint_dir)``: the
+optimiser of ``cfg`` (Adam, AdamW or SGD, with weight decay), a learning-rate schedule
+(constant, cosine or step), gradient clipping by norm, a tqdm bar, validation every ``val_every`` steps, ``log(metrics,
 step)`` for the caller's tracker (the runner passes MLflow's; nothing here imports
 mlflow), and checkpoints every ``checkpoint_every`` steps (``bench.checkpoint``:
 atomic, hash-tagged, read back with ``torch.load(weights_only=True)``).
@@ -33,11 +34,33 @@ class TrainingDiverged(BenchError):
     """The loss became NaN or infinite."""
 
 
+OPTIMIZERS = ("adam", "adamw", "sgd")
+SCHEDULES = ("constant", "cosine", "step")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
+    """How a module is trained. ``steps`` optimiser steps, or ``epochs`` passes over
+    ``num_pairs`` training pairs in batches of ``batch_size`` (see :meth:`total_steps`)."""
+
     steps: int = 1000
     lr: float = 1e-3
+    #: gradient clipping by global norm (``inf``: none)
     grad_clip: float = 1.0
+    #: "adam" | "adamw" | "sgd"
+    optimizer: str = "adam"
+    weight_decay: float = 0.0
+    #: SGD momentum (ignored by Adam/AdamW)
+    momentum: float = 0.9
+    #: "constant" | "cosine" (to ``min_lr`` at the last step) | "step" (x ``lr_gamma`` every ``lr_step_every``)
+    schedule: str = "constant"
+    min_lr: float = 0.0
+    lr_step_every: int = 1000
+    lr_gamma: float = 0.1
+    #: when set, training lasts this many epochs instead of ``steps``
+    epochs: int | None = None
+    batch_size: int = 8
+    num_pairs: int = 0
     val_every: int = 100
     checkpoint_every: int = 100
     log_every: int = 10
@@ -48,6 +71,38 @@ class TrainConfig:
     key: str = "default"
     #: check every parameter's gradient before each optimiser step (names the bad ones)
     debug: bool = False
+
+    def __post_init__(self) -> None:
+        if self.optimizer not in OPTIMIZERS:
+            raise BenchError(f"optimizer={self.optimizer!r}: use one of {', '.join(OPTIMIZERS)}")
+        if self.schedule not in SCHEDULES:
+            raise BenchError(f"schedule={self.schedule!r}: use one of {', '.join(SCHEDULES)}")
+        if self.epochs is not None and (self.epochs < 1 or self.num_pairs < 1):
+            raise BenchError(f"epochs={self.epochs} needs epochs >= 1 and training pairs (got {self.num_pairs})")
+
+    def total_steps(self) -> int:
+        """``steps``, or ``epochs`` x the steps of one epoch (as :func:`sample_indices` draws them)."""
+        if self.epochs is None:
+            return int(self.steps)
+        return int(self.epochs) * max(1, self.num_pairs // max(1, self.batch_size))
+
+    def lr_at(self, step: int) -> float:
+        """The learning rate of optimiser step ``step`` (0-based): a pure function of the
+        step, so a resumed run follows the same schedule with no scheduler state."""
+        if self.schedule == "cosine":
+            frac = min(1.0, step / max(1, self.total_steps()))
+            return self.min_lr + 0.5 * (self.lr - self.min_lr) * (1.0 + math.cos(math.pi * frac))
+        if self.schedule == "step":
+            return self.lr * self.lr_gamma ** (step // max(1, self.lr_step_every))
+        return self.lr
+
+
+def make_optimizer(params, cfg: TrainConfig) -> torch.optim.Optimizer:
+    if cfg.optimizer == "adamw":
+        return torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    if cfg.optimizer == "sgd":
+        return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    return torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
 
 def step_generator(seed: int, step: int) -> torch.Generator:
@@ -107,10 +162,11 @@ def train(
     checkpoint_dir: str | Path | None = None,
     resume: bool = True,
 ) -> dict[str, float]:
-    """Train ``module`` for ``cfg.steps`` steps; returns the last training and validation figures."""
+    """Train ``module`` for ``cfg.total_steps()`` steps; returns the last training and validation figures."""
     from tqdm.auto import tqdm
 
-    opt = torch.optim.Adam(module.parameters(), lr=cfg.lr)
+    opt = make_optimizer(module.parameters(), cfg)
+    total = cfg.total_steps()
     start = 0
     ckdir = Path(checkpoint_dir) if checkpoint_dir is not None else None
     last_good = "none (no checkpoint written yet)"
@@ -134,7 +190,7 @@ def train(
         for _, old in _checkpoints(ckdir)[: -max(1, cfg.keep_checkpoints)]:
             old.unlink(missing_ok=True)
 
-    bar = tqdm(range(start, cfg.steps), desc="train", disable=not cfg.progress, initial=start, total=cfg.steps,
+    bar = tqdm(range(start, total), desc="train", disable=not cfg.progress, initial=start, total=total,
                leave=False)
     for step in bar:
         module.train()
@@ -155,24 +211,29 @@ def train(
                 f"gradient norm is {float(gnorm)} at step {step} (loss {float(loss.detach()):.6g}); the weights were "
                 f"not updated; last good checkpoint: {last_good} (train with debug=True to name the parameters)"
             )
+        if cfg.schedule != "constant":
+            for group in opt.param_groups:
+                group["lr"] = cfg.lr_at(step)
         opt.step()
         done = step + 1
         figures = {**{k: float(v) for k, v in metrics.items()}, "grad_norm": float(gnorm)}
-        if log is not None and (done % cfg.log_every == 0 or done == cfg.steps):
+        if cfg.schedule != "constant":
+            figures["lr"] = cfg.lr_at(step)
+        if log is not None and (done % cfg.log_every == 0 or done == total):
             log(figures, done)
         if cfg.progress:
-            bar.set_postfix(loss=f"{float(loss):.4f}")
-        if val_fn is not None and (done % cfg.val_every == 0 or done == cfg.steps):
+            bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
+        if val_fn is not None and (done % cfg.val_every == 0 or done == total):
             module.eval()
             val = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
             figures.update(val)
             if log is not None:
                 log(val, done)
-        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+        if done % cfg.checkpoint_every == 0 or done == total:
             save(done)
     bar.close()
     module.eval()
     if not figures and val_fn is not None:  # resumed at the end: report validation again
         figures = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
-    figures["steps"] = float(cfg.steps)
+    figures["steps"] = float(total)
     return {k: v for k, v in figures.items() if math.isfinite(v)}

@@ -23,7 +23,8 @@ from pathlib import Path
 import torch
 
 from bench import geometry as G
-from bench.api import Method, Registration, Trainable
+from bench.api import Method, Registration
+from bench.methods.learned import LearnedMethod
 
 METHODS = {"slow_identity": "_fault_methods:SlowIdentity", "toy_translation": "_fault_methods:ToyTranslation"}
 
@@ -58,70 +59,61 @@ class _Shift(torch.nn.Module):
         self.t = torch.nn.Parameter(torch.zeros(3, dtype=torch.float64))
 
 
-class ToyTranslation(Trainable):
+class ToyTranslation(LearnedMethod):
+    """The mean source->target centroid translation, trained through the learned-method base."""
+
     name = "toy_translation"
-    kind = "learned"
     prepares = "centroids"
 
     def __init__(self, steps: int = 30, step_sleep_s: float = 0.0, checkpoint_every: int = 5,
                  nan_at_step: int | None = None, nan_grad_at_step: int | None = None, debug: bool = False,
                  interrupt_at_step: int | None = None):
-        self.steps, self.step_sleep_s, self.checkpoint_every = int(steps), float(step_sleep_s), int(checkpoint_every)
-        self.nan_at_step, self.nan_grad_at_step, self.debug = nan_at_step, nan_grad_at_step, bool(debug)
-        self.module = _Shift()
+        super().__init__(steps=int(steps), lr=0.3, grad_clip=100.0, val_every=10, checkpoint_every=int(checkpoint_every),
+                         log_every=5, batch_size=4, debug=bool(debug))
+        self.step_sleep_s = float(step_sleep_s)
+        self.nan_at_step, self.nan_grad_at_step, self.interrupt_at_step = nan_at_step, nan_grad_at_step, interrupt_at_step
+        self.model = _Shift()
+        self.model_args_ = {}
         self.resumed_from = 0
-        self.interrupt_at_step = interrupt_at_step
 
-    def fit(self, train, val, cfg, log=None, checkpoint_dir=None):
-        from bench.cache import config_hash
-        from bench.train import TrainConfig, latest_checkpoint, sample_indices
-        from bench.train import train as run_train
+    def make_model(self, args):
+        return _Shift()
 
-        key = config_hash({"steps": self.steps, "seed": cfg.get("seed", 0)})
-        tc = TrainConfig(steps=self.steps, lr=0.3, grad_clip=100.0, val_every=10, checkpoint_every=self.checkpoint_every,
-                         log_every=5, seed=int(cfg.get("seed", 0)), progress=False, key=key, debug=self.debug)
-        found = latest_checkpoint(checkpoint_dir, key) if checkpoint_dir else None
+    def fit(self, train, val, ctx):
+        from bench.train import latest_checkpoint
+
+        key = f"{self.config_key()}-s{int(ctx.seed)}"
+        found = latest_checkpoint(ctx.checkpoint_dir, key) if ctx.checkpoint_dir else None
         self.resumed_from = found[0] if found else 0
-        src_c = (train.src * train.src_mask[..., None]).sum(1) / train.src_mask.sum(1, keepdim=True)
-        tgt_c = (train.tgt * train.tgt_mask[..., None]).sum(1) / train.tgt_mask.sum(1, keepdim=True)
+        out = super().fit(train, val, ctx)
+        return {**out, "resumed_from_step": float(self.resumed_from)}
 
-        def batch_for_step(step):
-            idx = sample_indices(len(train), 4, tc.seed, step)
-            return step, src_c[idx].double(), tgt_c[idx].double()
+    def training_item(self, pairs, index):
+        b = pairs.batch(index)
+        sm, tm = b.masks()
+        src_c = (b.src * sm[..., None]).sum(1) / sm.sum(1, keepdim=True)
+        tgt_c = (b.tgt * tm[..., None]).sum(1) / tm.sum(1, keepdim=True)
+        return src_c.double(), tgt_c.double()
 
-        def loss_fn(module, batch, gen):
-            step, s, t = batch
+    def loss(self, module, item, gen):
+        s, t = item
+        step = self.step
+        if gen is not None:
             _mark(f"toy-step-{step}")
             if self.interrupt_at_step is not None and step == self.interrupt_at_step:
                 raise KeyboardInterrupt(f"simulated Ctrl-C at training step {step}")
             time.sleep(self.step_sleep_s)
-            loss = ((s + module.t - t) ** 2).sum(-1).mean()
-            if self.nan_at_step is not None and step >= self.nan_at_step:
-                loss = loss * float("nan")
-            if self.nan_grad_at_step is not None and step >= self.nan_grad_at_step:
-                loss = loss + 0.0 * torch.sqrt(module.t.sum() * 0.0)  # value 0, gradient 0 * inf = NaN
-            return loss, {"loss": float(loss.detach())}
-
-        def val_fn(module):
-            with torch.no_grad():
-                return {"loss": float(((src_c.double() + module.t - tgt_c.double()) ** 2).sum(-1).mean())}
-
-        out = run_train(self.module, loss_fn, batch_for_step, val_fn, tc, log, checkpoint_dir)
-        return {**out, "resumed_from_step": float(self.resumed_from)}
+        loss = ((s + module.t - t) ** 2).sum(-1).mean()
+        if gen is not None and self.nan_at_step is not None and step >= self.nan_at_step:
+            loss = loss * float("nan")
+        if gen is not None and self.nan_grad_at_step is not None and step >= self.nan_grad_at_step:
+            loss = loss + 0.0 * torch.sqrt(module.t.sum() * 0.0)  # value 0, gradient 0 * inf = NaN
+        return loss, {"loss": float(loss.detach())}
 
     def register(self, batch):
         T = G.identity(batch.batch_size, batch.src.dtype, batch.device)
-        T[:, :3, 3] = self.module.t.detach().to(batch.src.dtype)
+        T[:, :3, 3] = self.model.t.detach().to(batch.src.dtype)
         return Registration(T_tgt_src=T)
-
-    def num_parameters(self) -> int:
-        return 3
-
-    def state_dict(self):
-        return self.module.state_dict()
-
-    def load_state_dict(self, state):
-        self.module.load_state_dict(state)
 
 
 def install(monkeypatch=None) -> None:

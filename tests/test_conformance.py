@@ -7,7 +7,7 @@ import torch
 
 from bench import geometry as G
 from bench import registry
-from bench.api import PairBatch, Trainable
+from bench.api import FitContext, PairBatch, Trainable
 from bench.config import method_config
 from bench.data.synthetic import make_split
 
@@ -32,7 +32,7 @@ def _make(name):
     cfg = method_config(name, "quick")
     if issubclass(cls, Trainable):
         cfg.update({k: v for k, v in TINY.items() if k in cfg})
-    return cls(**cfg)
+    return registry.build(name, cfg)
 
 
 @pytest.mark.parametrize("name", registry.list_methods())
@@ -46,8 +46,8 @@ def test_method_conformance(name, tmp_path):
                "noise_std_m": 0.0, "outlier_fraction": 0.0, "overlap": 1.0, "fixed_nodes": {"mode": "repeat"},
                "direction": "tgt_to_src"}
         train, val = make_split(cfg, 8, 1, "train"), make_split(cfg, 4, 2, "val")
-        method.fit(train, val, {"seed": 0, "device": "cpu", "progress": False, "cache_dir": str(tmp_path)},
-                   None, str(tmp_path / "ckpt"))
+        method.fit(train, val, FitContext(seed=0, device="cpu", progress=False, cache_dir=str(tmp_path),
+                                          checkpoint_dir=str(tmp_path / "ckpt")))
         assert method.num_parameters() > 0
     reg = method.register(batch)
     T = reg.T_tgt_src

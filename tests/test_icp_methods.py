@@ -28,7 +28,7 @@ def known_pairs(B=4, N=64, seed=0):
 @pytest.mark.parametrize("name", TEACHERS)
 def test_teacher_recovers_a_known_transform(name, preset):
     batch, T = known_pairs()
-    m = create(name, **method_config(name, preset))
+    m = create(name, preset)
     assert kind_of(name) == "teacher" and m.name == name
     r = m.register(batch)
     assert r.ok.all()

@@ -7,7 +7,7 @@ import io
 import pytest
 import torch
 
-from bench.api import Registration, Trainable
+from bench.api import FitContext, Registration, Trainable
 from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.registry import create, list_methods
@@ -27,7 +27,7 @@ def data():
 
 def fitted(name, data, tmp_path, **over):
     m = create(name, **method_config(name, "quick", {**TINY, **over}))
-    m.fit(data[0], data[1], {"seed": 3, "progress": False}, None, str(tmp_path / "ck"))
+    m.fit(data[0], data[1], FitContext(seed=3, progress=False, checkpoint_dir=str(tmp_path / "ck")))
     return m
 
 
@@ -36,7 +36,7 @@ def test_every_variant_is_registered_with_its_config():
                              "naricp_p2pv2_plus", "naricp_p2l_plus", "naricp_gicp_plus", "nar_clrs"}
     for name in VARIANTS:
         for preset in ("quick", "paper"):
-            m = create(name, **method_config(name, preset))
+            m = create(name, preset)
             assert isinstance(m, Trainable) and m.name == name
             assert m.teacher in ("p2p_icp", "p2l_icp", "g_icp")
     assert create("naricp_p2l").teacher == "p2l_icp" and create("naricp_gicp_plus").teacher == "g_icp"
@@ -97,7 +97,7 @@ def test_same_seed_same_model_and_metrics(data, tmp_path):
     batch = data[1].batch(slice(0, 4))
     assert torch.equal(a.register(batch).T_tgt_src, b.register(batch).T_tgt_src)
     c = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick", TINY))
-    c.fit(data[0], data[1], {"seed": 4, "progress": False}, None, str(tmp_path / "c" / "ck"))
+    c.fit(data[0], data[1], FitContext(seed=4, progress=False, checkpoint_dir=str(tmp_path / "c" / "ck")))
     assert not torch.equal(a.register(batch).T_tgt_src, c.register(batch).T_tgt_src)
 
 
@@ -178,7 +178,7 @@ def test_plus_model_with_descriptor_options_beats_its_teacher_at_large_rotations
     m = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick", {
         "hidden": 16, "steps": 150, "max_iterations": 5, "val_every": 1000, "checkpoint_every": 1000,
         "descriptor_k": 4, "descriptor_edges": True, "out_positions": "pointer"}))
-    m.fit(train_set, None, {"seed": 0, "progress": False}, None, str(tmp_path / "ck"))
+    m.fit(train_set, None, FitContext(seed=0, progress=False, checkpoint_dir=str(tmp_path / "ck")))
     b = test.batch(slice(0, len(test)))
     teacher = run_icp(b, m.teacher_config()).T_final
     model = m.register(b).T_tgt_src

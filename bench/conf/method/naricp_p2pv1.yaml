@@ -1,36 +1,5 @@
-# NAR-*ICP variant naricp_p2pv1 (bench.methods.naricp.method). Teacher, model and training keys: see NARICP's docstring.
-max_iterations: 15
-tolerance: 1.0e-10
-direction: tgt_to_src
-hidden: 64
-processor: triplet_mpnn   # triplet_mpnn | mpnn | pgn | gat | gatv2 (the paper's ablation)
-triplet_fts: 8
-use_ln: true
-aggregation: max          # node-message reduction: max (CLRS, the paper) | mean (ablation)
-stop_loss: mask           # stop flag: mask (weighted BCE, the paper's termination paragraph) | categorical (CE)
-use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
-adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
-residual_positions: true
-descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
-descriptor_edges: false   # with descriptor_k > 0: their per-edge differences |d_i - d_j| as a static edge probe (not in the paper)
-out_positions: offset     # offset (regressed, the paper) | pointer (final moved source read off the final correspondences; not in the paper)
-alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
-teacher_forcing: 0.1
-lr: 1.0e-3
-batch_size: 8
-grad_clip: 1.0
-use_features: false
-presets:
-  quick:
-    hidden: 32
-    max_iterations: 10
-    steps: 400
-    val_every: 200
-    checkpoint_every: 200
-  paper:
-    hidden: 256
-    grad_checkpoint: true   # 61 steps x (8, 64, 64, 256) activations: recompute per step instead of holding all
-    max_iterations: 30
-    steps: 10000
-    val_every: 500
-    checkpoint_every: 500
+# NAR-P2Pv1: point-to-point ICP, only the phase-2 output per iteration.
+include: base/naricp.yaml
+algorithm: p2p_icp
+hints: P2
+plus: false
