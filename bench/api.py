@@ -130,6 +130,8 @@ class Registration:
             iteration (teachers) or each transform-phase processor step (NAR models).
         trace_steps: ``(B,)`` valid length of ``trace`` per pair (None: ``steps``).
         seconds: wall-clock seconds the method spent on the whole batch.
+        pair_seconds: ``(B,)`` optional seconds per pair, where a method times pairs one
+            by one (the runner otherwise divides the batch's time by its size).
         info: free-form diagnostics (never used by metrics).
     """
 
@@ -141,6 +143,7 @@ class Registration:
     trace: Tensor | None = None
     trace_steps: Tensor | None = None
     seconds: float | None = None
+    pair_seconds: Tensor | None = None
     info: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -148,10 +151,54 @@ class Registration:
             raise ValueError(f"Registration.T_tgt_src must be (B, 4, 4), got {tuple(self.T_tgt_src.shape)}")
 
     @property
+    def batch_size(self) -> int:
+        return int(self.T_tgt_src.shape[0])
+
+    @property
     def ok_mask(self) -> Tensor:
         if self.ok is not None:
             return self.ok
         return torch.ones(self.T_tgt_src.shape[0], dtype=torch.bool, device=self.T_tgt_src.device)
+
+    def trace_lengths(self) -> Tensor:
+        """Valid steps of ``trace`` per pair: ``trace_steps``, else ``steps``, else all."""
+        for t in (self.trace_steps, self.steps):
+            if t is not None:
+                return t
+        return torch.full((self.batch_size,), self.trace.shape[1] if self.trace is not None else 0)
+
+    def detached(self, device: torch.device | str = "cpu") -> "Registration":
+        """The tensors detached and moved to ``device`` (``info`` kept as is)."""
+        moved = {k: (v.detach().to(device) if isinstance(v, Tensor) else v) for k, v in self.__dict__.items()}
+        return Registration(**moved)
+
+    @staticmethod
+    def concat(parts: Sequence["Registration"]) -> "Registration":
+        """Batches one after another: optional fields kept where every part has them,
+        traces padded to the longest (with zeros past each pair's valid length),
+        ``seconds`` summed, ``info`` lists joined key by key."""
+        def cat(name: str) -> Tensor | None:
+            values = [getattr(r, name) for r in parts]
+            return None if any(v is None for v in values) else torch.cat(values)
+
+        traces = [r.trace for r in parts]
+        trace = None
+        if traces and all(t is not None for t in traces):
+            width = max(t.shape[1] for t in traces)
+            trace = torch.cat([t if t.shape[1] == width else
+                               torch.cat([t, t.new_zeros(t.shape[0], width - t.shape[1], *t.shape[2:])], 1)
+                               for t in traces])
+        info: dict[str, Any] = {}
+        for r in parts:
+            for k, v in r.info.items():
+                if isinstance(v, list):
+                    info.setdefault(k, []).extend(v)
+        return Registration(
+            T_tgt_src=torch.cat([r.T_tgt_src for r in parts]), ok=torch.cat([r.ok_mask for r in parts]),
+            src_final=cat("src_final"), adj=cat("adj"), steps=cat("steps"), trace=trace,
+            trace_steps=cat("trace_steps"), seconds=sum(r.seconds or 0.0 for r in parts),
+            pair_seconds=cat("pair_seconds"), info=info,
+        )
 
 
 class Method(ABC):

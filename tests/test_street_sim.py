@@ -71,3 +71,19 @@ def test_node_order_does_not_give_away_correspondences(tmp_path):
         a = sp.test.adj_gt
         on_diagonal = a.diagonal(dim1=1, dim2=2).sum().item() / max(1, a.sum().item())
         assert on_diagonal < 0.1, (name, on_diagonal)
+
+
+def test_geotransformer_protocol_pairs_are_about_ten_metres_apart(tmp_path):
+    from bench.config import data_config
+    from bench.data.street_sim import build
+
+    cfg = data_config("street_sim", "quick", {"protocol": "geotransformer", "sizes": {"train": 12, "val": 4, "test": 8}})
+    out = build(cfg, 0, tmp_path, progress=False)
+    assert list(out) == ["street_sim@10"]
+    sp = out["street_sim@10"]
+    d = sp.test.T_gt[:, :3, 3].norm(dim=-1)
+    assert (d > 7.0).all() and (d <= 10.0 + 1e-4).all()
+    assert sp.test.meta["protocol"] == "geotransformer" and sp.test.meta["simulated"]
+    streets = {k: {i.split("/")[1] for i in v.ids} for k, v in sp.items()}
+    assert streets["train"] and streets["test"]  # split names prefix ids: train/, val/, test/ use separate streets
+    assert all(i.startswith("test/") for i in sp.test.ids) and all(i.startswith("train/") for i in sp.train.ids)

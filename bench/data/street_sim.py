@@ -10,9 +10,12 @@ range and not behind a nearer building (any object) or parked car (low objects);
 an object's observed centroid is the mean of its visible samples (so large
 objects move with the viewpoint, as real clusters do) plus class-dependent noise;
 objects are missed at random, more often far away. Pairs are chosen in the same
-distance bands as ``kitti_objects`` (``band_pairs``), src = earlier scan,
-tgt = later scan, ``T_gt = T_tgt_src``. Train / val / test come from different
-streets (seeded), so no scan is shared.
+distance bands as ``kitti_objects`` (``band_pairs``: ``protocol: paper``, variants
+``@1.6``, ``@11.3``, ``@24``), or by the DGR / Predator / GeoTransformer rule of pairs
+about 10 m apart (``dgr_pairs``: ``protocol: geotransformer``, variant ``@10``, the
+learned baselines' benchmark); src = earlier scan, tgt = later scan,
+``T_gt = T_tgt_src``. Train / val / test come from different streets (seeded), so no
+scan is shared.
 """
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ import numpy as np
 from ..api import BenchError
 from ..cache import cached, config_hash
 from .centroid_pairs import CentroidPair, make_pairset
-from .kitti_objects import band_pairs
+from .kitti_objects import band_pairs, dgr_pairs
 from .objects import LABEL_IDS, Objects
 from .pairset import PairSet, Splits
 
@@ -187,7 +190,10 @@ def _split_pairs(cfg: dict[str, Any], seed: int, split: str, size: int, band: tu
             raise BenchError(f"data {NAME}: could not make {size} pairs in band {band}")
         world = make_world(rng, float(cfg.get("street_length_m", 600.0)), float(cfg.get("half_width_m", 4.0)),
                            float(cfg.get("spacing_m", 0.83)))
-        cand = band_pairs(world.poses[:, :3, 3], lo, hi, centre, int(cfg.get("window", 200)), 1)
+        if cfg.get("protocol", "paper") == "geotransformer":
+            cand = dgr_pairs(world.poses[:, :3, 3], float(cfg.get("pair_distance_m", 10.0)))
+        else:
+            cand = band_pairs(world.poses[:, :3, 3], lo, hi, centre, int(cfg.get("window", 200)), 1)
         take = rng.permutation(len(cand))[: int(cfg.get("pairs_per_street", 40))]
         for k in take:
             i, j, d = cand[k]
@@ -203,9 +209,16 @@ def _split_pairs(cfg: dict[str, Any], seed: int, split: str, size: int, band: tu
 
 
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
-    """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (meta ``simulated: True``); a band whose
-    value is null is left out."""
+    """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (``protocol: paper``; a band whose
+    value is null is left out) or ``street_sim@10`` (``protocol: geotransformer``); meta
+    ``simulated: True``."""
     cfg = dict(cfg)
+    proto = cfg.get("protocol", "paper")
+    if proto not in ("paper", "geotransformer"):
+        raise BenchError(f"data {NAME}: protocol must be 'paper' or 'geotransformer', got {proto!r}")
+    if proto == "geotransformer":  # one variant, pairs about pair_distance_m apart; the bands do not apply
+        d = float(cfg.get("pair_distance_m", 10.0))
+        cfg["bands"] = {f"{d:g}": [0.0, d]}
     key = config_hash({"cfg": cfg, "seed": seed, "v": 2})  # v2: shuffled target nodes
     # a band set to null is dropped (``+data_overrides.street_sim.bands={"1.6": null}``: config merges cannot delete keys)
     bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()
@@ -223,7 +236,8 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
             out[b] = {}
             for k in SPLITS:
                 ps = _split_pairs(cfg, seed, k, int(sizes[k]), (float(lo), float(hi), float(b)))
-                meta = {"dataset": NAME, "band": b, "split": k, "gt": "simulated", "simulated": True, "hash": key}
+                meta = {"dataset": NAME, "band": b, "split": k, "gt": "simulated", "simulated": True, "hash": key,
+                        "protocol": proto}
                 out[b][k] = make_pairset(ps, classes, n, mode, seed * 1000 + SPLITS.index(k), meta).to_dict()
         return out
 

@@ -1,5 +1,10 @@
 # SIMULATED street scenes (labelled simulated in every meta and report): the quick preset's stand-in for KITTI.
-bands:                       # same distance bands as kitti_objects
+# paper: the distance bands below (variants street_sim@1.6, @11.3, @24), as the paper's algorithm tables;
+# geotransformer: pairs about pair_distance_m apart by the DGR/Predator/GeoTransformer rule (variant street_sim@10),
+# as the paper's learned-baseline benchmark
+protocol: paper
+pair_distance_m: 10.0
+bands:                       # same distance bands as kitti_objects (protocol: paper)
   "1.6": [1.0, 2.2]
   "11.3": [9.0, 13.6]
   "24": [21.0, 27.0]

@@ -1,0 +1,163 @@
+"""One cell: a method on one dataset variant, in its own child run: fit (learned
+methods) -> evaluate -> the teacher's output on the same pairs -> metrics -> MLflow."""
+from __future__ import annotations
+
+import inspect
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from .. import metrics as M
+from .. import registry
+from ..api import FitContext, Registration, Trainable
+from ..config import method_config
+from ..data import PairSet, Splits
+from .evaluate import cell_metrics, evaluate, pair_table
+from .log import cell_seed, log, seed_everything
+from .plan import MethodSpec
+
+
+@dataclass
+class Suite:
+    """What every cell of one suite shares: the store, the config, and the evaluations
+    already made (a teacher's output is computed once per dataset and settings)."""
+
+    tracker: Any
+    suite_id: str
+    cfg: Mapping[str, Any]
+    tags: dict[str, str]
+    thresholds: M.RRThresholds
+    progress: bool
+    own: dict[tuple[str, str], Registration] = field(default_factory=dict)
+    teachers: dict[tuple[str, str, str], Registration] = field(default_factory=dict)
+
+    @property
+    def workdir(self) -> Path:
+        return Path(self.cfg["workdir"])
+
+    @property
+    def eval_batch_size(self) -> int:
+        return int(self.cfg["preset"]["eval_batch_size"])
+
+    @property
+    def device(self) -> str:
+        return self.cfg.get("device", "cpu")
+
+    def teacher_eval(self, name: str, vname: str, test: PairSet, settings: Mapping[str, Any] | None) -> Registration:
+        """The teacher's output on the test pairs, run with the settings that made the
+        model's hints (``settings``: the model's ``teacher_cfg``, restricted to the keys the
+        teacher method takes). Reuses the teacher's own row when the settings agree."""
+        mcfg = method_config(name, self.cfg["preset"]["name"], (self.cfg.get("method_overrides") or {}).get(name))
+        params = inspect.signature(registry.resolve(name)).parameters
+        merged = {**mcfg, **{k: v for k, v in (settings or {}).items() if k in params}}
+        if merged == mcfg and (name, vname) in self.own:
+            return self.own[(name, vname)]
+        key = (name, vname, repr(sorted(merged.items())))
+        if key not in self.teachers:
+            self.teachers[key] = evaluate(registry.build(name, merged), test, self.eval_batch_size, self.device,
+                                          self.progress, desc=f"{name} (teacher) on {vname}")
+        return self.teachers[key]
+
+
+def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits) -> tuple[bool, dict[str, Any]]:
+    """One (method, dataset) cell in its own child run. Returns ``(True, metrics)``, or
+    ``(False, {"error": message})`` if it crashed (the run is then FAILED; the suite goes on)."""
+    import pandas as pd
+
+    from ..tracking import finite
+
+    key = f"{spec.name}|{vname}"
+    tracker, cfg = suite.tracker, suite.cfg
+    seed = cell_seed(int(cfg["seed"]), key)
+    seed_everything(seed)
+    params = {"method": spec.name, "dataset": vname, "method_cfg": spec.cfg, "data_cfg": cfg_for_log(splits),
+              "seed": int(cfg["seed"]), "cell_seed": seed, "preset": cfg["preset"]["name"]}
+    run_id = tracker.start_cell(suite.suite_id, key, f"{spec.name} on {vname}",
+                                {**suite.tags, "bench.method": spec.name, "bench.dataset": vname,
+                                 "bench.method_kind": spec.cls.kind,
+                                 "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
+                                params)
+    try:
+        method = registry.build(spec.name, spec.cfg)
+        tracker.set_tags(run_id, {"bench.prepares": method.prepares})
+        if isinstance(method, Trainable):
+            _fit(suite, run_id, key, spec, vname, method, splits, seed)
+        ev = evaluate(method, splits.test, suite.eval_batch_size, suite.device, suite.progress,
+                      desc=f"{spec.name} on {vname}")
+        suite.own[(spec.name, vname)] = ev
+        teacher_name = getattr(method, "teacher", None)
+        teacher = (suite.teacher_eval(teacher_name, vname, splits.test, getattr(method, "teacher_cfg", None))
+                   if teacher_name else None)
+        cols = pair_table(splits.test, ev, teacher, splits.test.meta.get("direction", "tgt_to_src"))
+        metrics, step_values = cell_metrics(cols, ev, teacher, splits.test, method, suite.thresholds)
+        tracker.log_metrics(run_id, finite(metrics))
+        tracker.log_table(run_id, pd.DataFrame(cols), "pairs.csv")
+        if step_values is not None:
+            tracker.log_text(run_id, "\n".join(f"{v:.9g}" for v in step_values), "step_mse.txt")
+        tracker.log_text(run_id, _yaml({"method": spec.name, "method_cfg": spec.cfg, "dataset": vname,
+                                        "data_meta": splits.test.meta, "suite_cfg": dict(cfg)}), "config.yaml")
+        errors = ev.info.get("errors", [])
+        if errors:
+            tracker.log_text(run_id, "\n".join(errors), "pair_errors.txt")
+        tracker.set_tags(run_id, {"bench.teacher": teacher_name or "", "bench.rr_protocol": suite.thresholds.name,
+                                  "bench.failed_pairs": str(int((~ev.ok_mask).sum()))})
+        tracker.end(run_id, "FINISHED")
+        return True, finite(metrics)
+    except KeyboardInterrupt:
+        tracker.end(run_id, "KILLED")
+        raise
+    except Exception as e:  # noqa: BLE001 - a crashing method never stops the suite
+        msg = f"{type(e).__name__}: {e}"
+        log(f"{key} FAILED: {msg}")
+        tracker.set_tags(run_id, {"bench.error": msg[:4000]})
+        tracker.log_text(run_id, traceback.format_exc(), "error.txt")
+        tracker.end(run_id, "FAILED")
+        return False, {"error": msg}
+
+
+def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, method: Trainable, splits: Splits,
+         seed: int) -> None:
+    """Train on the cell's train split (checkpoints under the suite's id, so a resume continues
+    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``)."""
+    from ..checkpoint import save_checkpoint
+    from ..tracking import finite
+
+    tracker = suite.tracker
+    ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
+    ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
+                     cache_dir=str(suite.workdir / ".bench" / "cache"),
+                     log=lambda m, step: tracker.log_metrics(run_id, finite({f"train/{k}": v for k, v in m.items()}),
+                                                             step))
+    method.to(suite.device)
+    t0 = time.perf_counter()
+    summary = method.fit(splits.train, splits.val, ctx) or {}
+    tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()},
+                                        "time/fit_s": time.perf_counter() - t0}))
+    model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.name, "method_cfg": spec.cfg,
+                                                     "state": method.state_dict()}, key=key)
+    tracker.log_file(run_id, model_path)
+
+
+def cfg_for_log(splits: Splits) -> dict[str, Any]:
+    meta = dict(splits.test.meta)
+    meta.pop("cache_path", None)
+    return {"meta": meta, "sizes": {k: len(v) for k, v in splits.items()},
+            "nodes": [splits.test.num_src, splits.test.num_tgt]}
+
+
+def _yaml(obj: Any) -> str:
+    import yaml
+
+    return yaml.safe_dump(_plain(obj), sort_keys=False)
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return str(obj)

@@ -1,0 +1,115 @@
+"""Evaluation: a method registers a whole test split in batches, and the per-pair
+table and cell metrics that follow from it (pure: no tracking, no files)."""
+from __future__ import annotations
+
+import time
+from typing import Mapping
+
+import numpy as np
+import torch
+
+from .. import geometry as G
+from .. import metrics as M
+from ..api import BenchError, Method, Registration
+from ..data import PairSet
+
+
+def register_safely(method: Method, batch) -> Registration:
+    """Register a batch; if the method raises, retry pair by pair and mark the pairs
+    that still raise as not registered (identity, ok=False), their errors in ``info["errors"]``."""
+    try:
+        return method.register(batch)
+    except BenchError:
+        raise
+    except Exception:  # noqa: BLE001 - retried pair by pair below
+        pass
+    regs = []
+    for b in range(batch.batch_size):
+        one = batch.select([b])
+        try:
+            regs.append(method.register(one))
+        except Exception as e:  # noqa: BLE001 - recorded per pair
+            regs.append(Registration(T_tgt_src=G.identity(1, batch.src.dtype, batch.device),
+                                     ok=torch.zeros(1, dtype=torch.bool, device=batch.device),
+                                     info={"errors": [f"{one.ids[0] if one.ids else b}: {type(e).__name__}: {e}"]}))
+    return Registration.concat(regs)
+
+
+def evaluate(method: Method, test: PairSet, batch_size: int, device: str = "cpu", progress: bool = True,
+             desc: str = "evaluate") -> Registration:
+    """Register every test pair in batches: one :class:`Registration` over the split, on
+    the CPU. ``pair_seconds`` is each pair's time: the method's own where it times pairs
+    one by one, else its batch's wall clock divided by the batch size. One warm-up pair is
+    registered first and not timed. ``ok`` is also False where the transform is not finite;
+    ``info["errors"]`` lists the pairs whose registration raised."""
+    from tqdm.auto import tqdm
+
+    method.to(device)
+    if len(test):
+        try:
+            method.register(test.batch(slice(0, 1)).to(device))  # warm-up, excluded
+        except Exception:  # noqa: BLE001 - the timed pass records the failure
+            pass
+    regs = []
+    with tqdm(total=len(test), desc=desc, unit="pair", disable=not progress, leave=False) as bar:
+        for batch in test.batches(batch_size):
+            batch = batch.to(device)
+            t0 = time.perf_counter()
+            reg = register_safely(method, batch)
+            dt = time.perf_counter() - t0
+            per_pair = (reg.pair_seconds.detach().double().cpu() if reg.pair_seconds is not None
+                        else torch.full((batch.batch_size,), dt / batch.batch_size, dtype=torch.float64))
+            regs.append(Registration(**{**reg.detached().__dict__, "ok": reg.ok_mask.detach().cpu(),
+                                        "seconds": dt, "pair_seconds": per_pair}))
+            bar.update(batch.batch_size)
+    r = Registration.concat(regs) if regs else Registration(T_tgt_src=torch.zeros(0, 4, 4))
+    ok = r.ok_mask & torch.isfinite(r.T_tgt_src).flatten(1).all(-1)
+    return Registration(**{**r.__dict__, "ok": ok, "info": {"errors": list(r.info.get("errors", []))}})
+
+
+def pair_table(test: PairSet, ev: Registration, teacher: Registration | None, direction: str) -> dict[str, np.ndarray]:
+    """Per-pair columns: id, ok, seconds, steps, gt/<metric>, teacher/<metric>."""
+    cols: dict[str, np.ndarray] = {
+        "id": np.asarray(test.ids if test.ids else [str(i) for i in range(len(test))]),
+        "ok": ev.ok_mask.numpy().astype(bool),
+        "seconds": pair_seconds(ev),
+    }
+    if ev.steps is not None:
+        cols["steps"] = ev.steps.double().numpy()
+    T = torch.where(torch.isfinite(ev.T_tgt_src), ev.T_tgt_src, torch.eye(4).expand_as(ev.T_tgt_src))
+    gt = M.per_pair(test.src, test.tgt, test.src_mask, test.tgt_mask, T, test.T_gt,
+                    src_final=ev.src_final, adj=ev.adj, adj_ref=test.adj_gt, direction=direction)
+    for k, v in gt.items():
+        cols[f"gt/{k}"] = v.numpy()
+    if teacher is not None:
+        tt = M.per_pair(test.src, test.tgt, test.src_mask, test.tgt_mask, T, teacher.T_tgt_src,
+                        src_final=ev.src_final, adj=ev.adj, src_ref=teacher.src_final, adj_ref=teacher.adj,
+                        direction=direction)
+        for k, v in tt.items():
+            cols[f"teacher/{k}"] = v.numpy()
+    return cols
+
+
+def pair_seconds(ev: Registration) -> np.ndarray:
+    return (ev.pair_seconds.numpy() if ev.pair_seconds is not None
+            else np.zeros(ev.batch_size, dtype=np.float64))
+
+
+def cell_metrics(cols: Mapping[str, np.ndarray], ev: Registration, teacher: Registration | None, test: PairSet,
+                 method: Method, thresholds: M.RRThresholds) -> tuple[dict[str, float], np.ndarray | None]:
+    """The cell's logged metrics, and the per-step MSE^t values behind its box statistics."""
+    out = M.summarize(cols, "gt/", thresholds)
+    if teacher is not None:
+        out.update(M.summarize(cols, "teacher/", thresholds))
+    seconds = pair_seconds(ev)
+    out["time/s_per_pair"] = float(np.mean(seconds)) if len(seconds) else float("nan")
+    if ev.steps is not None:
+        out["steps/mean"] = float(ev.steps.double().mean())
+    out["model/params"] = float(method.num_parameters())
+    step_values = None
+    if teacher is not None and ev.trace is not None and teacher.trace is not None:
+        per = M.step_mse(ev.trace, ev.trace_lengths(), teacher.trace, teacher.trace_lengths(), test.src_mask)
+        step_values = np.concatenate(per) if per else np.zeros(0)
+        for k, v in M.box_stats(step_values).items():
+            out[f"step/mse_{k}"] = v
+    return out, step_values

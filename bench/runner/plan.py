@@ -1,0 +1,95 @@
+"""Planning: everything that can be a user's mistake (unknown method or dataset, bad
+config key, missing data) is checked, and every dataset built, before the tracking
+store is touched."""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from .. import registry
+from ..api import BenchError, Method
+from ..config import data_config, method_config
+from ..data import Splits
+from ..data import registry as data_registry
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A method of the suite: its registered name, class and complete config."""
+
+    name: str
+    cls: type[Method]
+    cfg: dict[str, Any]
+
+
+@dataclass
+class Plan:
+    """Everything checked and built before the store is touched."""
+
+    methods: list[MethodSpec]
+    variants: dict[str, Splits]
+    data_cfgs: dict[str, dict[str, Any]]
+
+
+def as_dict(cfg: Any) -> dict[str, Any]:
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    except ImportError:  # pragma: no cover
+        pass
+    return dict(cfg)
+
+
+def names_of(value: Any, key: str) -> list[str]:
+    """A list of names from the config: a bare string is a one-element list."""
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    return [str(v) for v in value]
+
+
+def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any]) -> None:
+    """The config must bind to the constructor and construct (no model is built yet)."""
+    try:
+        inspect.signature(cls).bind(**kwargs)
+        registry.build(name, kwargs)
+    except (TypeError, BenchError) as e:
+        raise BenchError(f"method {name!r}: bad config in method/{name}.yaml or overrides: {e}") from None
+
+
+def plan(cfg: Mapping[str, Any]) -> Plan:
+    preset = cfg["preset"]["name"]
+    method_over = cfg.get("method_overrides") or {}
+    data_over = cfg.get("data_overrides") or {}
+    names = names_of(cfg.get("methods"), "methods")
+    if not names:
+        raise BenchError("methods=[] is empty: name at least one method (bench list)")
+    methods = []
+    for name in names:
+        cls = registry.resolve(name)
+        mcfg = method_config(name, preset, method_over.get(name))
+        check_method_config(name, cls, mcfg)
+        methods.append(MethodSpec(name, cls, mcfg))
+    for t in {getattr(m.cls, "teacher", None) for m in methods} - {None}:
+        registry.resolve(t)
+    datasets = names_of(cfg.get("datasets"), "datasets")
+    if not datasets:
+        raise BenchError("datasets=[] is empty: name at least one dataset")
+    cache_dir = Path(cfg["workdir"]) / ".bench" / "cache"
+    variants: dict[str, Splits] = {}
+    data_cfgs: dict[str, dict[str, Any]] = {}
+    for dname in datasets:
+        build = data_registry.resolve(dname)
+        dcfg = data_config(dname, preset, data_over.get(dname))
+        if cfg.get("kitti_root") and dname.startswith("kitti"):
+            dcfg["root"] = cfg["kitti_root"]
+        built = build(dcfg, int(cfg["seed"]), cache_dir, progress=bool(cfg.get("progress", True)))
+        for vname, splits in built.items():
+            variants[vname] = splits
+            data_cfgs[vname] = dcfg
+    return Plan(methods, variants, data_cfgs)

@@ -1,0 +1,107 @@
+"""The suite: plan -> one parent run -> every (method, dataset) cell -> the closing line."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Mapping
+
+from .. import metrics as M
+from ..api import BenchError
+from .cell import Suite, run_cell
+from .log import log, seed_everything
+from .plan import as_dict, plan
+from .resume import ResumeState, open_resumed
+
+
+def _install_sigterm() -> Any:
+    """SIGTERM (cluster pre-emption, `kill`) ends the suite like Ctrl-C: the running
+    cell and the suite are marked KILLED, so a resume redoes only that cell."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # pragma: no cover
+        return None
+
+
+def rr_thresholds(cfg: Mapping[str, Any]) -> M.RRThresholds:
+    name = cfg.get("rr_protocol", "paper")
+    if name not in M.RR_PROTOCOLS:
+        raise BenchError(f"rr_protocol={name!r}: use one of {sorted(M.RR_PROTOCOLS)}")
+    return M.RRThresholds(*M.RR_PROTOCOLS[name], name=name)
+
+
+def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """Run a suite. Returns ``{"suite_run_id": ..., "results": {method: {dataset: {metric: v}}}}``.
+
+    ``resume=<suite_run_id>`` or ``resume=last`` finishes a killed suite with its own
+    config: finished cells are kept (not recomputed, not logged again), the cell that
+    was running is redone (training continues from its last checkpoint, which lives
+    under the suite's id), and the results equal an uninterrupted run's."""
+    import signal
+
+    from ..tracking import Tracker, provenance, resolve_uri
+
+    cfg = as_dict(cfg)
+    workdir = Path(cfg["workdir"])
+    uri = resolve_uri(cfg.get("tracking_uri"), workdir)
+    tracker = suite_id = None
+    if cfg.get("resume"):
+        tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
+        suite_id, cfg = open_resumed(tracker, cfg)
+    seed = int(cfg["seed"])
+    seed_everything(seed)
+    the_plan = plan(cfg)
+    thresholds = rr_thresholds(cfg)
+
+    if tracker is None:
+        tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
+    tags = provenance(seed)
+    state = ResumeState()
+    if suite_id is not None:
+        state = ResumeState.of(tracker, suite_id)
+    else:
+        suite_id = tracker.start_suite(f"suite-seed{seed}", tags, cfg)
+        tracker.log_text(suite_id, json.dumps(cfg, sort_keys=True, default=str), "suite_config.json")
+    log(f"tracking store: {tracker.uri} (suite {suite_id})")
+
+    suite = Suite(tracker, suite_id, cfg, tags, thresholds, bool(cfg.get("progress", True)))
+    results: dict[str, dict[str, dict[str, Any]]] = {}
+    failed = 0
+    status = "FINISHED"
+    old_sigterm = _install_sigterm()
+    try:
+        for spec in the_plan.methods:
+            for vname, splits in the_plan.variants.items():
+                key = f"{spec.name}|{vname}"
+                if key in state.done:
+                    results.setdefault(spec.name, {})[vname] = state.done[key]
+                    continue
+                state.supersede(tracker, key)
+                ok, row = run_cell(suite, spec, vname, splits)
+                failed += 0 if ok else 1
+                results.setdefault(spec.name, {})[vname] = row
+    except KeyboardInterrupt:
+        status = "KILLED"
+        raise
+    except BaseException:
+        status = "FAILED"
+        raise
+    finally:
+        if old_sigterm is not None:
+            signal.signal(signal.SIGTERM, old_sigterm)
+        tracker.set_tags(suite_id, {"bench.failed_cells": str(failed)})
+        tracker.end(suite_id, status)
+        if tracker.notice():
+            log(tracker.notice())
+    hint = "bench report" if workdir.resolve() == Path.cwd().resolve() else f"bench report --workdir {workdir}"
+    log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {tracker.uri}; "
+        f"`{hint}` renders its tables into {workdir / 'reports'}")
+    return {"suite_run_id": suite_id, "results": results}
