@@ -19,10 +19,10 @@ ENTRY_POINT_GROUP = "bench.methods"
 #: name -> "module:Class". Keys equal the method's package / config file name.
 BUILTIN: dict[str, str] = {
     "identity": "bench.methods.classical.identity:Identity",
-    "o3d_p2p": "bench.methods.classical.open3d_icp:Open3DPointToPoint",
-    "o3d_p2l": "bench.methods.classical.open3d_icp:Open3DPointToPlane",
-    "o3d_gicp": "bench.methods.classical.open3d_icp:Open3DGeneralized",
-    "kiss_icp": "bench.methods.classical.kiss:KissICP",
+    "o3d_p2p": "bench.methods.classical.o3d:Open3DPointToPoint",
+    "o3d_p2l": "bench.methods.classical.o3d:Open3DPointToPlane",
+    "o3d_gicp": "bench.methods.classical.o3d:Open3DGeneralized",
+    "kiss_icp": "bench.methods.classical.kiss_icp:KissICP",
     "p2p_icp": "bench.methods.teachers:P2PICP",
     "p2l_icp": "bench.methods.teachers:P2LICP",
     "g_icp": "bench.methods.teachers:GICP",
@@ -36,6 +36,12 @@ BUILTIN: dict[str, str] = {
     "naricp_p2l_plus": "bench.methods.naricp:NARICP",
     "naricp_gicp_plus": "bench.methods.naricp:NARICP",
     "nar_clrs": "bench.methods.naricp:NARICP",
+    # the learned baselines of the paper's "Learned Baselines" section, adapted to object centroids
+    "dcp": "bench.methods.dcp:DCP",
+    "difficp": "bench.methods.difficp:DiffICP",
+    "dgr": "bench.methods.dgr:DGR",
+    "geotransformer_lite": "bench.methods.geotransformer_lite:GeoTransformerLite",
+    "predator_lite": "bench.methods.predator_lite:PredatorLite",
 }
 
 
@@ -44,39 +50,65 @@ class UnknownMethodError(BenchError, KeyError):
         return str(self.args[0])
 
 
+class Registry:
+    """Names -> ``"module:attr"`` targets, imported only when one is asked for; an unknown
+    name fails with the closest known ones. One class for methods (here) and datasets
+    (:mod:`bench.data.registry`).
+
+    Args:
+        what: the kind of thing, for messages ("method", "dataset").
+        builtin: the built-in table (kept by reference: adding to it registers).
+        plugins: returns the table of outside plugins (entry points); built-ins win.
+        error: the exception type for an unknown name.
+        listing: the word before the list of names in that error.
+    """
+
+    def __init__(self, what: str, builtin: dict[str, str], plugins: Any = dict, error: type = BenchError,
+                 listing: str = "Known"):
+        self.what, self.builtin, self.plugins, self.error, self.listing = what, builtin, plugins, error, listing
+
+    def available(self) -> dict[str, str]:
+        """Every registered name -> target, built-ins first, then plugins."""
+        out = dict(self.builtin)
+        for name, target in self.plugins().items():
+            out.setdefault(name, target)
+        return out
+
+    def names(self) -> list[str]:
+        return sorted(self.available())
+
+    def resolve(self, name: str) -> Any:
+        table = self.available()
+        if name not in table:
+            close = difflib.get_close_matches(name, table, n=3, cutoff=0.5)
+            hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            raise self.error(f"unknown {self.what} {name!r}.{hint} {self.listing}: {', '.join(sorted(table))}")
+        module, _, attr = table[name].partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+METHODS = Registry("method", BUILTIN, lambda: _entry_points(), UnknownMethodError, "Registered")
+
+
 @lru_cache(maxsize=1)
 def _entry_points() -> dict[str, str]:
-    out = {}
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        out[ep.name] = ep.value
-    return out
+    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
 def available() -> dict[str, str]:
     """Every registered name -> target, built-ins first, then plugins."""
-    out = dict(BUILTIN)
-    for name, target in _entry_points().items():
-        out.setdefault(name, target)
-    return out
+    return METHODS.available()
 
 
 def list_methods() -> list[str]:
-    return sorted(available())
+    return METHODS.names()
 
 
 def resolve(name: str) -> type[Method]:
     """The class registered under ``name``; unknown names fail with the closest ones."""
-    table = available()
-    if name not in table:
-        close = difflib.get_close_matches(name, table, n=3, cutoff=0.5)
-        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise UnknownMethodError(
-            f"unknown method {name!r}.{hint} Registered: {', '.join(sorted(table))}"
-        )
-    module, _, attr = table[name].partition(":")
-    cls = getattr(importlib.import_module(module), attr)
+    cls = METHODS.resolve(name)
     if not (isinstance(cls, type) and issubclass(cls, Method)):
-        raise BenchError(f"registry entry {name!r} -> {table[name]!r} is not a bench.api.Method")
+        raise BenchError(f"registry entry {name!r} -> {available()[name]!r} is not a bench.api.Method")
     return cls
 
 

@@ -9,9 +9,10 @@ import torch
 
 from bench.api import InputError, PairBatch
 from bench.geometry import apply_transform, invert, make_transform, nearest_neighbor, random_rotation
-from bench.icp import ALGORITHMS, HINT_CONFIGS, HintScaler, TeacherConfig, error_sigmoid, error_sigmoid_inverse, run_icp
+from bench.icp import ALGORITHMS, HINT_CONFIGS, TeacherConfig, error_sigmoid, run_icp
 from bench.icp.hints import steps_per_iteration
-from bench.icp.store import TrajectoryDataset, concat, trajectories_for
+from bench.icp.store import trajectories_for
+from bench.icp.trajectory import concat, trim_steps
 
 
 def pairs(B=12, N=40, noise=0.05, seed=0, dtype=torch.float64):
@@ -178,27 +179,11 @@ def test_float32_inputs_keep_their_dtype():
     assert tr.src_h.dtype == tr.T_final.dtype == tr.dist.dtype == torch.float32
 
 
-def test_error_sigmoid_and_scaler():
+def test_error_sigmoid():
     e = torch.tensor([0.0, 1e-10, math.exp(5.0), 1e3, float("inf")], dtype=torch.float64)
     f = error_sigmoid(e)
     assert f[0] == 0 and f[-1] == 1 and torch.isclose(f[2], torch.tensor(0.5, dtype=torch.float64))
     assert torch.isclose(f[1], torch.tensor(1e-10 / (1e-10 + math.exp(5)), dtype=torch.float64))
-    assert torch.allclose(error_sigmoid_inverse(f[1:4]), e[1:4], rtol=1e-9)
-    tr = run_icp(pairs(B=5, N=20), TeacherConfig("p2p_icp", 6))
-    sc = HintScaler.fit(tr)
-    x = sc.coords.transform(torch.cat([tr.src, tr.tgt], 1))
-    assert x.min() >= -1e-9 and x.amax((0, 1)).max() <= 1 + 1e-9 and x.amax((0, 1)).max() > 1 - 1e-9
-    assert torch.allclose(sc.coords.inverse(sc.coords.transform(tr.src_h)), tr.src_h, atol=1e-9)
-    assert sc.iter.transform(tr.iter.double()).max() == 1.0
-    again = HintScaler.from_state_dict(sc.state_dict())
-    assert torch.equal(again.dist.transform(tr.dist), sc.dist.transform(tr.dist))
-
-
-def test_node_positions():
-    from bench.icp import node_positions
-
-    ps, pt = node_positions(3, 2)
-    assert torch.allclose(torch.cat([ps, pt]), torch.tensor([0.0, 0.2, 0.4, 0.6, 0.8]))
 
 
 def test_store_caches_and_pads(tmp_path, monkeypatch):
@@ -221,6 +206,5 @@ def test_store_caches_and_pads(tmp_path, monkeypatch):
     monkeypatch.setattr(store, "run_icp", lambda *a, **k: pytest.fail("not read from the cache"))
     again = trajectories_for(ps, cfg, tmp_path, progress=False)
     assert torch.equal(again.src_h, tr.src_h) and again.corr.dtype == torch.long
-    ds = TrajectoryDataset(tr)
-    sub = ds.collate([0, 1])  # noise-free pairs: short trajectories, trimmed
+    sub = trim_steps(tr.subset(torch.tensor([0, 1])))  # noise-free pairs: short trajectories, trimmed
     assert sub.num_steps == int(sub.lengths.max()) < tr.num_steps

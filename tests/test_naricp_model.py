@@ -7,7 +7,8 @@ import torch
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.icp import TeacherConfig, run_icp
 from bench.methods.naricp.model import NARConfig, NARModel
-from bench.methods.naricp.processors import PROCESSORS, NaiveDenseTripletMPNN, TripletMPNN
+from bench.methods.naricp.processors import PROCESSORS, TripletMPNN
+from bench.perf.naive_processor import NaiveDenseTripletMPNN
 
 torch.set_num_threads(1)
 

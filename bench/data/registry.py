@@ -7,11 +7,9 @@ config is ``bench/conf/data/<name>.yaml``.
 """
 from __future__ import annotations
 
-import difflib
-import importlib
 from typing import Callable
 
-from ..api import BenchError
+from ..registry import Registry
 
 BUILTIN: dict[str, str] = {
     "synthetic": "bench.data.synthetic:build",
@@ -20,14 +18,12 @@ BUILTIN: dict[str, str] = {
 }
 
 
+DATASETS = Registry("dataset", BUILTIN)
+
+
 def resolve(name: str) -> Callable:
-    if name not in BUILTIN:
-        close = difflib.get_close_matches(name, BUILTIN, n=3, cutoff=0.5)
-        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise BenchError(f"unknown dataset {name!r}.{hint} Known: {', '.join(sorted(BUILTIN))}")
-    module, _, attr = BUILTIN[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
+    return DATASETS.resolve(name)
 
 
 def list_datasets() -> list[str]:
-    return sorted(BUILTIN)
+    return DATASETS.names()

@@ -23,22 +23,18 @@ import numpy as np
 
 from ..api import InputError
 
-POINT_BYTES = 16  # 4 x float32
-
 
 def read_bin(path: str | os.PathLike) -> np.ndarray:
-    """A Velodyne scan ``(P, 4)`` float32 (x, y, z in metres, intensity)."""
+    """A Velodyne scan ``(P, 4)`` float32 (x, y, z in metres, intensity), read by
+    :func:`bench.io.parse_kitti_scan`; non-finite coordinates are refused."""
+    from ..io import parse_kitti_scan
+
     path = Path(path)
     try:
-        size = path.stat().st_size
+        data = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: scan file not found") from None
-    if size % POINT_BYTES:
-        raise InputError(
-            f"{path}: {size} bytes is not a multiple of {POINT_BYTES} (float32 x, y, z, intensity): "
-            "truncated or not a KITTI .bin"
-        )
-    scan = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
+    scan = parse_kitti_scan(data, str(path)).copy()  # writable, as np.fromfile's
     if not np.isfinite(scan[:, :3]).all():
         raise InputError(f"{path}: {int((~np.isfinite(scan[:, :3])).any(1).sum())} point(s) are NaN or infinite")
     return scan

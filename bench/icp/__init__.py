@@ -1,13 +1,12 @@
 """The teachers of NAR-*ICP: P2P, point-to-plane and Generalised ICP that record the
 paper's hint trajectory (Algorithm 2), batched. Step layout and normalisation:
 :mod:`bench.icp.hints`; the recorded format: :class:`bench.icp.trajectory.Trajectory`."""
-from .hints import HINT_CONFIGS, HintScaler, MinMax, error_sigmoid, error_sigmoid_inverse, node_positions
+from .hints import HINT_CONFIGS, error_sigmoid
 from .teacher import ALGORITHMS, TeacherConfig, batch_problems, run_icp
 from .trajectory import Trajectory
 
 __all__ = [
-    "ALGORITHMS", "HINT_CONFIGS", "HintScaler", "MinMax", "TeacherConfig", "Trajectory",
-    "batch_problems", "error_sigmoid", "error_sigmoid_inverse", "node_positions", "run_icp",
+    "ALGORITHMS", "HINT_CONFIGS", "TeacherConfig", "Trajectory", "batch_problems", "error_sigmoid", "run_icp",
     "trajectories_for",
 ]
 

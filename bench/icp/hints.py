@@ -42,17 +42,11 @@ Padding after ``lengths[p]`` repeats the pair's last valid step (``stop = 0`` th
 Normalisation
 -------------
 ``error``: the paper's sigmoid ``f(e) = 1 / (1 + exp(-log(e) + c))``, ``c = 5``
-(:func:`error_sigmoid`, inverse :func:`error_sigmoid_inverse`). Other scalars
-(coordinates, ``dist``, ``iter``) are min-max scaled by :class:`HintScaler`, fit on a
-training trajectory and kept (``state_dict``) so predictions map back. Coordinates
-share one isotropic scale (per-axis offset, one span) so rigid motions stay rigid up
-to a scale.
+(:func:`error_sigmoid`). Other scalars (coordinates, ``dist``, ``iter``) are min-max
+scaled by the model, per pair (``bench.methods.naricp.graph.Scale``): coordinates share
+one isotropic scale (per-axis offset, one span) so rigid motions stay rigid up to a scale.
 """
 from __future__ import annotations
-
-import math
-from dataclasses import dataclass
-from typing import Any, Mapping
 
 import torch
 
@@ -71,81 +65,3 @@ def error_sigmoid(e: Tensor, c: float = ERROR_C) -> Tensor:
     """``f(e) = 1 / (1 + exp(-log(e) + c)) = e / (e + exp(c))``, elementwise; ``f(0) = 0``,
     ``f(inf) = 1``. Computed as ``sigmoid(log e - c)``, exact at both ends."""
     return torch.sigmoid(torch.log(e.clamp_min(0)) - c)
-
-
-def error_sigmoid_inverse(f: Tensor, c: float = ERROR_C) -> Tensor:
-    """Inverse of :func:`error_sigmoid`: ``e = exp(c) * f / (1 - f)`` (``f`` clamped to [0, 1])."""
-    f = f.clamp(0.0, 1.0)
-    return math.exp(c) * f / (1.0 - f)
-
-
-@dataclass(frozen=True)
-class MinMax:
-    """``x' = (x - lo) / span`` with ``lo (…)`` and ``span (…)`` broadcastable to ``x``."""
-
-    lo: Tensor
-    span: Tensor
-
-    def transform(self, x: Tensor) -> Tensor:
-        return (x - self.lo.to(x)) / self.span.to(x)
-
-    def inverse(self, y: Tensor) -> Tensor:
-        return y * self.span.to(y) + self.lo.to(y)
-
-    @classmethod
-    def fit(cls, values: Tensor, dim: int | None = None, eps: float = 1e-12) -> "MinMax":
-        """Fit on ``values``; ``dim=None`` -> scalar range; ``dim=-1`` -> one range per last axis."""
-        v = values.double()
-        if dim is None:
-            lo, hi = v.min(), v.max()
-        else:
-            flat = v.reshape(-1, v.shape[-1])
-            lo, hi = flat.min(0).values, flat.max(0).values
-        return cls(lo=lo, span=(hi - lo).clamp_min(eps))
-
-
-@dataclass(frozen=True)
-class HintScaler:
-    """Min-max scalers for the scalar probes other than ``error``.
-
-    ``coords``: per-axis offset ``lo (3,)``, one isotropic span (shared by src, tgt, src_h);
-    ``dist``: scalar range of valid correspondence distances; ``iter``: ``[0, max iter]``."""
-
-    coords: MinMax
-    dist: MinMax
-    iter: MinMax
-
-    @classmethod
-    def fit(cls, traj: Any) -> "HintScaler":
-        """Fit on a (training) :class:`Trajectory`: real points and valid steps only."""
-        pts = torch.cat([traj.src[traj.src_mask], traj.tgt[traj.tgt_mask]]).double()
-        lo = pts.min(0).values
-        span = (pts.max(0).values - lo).max().clamp_min(1e-12)
-        P, H = traj.error.shape
-        valid_t = torch.arange(H, device=traj.lengths.device)[None] < traj.lengths[:, None]  # (P, H)
-        qmask = traj.tgt_mask if traj.direction == "tgt_to_src" else traj.src_mask
-        vd = traj.dist[valid_t[..., None] & qmask[:, None, :]]
-        dist = MinMax(lo=torch.zeros((), dtype=torch.float64), span=vd.double().max().clamp_min(1e-12)) \
-            if vd.numel() else MinMax(torch.zeros((), dtype=torch.float64), torch.ones((), dtype=torch.float64))
-        it_max = traj.iter[valid_t].max().double().clamp_min(1.0) if valid_t.any() else torch.ones((), dtype=torch.float64)
-        return cls(coords=MinMax(lo=lo, span=span), dist=dist,
-                   iter=MinMax(lo=torch.zeros((), dtype=torch.float64), span=it_max))
-
-    def state_dict(self) -> dict[str, Tensor]:
-        return {f"{name}.{part}": getattr(getattr(self, name), part).clone()
-                for name in ("coords", "dist", "iter") for part in ("lo", "span")}
-
-    @classmethod
-    def from_state_dict(cls, state: Mapping[str, Tensor]) -> "HintScaler":
-        return cls(**{name: MinMax(lo=state[f"{name}.lo"], span=state[f"{name}.span"])
-                      for name in ("coords", "dist", "iter")})
-
-
-def node_positions(N: int, M: int, dtype: torch.dtype = torch.float32,
-                   device: torch.device | str | None = None) -> tuple[Tensor, Tensor]:
-    """The input probe "node positions" (CLRS: ``pos = index / n``) of the bipartite graph
-    of ``N`` source then ``M`` target nodes: ``(N,)`` and ``(M,)`` in ``[0, 1)``. Beware: with
-    synthetic pairs whose target order equals the source order, positions leak the answer."""
-    n = N + M
-    pos = torch.arange(n, dtype=dtype, device=device) / n
-    return pos[:N], pos[N:]

@@ -8,72 +8,19 @@ from __future__ import annotations
 import hashlib
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import torch
 
 from .. import cache
 from .teacher import TeacherConfig, run_icp
-from .trajectory import Trajectory
+from .trajectory import Trajectory, concat, trim_steps
 
 Tensor = torch.Tensor
 
-#: per-step fields (axis 1 is the step axis)
-STEP_FIELDS = ("src_h", "corr", "dist", "error", "iter", "phase", "stop", "T_h", "degenerate_h")
 #: integer fields stored narrow on disk and widened to long on load
 _INDEX_FIELDS = ("corr", "corr_final", "corr_final_gt", "iter", "phase", "stop", "lengths", "iterations")
 STORE_FORMAT = 1
-
-
-def pad_steps(traj: Trajectory, H: int) -> Trajectory:
-    """``traj`` with its step axis padded to ``H`` by repeating each pair's last valid step
-    (``stop = 0`` on the padding). Column ``H_old - 1`` already holds every pair's last
-    valid step, since shorter pairs are padded that way too."""
-    H0 = traj.num_steps
-    if H == H0:
-        return traj
-    if H < H0:
-        raise ValueError(f"cannot pad {H0} steps down to {H}")
-    out = {}
-    for f in fields(traj):
-        v = getattr(traj, f.name)
-        if f.name in STEP_FIELDS and v is not None:
-            rep = v[:, H0 - 1 : H0].expand(v.shape[0], H - H0, *v.shape[2:])
-            if f.name == "stop":
-                rep = torch.zeros_like(rep)
-            v = torch.cat([v, rep], 1)
-        out[f.name] = v
-    return Trajectory(**out)
-
-
-def trim_steps(traj: Trajectory) -> Trajectory:
-    """Drop trailing steps that no pair uses (``H = max(lengths)``)."""
-    H = int(traj.lengths.max()) if len(traj) else 0
-    out = {f.name: getattr(traj, f.name) for f in fields(traj)}
-    for name in STEP_FIELDS:
-        if out[name] is not None:
-            out[name] = out[name][:, :H]
-    return Trajectory(**out)
-
-
-def concat(parts: Sequence[Trajectory]) -> Trajectory:
-    """Concatenate along the pair axis, padding the step axis to the longest part.
-    All parts must share direction, hints and point counts."""
-    if not parts:
-        raise ValueError("concat needs at least one trajectory")
-    H = max(p.num_steps for p in parts)
-    parts = [pad_steps(p, H) for p in parts]
-    first = parts[0]
-    out: dict[str, Any] = {}
-    for f in fields(first):
-        vals = [getattr(p, f.name) for p in parts]
-        if isinstance(vals[0], Tensor):
-            out[f.name] = torch.cat(vals, 0)
-        elif vals[0] is None:
-            out[f.name] = None
-        else:
-            out[f.name] = vals[0]
-    return Trajectory(**out)
 
 
 def pairs_fingerprint(pairs: Any) -> str:
@@ -150,23 +97,3 @@ def trajectories_for(
 def _to_cpu(traj: Trajectory) -> Trajectory:
     return Trajectory(**{f.name: (v.cpu() if isinstance(v := getattr(traj, f.name), Tensor) else v)
                          for f in fields(traj)})
-
-
-class TrajectoryDataset(torch.utils.data.Dataset):
-    """Pairs of a :class:`Trajectory` for training: items are pair indices and
-    :meth:`collate` turns a list of them into a sub-trajectory trimmed to its longest
-    pair. ``DataLoader(ds, batch_size=8, shuffle=True, collate_fn=ds.collate)``."""
-
-    def __init__(self, traj: Trajectory) -> None:
-        self.traj = traj
-
-    def __len__(self) -> int:
-        return len(self.traj)
-
-    def __getitem__(self, i: int) -> int:
-        if not -len(self) <= i < len(self):
-            raise IndexError(i)
-        return int(i) % len(self)
-
-    def collate(self, indices: list[int]) -> Trajectory:
-        return trim_steps(self.traj.subset(torch.as_tensor(indices, dtype=torch.long)))

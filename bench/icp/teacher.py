@@ -59,7 +59,7 @@ from ..geometry import (
 )
 from . import steps
 from .hints import HINT_CONFIGS, steps_per_iteration
-from .trajectory import DIRECTIONS, Trajectory
+from .trajectory import DIRECTIONS, Trajectory, concat
 
 Tensor = torch.Tensor
 
@@ -239,7 +239,6 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None
     if chunk_pairs is None:
         chunk_pairs = CHUNK_PAIRS[cfg.algorithm]
     if 0 < chunk_pairs < batch.batch_size:
-        from .store import concat
 
         return concat([_run(batch.select(torch.arange(s, min(batch.batch_size, s + chunk_pairs))), cfg)
                        for s in range(0, batch.batch_size, chunk_pairs)])

@@ -20,7 +20,7 @@ configuration (``P2``, ``P12``, ``P1I``, ``P1I2``; see ``bench.icp.hints``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 
@@ -125,3 +125,58 @@ class Trajectory:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Trajectory":
         return cls(**d)
+
+
+#: per-step fields (axis 1 is the step axis)
+STEP_FIELDS = ("src_h", "corr", "dist", "error", "iter", "phase", "stop", "T_h", "degenerate_h")
+
+
+def pad_steps(traj: Trajectory, H: int) -> Trajectory:
+    """``traj`` with its step axis padded to ``H`` by repeating each pair's last valid step
+    (``stop = 0`` on the padding). Column ``H_old - 1`` already holds every pair's last
+    valid step, since shorter pairs are padded that way too."""
+    H0 = traj.num_steps
+    if H == H0:
+        return traj
+    if H < H0:
+        raise ValueError(f"cannot pad {H0} steps down to {H}")
+    out = {}
+    for f in fields(traj):
+        v = getattr(traj, f.name)
+        if f.name in STEP_FIELDS and v is not None:
+            rep = v[:, H0 - 1 : H0].expand(v.shape[0], H - H0, *v.shape[2:])
+            if f.name == "stop":
+                rep = torch.zeros_like(rep)
+            v = torch.cat([v, rep], 1)
+        out[f.name] = v
+    return Trajectory(**out)
+
+
+def trim_steps(traj: Trajectory) -> Trajectory:
+    """Drop trailing steps that no pair uses (``H = max(lengths)``)."""
+    H = int(traj.lengths.max()) if len(traj) else 0
+    out = {f.name: getattr(traj, f.name) for f in fields(traj)}
+    for name in STEP_FIELDS:
+        if out[name] is not None:
+            out[name] = out[name][:, :H]
+    return Trajectory(**out)
+
+
+def concat(parts: Sequence[Trajectory]) -> Trajectory:
+    """Concatenate along the pair axis, padding the step axis to the longest part.
+    All parts must share direction, hints and point counts."""
+    if not parts:
+        raise ValueError("concat needs at least one trajectory")
+    H = max(p.num_steps for p in parts)
+    parts = [pad_steps(p, H) for p in parts]
+    first = parts[0]
+    out: dict[str, Any] = {}
+    for f in fields(first):
+        vals = [getattr(p, f.name) for p in parts]
+        if isinstance(vals[0], Tensor):
+            out[f.name] = torch.cat(vals, 0)
+        elif vals[0] is None:
+            out[f.name] = None
+        else:
+            out[f.name] = vals[0]
+    return Trajectory(**out)

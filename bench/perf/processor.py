@@ -28,7 +28,8 @@ def _child(impl: str, n: int, hidden: int, batch: int, steps: int, reps: int, th
            mem_gib: float = 0.0) -> dict:
     import torch
 
-    from bench.methods.naricp.processors import NaiveDenseTripletMPNN, TripletMPNN
+    from bench.methods.naricp.processors import TripletMPNN
+    from bench.perf.naive_processor import NaiveDenseTripletMPNN
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)

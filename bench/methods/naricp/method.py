@@ -106,7 +106,7 @@ class NARICP(LearnedMethod):
                           if val is not None else None)
 
     def training_item(self, train, index: Tensor):
-        from ...icp.store import trim_steps
+        from ...icp.trajectory import trim_steps
 
         return self.batch_of(train, index), trim_steps(self._traj.subset(index)).to_dict()
 
@@ -123,7 +123,7 @@ class NARICP(LearnedMethod):
         against the teacher's (``mse_t``, scaled units) and the ground truth (``mse_gt``, m^2)."""
         from ...geometry import apply_transform
         from ...icp import Trajectory
-        from ...icp.store import trim_steps
+        from ...icp.trajectory import trim_steps
 
         val_traj = self._val_traj
         if val is None or val_traj is None:

@@ -199,20 +199,19 @@ class NARModel(nn.Module):
                           + mask_loss(out_prob, gt_adj, ctx.emask, gstep))
                     gt_losses.append(lg * gstep.to(lg.dtype))
         B = batch.batch_size
-        if stop_p:  # weighted BCE over every valid (pair, step) of the sequence at once
-            p, y, v = torch.stack(stop_p), torch.stack(stop_y), torch.stack(counts)
-            w_pos = ((1 - y) * v).sum() / ((y * v).sum() + 1e-7)
-            p = p.clamp(1e-7, 1 - 1e-7)
-            bce = -(w_pos * y * torch.log(p) + (1 - y) * torch.log(1 - p)) * v
-            terms["stop"] = [bce]
         n_valid = torch.stack(counts).sum() if counts else hidden.new_zeros(())
         metrics: dict[str, float] = {}
         hint_loss = hidden.new_zeros(())
         for k, v in terms.items():
-            if v:
+            if k == "stop" and stop_p:  # the mask loss over every valid (step, pair) of the sequence at once
+                valid = torch.stack(counts) > 0
+                lk = mask_loss(torch.stack(stop_p)[None], torch.stack(stop_y)[None], valid[None])[0]
+            elif v:
                 lk = torch.stack(v).sum() / n_valid.clamp_min(1)
-                hint_loss = hint_loss + lk
-                metrics[f"loss_{k}"] = float(lk.detach())
+            else:
+                continue
+            hint_loss = hint_loss + lk
+            metrics[f"loss_{k}"] = float(lk.detach())
         out_loss = torch.stack(out_losses).sum() / B if out_losses else hidden.new_zeros(())
         gt_loss = torch.stack(gt_losses).sum() / B if gt_losses else hidden.new_zeros(())
         loss = hint_loss + cfg.output_weight * (out_loss + gt_loss)

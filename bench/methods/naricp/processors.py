@@ -27,7 +27,7 @@ node ``i`` that is a *target*, ``e_ib`` is a non-edge (``te2(0)`` = its bias) an
 
 where the two inner maxima are ``(B, N, F)`` and ``(B, M, F)`` tensors made from
 ``(B, N, M, F)`` ones: memory and time ``O(B N M F)`` instead of ``O(B (N+M)^3 F)``,
-with no approximation. :class:`NaiveDenseTripletMPNN` computes the same thing the
+with no approximation. :class:`bench.perf.naive_processor.NaiveDenseTripletMPNN` computes the same thing the
 dense CLRS way (same parameters) and is used by the equivalence test and the
 benchmark ``python -m bench.perf.processor``.
 """
@@ -220,38 +220,3 @@ def make_processor(name: str, hidden: int, **kw) -> nn.Module:
     else:
         kw = {k: v for k, v in kw.items() if k in ("use_ln", "aggregation")}
     return cls(hidden, **kw)
-
-
-class NaiveDenseTripletMPNN(nn.Module):
-    """The same computation as a :class:`TripletMPNN` (it borrows its parameters) done
-    the naive dense CLRS way on all ``L = N + M`` nodes: ``(B, L, L, H)`` messages and
-    ``(B, L, L, L, F)`` triplets. Reference for tests and the benchmark only."""
-
-    def __init__(self, core: TripletMPNN):
-        super().__init__()
-        self.core = core
-
-    def forward(self, node_fts, edge_fts, graph_fts, hidden, src_mask, tgt_mask, adj=None):
-        c = self.core
-        B, N, M, H = edge_fts.shape
-        L = N + M
-        z = torch.cat([node_fts, hidden], -1)
-        e = edge_fts.new_zeros(B, L, L, H)
-        e[:, :N, N:] = edge_fts
-        e[:, N:, :N] = edge_fts.transpose(1, 2)
-        mask = torch.cat([src_mask, tgt_mask], 1)
-        bip = torch.zeros(L, L, dtype=torch.bool, device=z.device)
-        bip[:N, N:] = True
-        bip[N:, :N] = True
-        adjm = bip & mask[:, :, None] & mask[:, None, :]  # (B, L, L) sender x receiver
-        # messages[s, r]: receiver r from sender s
-        msgs = c.msg_mlp(torch.relu(c.m_recv(z)[:, None, :] + c.m_send(z)[:, :, None] + c.m_e(e)
-                                    + c.m_g(graph_fts)[:, None, None]))
-        agg = _masked_max(msgs, adjm[..., None], 1)
-        out = c._finish(z, agg)
-        t = (c.t1(z)[:, :, None, None] + c.t2(z)[:, None, :, None] + c.t3(z)[:, None, None, :]
-             + c.te1(e)[:, :, :, None] + c.te2(e)[:, :, None, :] + c.te3(e)[:, None, :, :]
-             + c.tg(graph_fts)[:, None, None, None])  # (B, L, L, L, F) over (i, j, k)
-        t = _masked_max(t, mask[:, :, None, None, None], 1)  # (B, L, L, F)
-        tri = torch.relu(c.o3(t))[:, :N, N:]
-        return out, tri
