@@ -18,7 +18,9 @@ ENTRY_POINT_GROUP = "bench.methods"
 
 #: name -> "module:Class". Keys equal the method's package / config file name.
 BUILTIN: dict[str, str] = {
-    "identity": "bench.methods.classical.identity:Identity",
+    "identity": "bench.methods.floors.identity:Identity",
+    "constant_motion": "bench.methods.floors.constant_motion:ConstantMotion",
+    "descriptor_match": "bench.methods.floors.descriptor_match:DescriptorMatch",
     "o3d_p2p": "bench.methods.classical.o3d:Open3DPointToPoint",
     "o3d_p2l": "bench.methods.classical.o3d:Open3DPointToPlane",
     "o3d_gicp": "bench.methods.classical.o3d:Open3DGeneralized",

@@ -83,6 +83,6 @@ def test_unknown_method_suggests_closest():
 
 
 def test_entry_point_plugins_are_listed(monkeypatch):
-    monkeypatch.setattr(registry, "_entry_points", lambda: {"my_method": "bench.methods.classical.identity:Identity"})
+    monkeypatch.setattr(registry, "_entry_points", lambda: {"my_method": "bench.methods.floors.identity:Identity"})
     assert "my_method" in registry.list_methods()
     assert registry.resolve("my_method").kind == "floor"

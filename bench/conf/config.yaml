@@ -6,8 +6,9 @@ defaults:
   - experiment: null
 
 # registry names (bench list); each has bench/conf/method/<name>.yaml. The default quick suite:
-# the floor, the trusted peers and our teachers (the NAR-*ICP models train in experiment=...)
-methods: [identity, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp]
+# the floors (identity, the training split's mean motion, a descriptor matcher that learns nothing), the trusted
+# peers and our teachers (the NAR-*ICP models and the learned baselines train in experiment=...)
+methods: [identity, constant_motion, descriptor_match, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp]
 # dataset names; each has bench/conf/data/<name>.yaml (street_sim: simulated KITTI-like centroid pairs)
 datasets: [synthetic, street_sim]
 seed: 0

@@ -34,6 +34,7 @@ from ..cache import cached, config_hash
 from . import semantickitti as sk
 from .centroid_pairs import CentroidPair, make_pairset
 from .objects import LABEL_NAMES, ExtractConfig, Objects, extract
+from .options import builder_cfg
 from .pairset import Splits
 
 NAME = "kitti_objects"
@@ -241,7 +242,7 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
 
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
     """Variants ``kitti_objects@<band>`` (paper) or ``kitti_objects@10`` (geotransformer)."""
-    cfg = dict(cfg)
+    cfg = builder_cfg(dict(cfg), NAME)
     root = _root(cfg)
     cfg["root"] = str(root.resolve())
     cache_dir = Path(cache_dir)

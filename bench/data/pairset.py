@@ -5,7 +5,7 @@ Every dataset builder (synthetic, SemanticKITTI objects, street simulator) retur
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Iterator
 
 import torch
@@ -81,6 +81,21 @@ class PairSet:
             else:
                 out[f.name] = v
         return PairSet(**out)
+
+    def shuffle_targets(self, seed: int = 0) -> "PairSet":
+        """The same pairs with every target cloud's point order permuted (its mask, features
+        and the columns of ``adj_gt`` with it): a model that reads node order would change."""
+        g = torch.Generator().manual_seed(int(seed))
+        perm = torch.stack([torch.randperm(self.num_tgt, generator=g) for _ in range(len(self))])
+
+        def take(x: Tensor | None) -> Tensor | None:
+            if x is None:
+                return None
+            return torch.gather(x, 1, perm.reshape(*perm.shape, *([1] * (x.dim() - 2))).expand_as(x))
+
+        adj = None if self.adj_gt is None else torch.gather(self.adj_gt, 2, perm[:, None, :].expand_as(self.adj_gt))
+        return replace(self, tgt=take(self.tgt), tgt_mask=take(self.tgt_mask), tgt_feat=take(self.tgt_feat),
+                       adj_gt=adj, meta=dict(self.meta, targets_shuffled=True))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain tensors/lists only: safe for ``torch.save`` / ``torch.load(weights_only=True)``."""

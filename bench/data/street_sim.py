@@ -31,6 +31,7 @@ from ..cache import cached, config_hash
 from .centroid_pairs import CentroidPair, make_pairset
 from .kitti_objects import band_pairs, dgr_pairs
 from .objects import LABEL_IDS, Objects
+from .options import builder_cfg
 from .pairset import PairSet, Splits
 
 NAME = "street_sim"
@@ -212,7 +213,7 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     """Variants ``street_sim@1.6``, ``@11.3``, ``@24`` (``protocol: paper``; a band whose
     value is null is left out) or ``street_sim@10`` (``protocol: geotransformer``); meta
     ``simulated: True``."""
-    cfg = dict(cfg)
+    cfg = builder_cfg(dict(cfg), NAME)
     proto = cfg.get("protocol", "paper")
     if proto not in ("paper", "geotransformer"):
         raise BenchError(f"data {NAME}: protocol must be 'paper' or 'geotransformer', got {proto!r}")

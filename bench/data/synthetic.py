@@ -21,6 +21,7 @@ import torch
 from .. import geometry as G
 from ..api import BenchError
 from ..cache import cached, config_hash
+from .options import builder_cfg
 from .pairset import PairSet, Splits
 
 DEFAULTS: dict[str, Any] = {
@@ -131,6 +132,7 @@ def make_split(cfg: dict[str, Any], size: int, seed: int, name: str = "split") -
 
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
     """The ``synthetic`` dataset: one variant, three splits, cached by config hash."""
+    cfg = builder_cfg(cfg, "synthetic")
     full = {**DEFAULTS, **{k: v for k, v in cfg.items() if k in DEFAULTS}}
     full["fixed_nodes"] = {**DEFAULTS["fixed_nodes"], **(cfg.get("fixed_nodes") or {})}
     full["sizes"] = {**DEFAULTS["sizes"], **(cfg.get("sizes") or {})}

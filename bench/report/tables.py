@@ -5,10 +5,18 @@ import math
 from typing import Any, Sequence
 
 #: (section title, [(column title, metric key)], lower_is_better, which rows)
-SECTIONS: list[tuple[str, list[tuple[str, str]], bool, str]] = [
+SECTIONS: list[tuple[str, list[tuple[str, str]], bool | tuple[bool, ...], str]] = [
+    ("Benchmark (paper Tables \"benchmarks\" and runtime/parameters): RTE^GT (m), RRE^GT (deg), RR^GT (%), "
+     "seconds per pair, parameters",
+     [("RTE", "gt/rte_m"), ("RRE", "gt/rre_deg"), ("RR", "gt/rr"), ("s", "time/s_per_pair"), ("params", "model/params")],
+     (True, True, False, True, True), "learned"),
     ("Registration against the ground truth (paper Tables I and II): RTE^GT (m) / RRE^GT (deg), mean over all pairs",
      [("RTE", "gt/rte_m"), ("RRE", "gt/rre_deg")], True, "all"),
     ("Registration recall RR^GT (%), headline protocol", [("RR", "gt/rr")], False, "all"),
+    ("Registration recall under both protocols (%): paper (RTE < 2 m, RRE < 0.6 deg) / GeoTransformer (RRE < 5 deg)",
+     [("paper", "gt/rr_paper"), ("geotr.", "gt/rr_geotransformer")], False, "all"),
+    ("Medians over all pairs: RTE^GT (m) / RRE^GT (deg)",
+     [("RTE med", "gt/rte_m_median"), ("RRE med", "gt/rre_deg_median")], True, "all"),
     ("Against the teacher (paper Table III): RTE^T (m) / RRE^T (deg)",
      [("RTE", "teacher/rte_m"), ("RRE", "teacher/rre_deg")], True, "taught"),
     ("Correspondences against the ground truth (paper Tables VII and IX): F1 / balanced accuracy",
@@ -17,8 +25,8 @@ SECTIONS: list[tuple[str, list[tuple[str, str]], bool, str]] = [
      [("x", "teacher/mse_x"), ("y", "teacher/mse_y"), ("z", "teacher/mse_z")], True, "taught"),
     ("Per-step error against the teacher, MSE^t (m^2): median / IQR / outliers (paper Fig. 5)",
      [("med", "step/mse_median"), ("IQR", "step/mse_iqr"), ("out", "step/mse_outliers")], True, "taught"),
-    ("Runtime (paper Tables V and XI): seconds per pair / mean steps",
-     [("s", "time/s_per_pair"), ("steps", "steps/mean")], True, "all"),
+    ("Runtime (paper Tables V and XI): seconds per pair / mean steps / training seconds",
+     [("s", "time/s_per_pair"), ("steps", "steps/mean"), ("fit s", "time/fit_s")], True, "all"),
 ]
 
 
@@ -41,19 +49,22 @@ def _fmt(v: float | None) -> str:
     return f"{v:.3f}" if a < 10 else f"{v:.1f}"
 
 
-def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool,
+def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool | Sequence[bool],
          methods: Sequence[str], datasets: Sequence[str]) -> list[str]:
-    """Markdown lines: rows = methods, columns = datasets x metrics, best per column in bold."""
+    """Markdown lines: rows = methods, columns = datasets x metrics, best per column in bold
+    (``lower_is_better``: one flag for every column, or one per column)."""
+    lower = ([bool(lower_is_better)] * len(columns) if isinstance(lower_is_better, bool)
+             else [bool(v) for v in lower_is_better])
     cell = {(r["method"], r["dataset"]): r for r in rows if r.get("status") == "FINISHED"}
     header = "| method | " + " | ".join(f"{ds} {c}" for ds in datasets for c, _ in columns) + " |"
     lines = [header, "|---|" + "---|" * (len(datasets) * len(columns))]
     best: dict[tuple[str, str], float] = {}
     for ds in datasets:
-        for _, key in columns:
+        for (_, key), low in zip(columns, lower):
             vals = [_num(cell[(m, ds)].get(key)) for m in methods if (m, ds) in cell]
-            vals = [v for v in vals if v is not None]
+            vals = [v for v in vals if v is not None and not (key == "model/params" and v == 0)]
             if len(vals) > 1 and key != "step/mse_outliers":
-                best[(ds, key)] = min(vals) if lower_is_better else max(vals)
+                best[(ds, key)] = min(vals) if low else max(vals)
     for m in methods:
         parts = []
         for ds in datasets:
@@ -75,7 +86,13 @@ def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> l
     taught = [m for m in methods if any(r["method"] == m and r.get("teacher") for r in rows)]
     out: list[str] = []
     for title, columns, lower, which in SECTIONS:
-        ms = taught if which == "taught" else methods
+        if which == "learned":
+            ms = [m for m in methods if any(r["method"] == m and r.get("kind") == "learned" for r in rows)]
+            if not ms:
+                continue
+            ms = [m for m in methods if m not in ms] + ms  # the floors and algorithms first, as the paper's table
+        else:
+            ms = taught if which == "taught" else methods
         keys = [k for _, k in columns]
         if not ms or not any(_num(r.get(k)) is not None for r in rows if r["method"] in ms for k in keys):
             continue

@@ -84,11 +84,11 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     variants: dict[str, Splits] = {}
     data_cfgs: dict[str, dict[str, Any]] = {}
     for dname in datasets:
-        build = data_registry.resolve(dname)
+        data_registry.resolve(dname)
         dcfg = data_config(dname, preset, data_over.get(dname))
         if cfg.get("kitti_root") and dname.startswith("kitti"):
             dcfg["root"] = cfg["kitti_root"]
-        built = build(dcfg, int(cfg["seed"]), cache_dir, progress=bool(cfg.get("progress", True)))
+        built = data_registry.build(dname, dcfg, int(cfg["seed"]), cache_dir, progress=bool(cfg.get("progress", True)))
         for vname, splits in built.items():
             variants[vname] = splits
             data_cfgs[vname] = dcfg

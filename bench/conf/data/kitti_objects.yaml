@@ -21,6 +21,7 @@ geometry_only: false         # true: ground removed + Euclidean clusters (unlabe
 icp_refine: false            # true: refine poses.txt by point-to-point ICP on the full scans (meta gt: icp-refined)
 icp: {voxel_m: 0.3, max_dist_m: 1.0}
 classes: [car, truck, other-vehicle, building, fence, vegetation, trunk, pole, traffic-sign]  # one-hot node feature
+shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
 fixed_nodes: {n: 64, mode: repeat}   # repeat (random repetition) | mask
 extract:                     # SGPR's clustering rules (kxhit/SG_PR data_process/gen_label_graph.py)
   voxel_fraction: 0.5        # cluster voxel centroids of size 0.5 * tolerance (0: exact on raw points)

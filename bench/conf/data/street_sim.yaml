@@ -17,6 +17,7 @@ miss_prob: 0.1               # plus 0.3 * (distance / range)^4
 pairs_per_street: 40
 window: 200
 classes: [car, truck, other-vehicle, building, fence, vegetation, trunk, pole, traffic-sign]
+shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
 fixed_nodes: {n: 64, mode: repeat}   # repeat | mask
 presets:
   quick:

@@ -11,8 +11,8 @@
 #    instead of a regressed offset; the transform is still the SVD between the input source and the predicted
 #    moved source, weighted by the pointer's confidence.
 # Caveat (in the report): on this noise-free set, matching descriptors with no learning at all
-# (python -m bench.experiments.naricp_claim_prior --descriptor-k 8) registers every pair exactly.
-methods: [p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus]
+# (the descriptor_match row, k = 8) registers every pair exactly.
+methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus]
 datasets: [synthetic]
 data_overrides:
   synthetic:

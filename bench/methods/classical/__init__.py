@@ -1,1 +1,1 @@
-"""Classical peers: Open3D's registration pipeline, KISS-ICP, and the identity floor."""
+"""Classical peers: Open3D's registration pipeline and KISS-ICP."""

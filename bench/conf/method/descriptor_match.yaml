@@ -1,0 +1,3 @@
+# Nearest neighbour in shape-descriptor space (centroid distance + k nearest-neighbour distances), then one
+# Procrustes: a floor that learns nothing (what the NAR descriptor options give with no learning).
+k: 8
