@@ -217,6 +217,9 @@ class Method(ABC):
     #: the teacher's settings that generated the hints (e.g. ``max_iterations``); the runner
     #: runs the teacher with them for the ``teacher/`` metrics
     teacher_cfg: Mapping[str, Any] | None = None
+    #: the accuracy the method claims on the conformance test's known pair (64 noise-free
+    #: points, 10 deg, 1 m): every point within this many metres; None claims none
+    tolerance_m: float | None = None
 
     @abstractmethod
     def register(self, batch: PairBatch) -> Registration:

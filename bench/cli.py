@@ -79,17 +79,57 @@ def _first_of_sweeps(overrides: list[str]) -> list[str]:
     return out
 
 
+#: hydra's own flags: ``bench run --help``, ``--cfg job`` etc. mean what they mean for any hydra app
+HYDRA_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--resolve", "--package", "-p",
+               "--version", "--shell-completion", "-sc", "--config-path", "-cp", "--config-name", "-cn",
+               "--config-dir", "-cd", "--experimental-rerun")
+
+
+def check_suite(cfg) -> dict:
+    """Everything about a suite config that can be checked without building data or
+    touching a store: types (:mod:`bench.schema`), method and dataset names, method configs."""
+    from . import registry
+    from .config import method_config
+    from .data import registry as data_registry
+    from .runner.plan import check_method_config
+    from .schema import validate
+
+    out = validate(cfg)
+    for name in out["methods"]:
+        cls = registry.resolve(name)
+        check_method_config(name, cls, method_config(name, out["preset"]["name"],
+                                                     (out.get("method_overrides") or {}).get(name)))
+    for name in out["datasets"]:
+        data_registry.resolve(name)
+    return out
+
+
+def _exit_code(result: dict) -> int:
+    """0 when every cell finished; 1 when every cell failed (the suite produced nothing)."""
+    cells = [row for per in result["results"].values() for row in per.values()]
+    return 1 if cells and all("error" in row for row in cells) else 0
+
+
 def cmd_run(args: list[str]) -> int:
+    if any(a.split("=", 1)[0] in HYDRA_FLAGS for a in args):  # hydra's own flags, through hydra's own entry point
+        sys.argv = ["bench", *args]
+        _hydra_task()
+        return 0
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
     if not multirun:
         from .runner import run
 
-        _print_result(run(compose(overrides)))
-        return 0
+        result = run(compose(overrides))
+        _print_result(result)
+        return _exit_code(result)
     # validate first (the first value of every sweep), so a typo never launches jobs
-    compose([o for o in _first_of_sweeps(overrides) if not o.lstrip("+~").startswith("hydra")])
-    sys.argv = ["bench", "-m", *overrides]
+    check_suite(compose([o for o in _first_of_sweeps(overrides) if not o.lstrip("+~").startswith("hydra")]))
+    import uuid
+
+    sweep = uuid.uuid4().hex[:12]
+    print(f"bench: sweep {sweep}: every suite of this multirun is tagged bench.sweep={sweep}", file=sys.stderr)
+    sys.argv = ["bench", "-m", *overrides, f"+sweep_id={sweep}"]
     _hydra_task()
     return 0
 
@@ -97,15 +137,49 @@ def cmd_run(args: list[str]) -> int:
 # ----------------------------------------------------------------------------- list
 
 
-def cmd_list(_: argparse.Namespace) -> int:
+def describe(name: str, cls: type) -> str:
+    """A method's one-line description: the first comment line of its config file, else the
+    first line of its own class docstring, else of its module's docstring."""
+    import inspect
+    import sys as _sys
+
+    from .config import conf_dir
+
+    path = conf_dir() / "method" / f"{name}.yaml"
+    if path.exists():
+        first = path.read_text().splitlines()[:1]
+        if first and first[0].startswith("#"):
+            return first[0].lstrip("# ").strip()
+    for doc in (cls.__dict__.get("__doc__"), getattr(_sys.modules.get(cls.__module__), "__doc__", None)):
+        doc = inspect.cleandoc(doc or "")
+        if doc:
+            return " ".join(doc.split("\n\n")[0].split())[:160]
+    return ""
+
+
+def cmd_list(args: argparse.Namespace) -> int:
     from . import registry
 
+    rows = []
     for name in registry.list_methods():
         try:
             cls = registry.resolve(name)
-            print(f"{name:24s} {cls.kind:10s} {registry.available()[name]}")
+            try:  # as configured (a peer's preparation depends on its settings); no model is built
+                prepares = registry.create(name).prepares
+            except Exception:  # noqa: BLE001 - listing never fails on one method's config
+                prepares = cls.prepares
+            rows.append({"name": name, "kind": cls.kind, "prepares": prepares, "description": describe(name, cls),
+                         "target": registry.available()[name]})
         except Exception as e:  # a broken plugin is listed, not fatal
-            print(f"{name:24s} {'broken':10s} {type(e).__name__}: {e}")
+            rows.append({"name": name, "kind": "broken", "prepares": "", "description": f"{type(e).__name__}: {e}",
+                         "target": registry.available()[name]})
+    if getattr(args, "json", False):
+        print(json.dumps(rows))
+        return 0
+    for r in rows:
+        print(f"{r['name']:20s} {r['kind']:9s} {r['description']}")
+        if r["prepares"]:
+            print(f"{'':20s} {'':9s} prepares: {r['prepares']}")
     return 0
 
 
@@ -124,7 +198,8 @@ def cmd_register(args: argparse.Namespace) -> int:
     src = read_cloud(args.source)
     tgt = read_cloud(args.target)
     cls = registry.resolve(args.method)
-    cfg = method_config(args.method, args.preset)
+    T_init = read_init(args.init) if args.init else None
+    cfg = method_config(args.method, args.preset, parse_settings(args.set or []))
     state = None
     if args.checkpoint:
         if not issubclass(cls, Trainable):
@@ -136,28 +211,74 @@ def cmd_register(args: argparse.Namespace) -> int:
             if state.get("bench_method") != args.method:
                 raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
                                  f"not {args.method!r}")
-            cfg, state = dict(state["method_cfg"]), state["state"]
+            cfg, state = {**dict(state["method_cfg"]), **parse_settings(args.set or [])}, state["state"]
     elif issubclass(cls, Trainable):
         raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
                          "(the artifact of its cell in a `bench run`)")
-    method = cls(**cfg)
+    method = registry.build(args.method, cfg)
     if state is not None:
         method.load_state_dict(state)
+    if T_init is not None:  # start from the guess: register the moved source, then compose
+        src = src @ T_init[:3, :3].T + T_init[:3, 3]
     dtype = torch.float32 if issubclass(cls, Trainable) else torch.float64  # models run in float32
     batch = PairBatch(src=torch.as_tensor(src, dtype=dtype)[None],
                       tgt=torch.as_tensor(tgt, dtype=dtype)[None], ids=(os.path.basename(args.source),))
+    print(f"bench: registering {len(src):,} onto {len(tgt):,} points with {args.method} "
+          f"(prepares: {method.prepares})...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     reg = method.register(batch)
     seconds = time.perf_counter() - t0
     if not bool(reg.ok_mask[0]):
         raise BenchError(f"{args.method} could not register {args.source} to {args.target}")
     T = reg.T_tgt_src[0].double().cpu().numpy()
+    if T_init is not None:
+        T = T @ T_init
     if args.json:
         print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "method": args.method}))
     else:
         print(f"T_tgt_src ({args.method}, {seconds:.3f} s):")
         print(np.array2string(T, precision=6, suppress_small=True))
     return 0
+
+
+def parse_settings(items: Sequence[str]) -> dict:
+    """``--set key=value`` pairs, values read as YAML (``k_normals=10``, ``max_correspondence_distance=null``)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise BenchError(f"--set {item!r}: expected key=value")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise BenchError(f"--set {item!r}: the value is not YAML ({str(e).splitlines()[0]})") from None
+    return out
+
+
+def read_init(path: str):
+    """``--init T.txt``: a 4x4 (or 3x4) rigid transform mapping the source into the target."""
+    import numpy as np
+
+    try:
+        T = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except OSError:
+        raise BenchError(f"--init {path}: no such file") from None
+    except ValueError as e:
+        raise BenchError(f"--init {path}: not a matrix of numbers ({e})") from None
+    if T.shape == (3, 4):
+        T = np.vstack([T, [0, 0, 0, 1]])
+    if T.shape != (4, 4):
+        raise BenchError(f"--init {path}: expected a 4x4 (or 3x4) transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.isfinite(T).all() or np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or abs(np.linalg.det(R) - 1) > 1e-3 \
+            or np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-9:
+        raise BenchError(f"--init {path}: not a rigid transform (its 3x3 block must be a rotation, last row 0 0 0 1)")
+    U, _, Vt = np.linalg.svd(R)  # written-out rotations are orthonormal only to their printed digits
+    T = T.copy()
+    T[:3, :3] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return T
 
 
 # ----------------------------------------------------------------------------- report
@@ -182,13 +303,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("run", help="run a suite: bench run [hydra overrides] (e.g. methods=[o3d_gicp] datasets=[synthetic])",
                    add_help=False)
-    sub.add_parser("list", help="registered methods, one a line, with their kind")
+    lst = sub.add_parser("list", help="registered methods: name, kind, a one-line description, how each prepares clouds")
+    lst.add_argument("--json", action="store_true", help="one JSON list of {name, kind, prepares, description, target}")
     r = sub.add_parser("register", help="register SOURCE onto TARGET and print T_tgt_src")
     r.add_argument("source")
     r.add_argument("target")
     r.add_argument("--method", required=True)
     r.add_argument("--checkpoint", help="model.pt of a trained cell (an artifact of `bench run`), loaded with weights_only=True")
-    r.add_argument("--preset", default="quick")
+    r.add_argument("--preset", default="quick", choices=sorted(p.stem for p in (Path(__file__).resolve().parent / "conf" / "preset").glob("*.yaml")),
+                   help="which presets: entry of the method's config to apply (default: quick)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a method setting on top of its config (repeatable), e.g. --set max_iterations=50")
+    r.add_argument("--init", metavar="T.txt", help="initial guess: a 4x4 T_tgt_src text file (np.loadtxt)")
     r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
     rep.add_argument("--suite", default="last", help="suite run id, or 'last' (default)")

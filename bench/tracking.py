@@ -66,6 +66,7 @@ def provenance(seed: int | None = None) -> dict[str, str]:
                                capture_output=True, text=True, timeout=5)
         if commit.returncode == 0:
             tags["bench.git_commit"] = commit.stdout.strip()
+            tags["mlflow.source.git.commit"] = commit.stdout.strip()
             tags["bench.git_dirty"] = str(bool(dirty.stdout.strip())).lower()
     except (OSError, subprocess.SubprocessError):
         pass
@@ -76,6 +77,15 @@ def provenance(seed: int | None = None) -> dict[str, str]:
             tags[f"bench.version.{pkg}"] = "missing"
     if seed is not None:
         tags["bench.seed"] = str(seed)
+    # MLflow's own system tags, so its UI shows source, commit and user as for any MLflow run
+    import getpass
+
+    tags["mlflow.source.name"] = "bench run"
+    tags["mlflow.source.type"] = "LOCAL"
+    try:
+        tags["mlflow.user"] = getpass.getuser()
+    except (KeyError, OSError):  # no passwd entry (some containers)
+        tags["mlflow.user"] = os.environ.get("USER", "unknown")
     return tags
 
 
@@ -359,21 +369,23 @@ class Tracker:
                 return None
             return Path(local).read_text()
 
-    def last_suite(self) -> str:
+    def last_suite(self, asked_by: str = "resume=last") -> str:
+        """The newest suite's run id; ``asked_by`` names the option in the error."""
         runs = self._do(lambda _: self.client.search_runs(
             [self.experiment_id], filter_string=f"tags.`{SUITE_TAG}` = 'suite'",
             order_by=["attributes.start_time DESC"], max_results=1))
         if not runs:
-            raise BenchError(f"resume=last: no suite has been run in the store {self.uri}")
+            raise BenchError(f"{asked_by}: no suite has been run in the store {self.uri}")
         return runs[0].info.run_id
 
-    def get_suite(self, run_id: str):
+    def get_suite(self, run_id: str, asked_by: str = "resume="):
+        """The suite run ``run_id``; ``asked_by`` names the option in the error (``resume=``, ``--suite ``)."""
         try:
             run = self._do(lambda rid: self.client.get_run(rid), run_id)
         except Exception:
-            raise BenchError(f"resume={run_id}: no such suite run in the store {self.uri}") from None
+            raise BenchError(f"{asked_by}{run_id}: no such suite run in the store {self.uri}") from None
         if run.data.tags.get(SUITE_TAG) != "suite":
-            raise BenchError(f"resume={run_id}: that run is not a bench suite")
+            raise BenchError(f"{asked_by}{run_id}: that run is not a bench suite")
         return run
 
     def cells(self, suite_id: str) -> dict[str, list[Cell]]:
@@ -415,6 +427,29 @@ class Tracker:
         """A pandas frame as a CSV artifact at ``path``."""
         self._logged(run_id, "text", frame.to_csv(index=False), path)
 
+    def log_mlflow_table(self, run_id: str, frame, path: str) -> None:
+        """A pandas frame as an MLflow table (``mlflow.log_table``: JSON the run page shows as a table)."""
+        data = {str(c): [None if isinstance(v, float) and not math.isfinite(v) else v for v in frame[c].tolist()]
+                for c in frame.columns}
+        self._logged(run_id, "mtable", data, path)
+
+    def log_dataset(self, run_id: str, name: str, digest: str, source: str, context: str,
+                    profile: Mapping[str, Any] | None = None) -> None:
+        """An MLflow dataset input (the run page's Datasets panel): ``digest`` the config hash."""
+        self._logged(run_id, "dataset", name, digest[:36], source, context, json.dumps(dict(profile or {}), default=str))
+
+    def log_model(self, run_id: str, name: str, local: str | os.PathLike, tags: Mapping[str, str],
+                  params: Mapping[str, Any]) -> str | None:
+        """The trained model as an MLflow logged model (listed in the experiment's Models tab),
+        its files the safe ``model.pt`` state dict (loaded with ``weights_only=True``). Returns its
+        model id, or None where the store keeps no logged models (the run artifact stays the copy)."""
+        try:
+            return self._do(lambda rid: self._op_model(rid, name, str(local), dict(tags), flatten(params)), run_id)
+        except Exception as e:  # noqa: BLE001 - an older server without logged models
+            _warn(f"could not log {name} as an MLflow model ({str(e).splitlines()[0][:200]}); "
+                  "it is still the run artifact model.pt")
+            return None
+
     def load_table(self, run_id: str, path: str):
         import pandas as pd
 
@@ -455,6 +490,22 @@ class Tracker:
 
     def _op_file(self, rid: str, local: str, folder: str | None) -> None:
         self.client.log_artifact(rid, local, folder)
+
+    def _op_mtable(self, rid: str, data: dict, path: str) -> None:
+        self.client.log_table(rid, data, path)
+
+    def _op_dataset(self, rid: str, name: str, digest: str, source: str, context: str, profile: str) -> None:
+        from mlflow.entities import Dataset, DatasetInput, InputTag
+
+        ds = Dataset(name=name, digest=digest, source_type="bench", source=source, profile=profile)
+        self.client.log_inputs(rid, [DatasetInput(ds, tags=[InputTag("mlflow.data.context", context)])])
+
+    def _op_model(self, rid: str, name: str, local: str, tags: dict, params: dict) -> str:
+        model = self.client.create_logged_model(self.experiment_id, name=name, source_run_id=rid, tags=tags,
+                                                params=params, model_type="bench")
+        self.client.log_model_artifact(model.model_id, local)
+        self.client.finalize_logged_model(model.model_id, "READY")
+        return model.model_id
 
 
 def _warn(msg: str) -> None:

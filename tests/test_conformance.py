@@ -1,5 +1,7 @@
-"""One conformance test for every registered method (timm-style): proper rotations,
-no NaN, the known transform of 64 synthetic points recovered by the classical ones."""
+"""One conformance test for every registered method (timm-style). The contract, for every
+method: shapes, proper rotations, no NaN, padding that changes nothing, determinism, no
+crash on a bad pair. Accuracy, only where a method declares it (``Method.tolerance_m``):
+the known transform of 64 synthetic points recovered to that tolerance."""
 import math
 
 import pytest
@@ -60,13 +62,64 @@ def test_method_conformance(name, tmp_path):
         assert reg.src_final.shape == batch.src.shape and torch.isfinite(reg.src_final).all()
     if reg.steps is not None:
         assert reg.steps.shape == (3,) and (reg.steps >= 0).all()
-    if method.kind in ("classical", "teacher"):
-        if name == "kiss_icp":
-            pytest.skip("KISS-ICP's default kernel (sigma 2 m) is for dense LiDAR; checked below with sigma for sparse clouds")
+    _contract(method, batch, reg)
+    if method.tolerance_m is not None:
+        tol = method.tolerance_m
         err = (T[:, :3, 3].double() - batch.T_gt[:, :3, 3].double()).norm(dim=-1)
         moved = G.apply_transform(T.double(), batch.src.double())
-        assert (moved - batch.tgt.double()).norm(dim=-1).max() < 1e-3, name
-        assert err.max() < 1e-3, name
+        assert (moved - batch.tgt.double()).norm(dim=-1).max() < tol, name
+        assert err.max() < tol, name
+
+
+def _contract(method, batch, reg):
+    """Determinism, padding, bad pairs: what every method owes, accurate or not."""
+    again = method.register(batch)
+    assert torch.allclose(again.T_tgt_src, reg.T_tgt_src, atol=1e-6), "the same batch twice gives another result"
+    # padding: 8 masked slots appended to both clouds; what they hold must not matter
+    B, N, M = batch.src.shape[0], batch.src.shape[1], batch.tgt.shape[1]
+    g = torch.Generator().manual_seed(1)
+
+    def padded(fill):
+        src = torch.cat([batch.src, fill(B, 8)], 1)
+        tgt = torch.cat([batch.tgt, fill(B, 8)], 1)
+        sm = torch.cat([torch.ones(B, N, dtype=torch.bool), torch.zeros(B, 8, dtype=torch.bool)], 1)
+        tm = torch.cat([torch.ones(B, M, dtype=torch.bool), torch.zeros(B, 8, dtype=torch.bool)], 1)
+        return batch.replace(src=src, tgt=tgt, src_mask=sm, tgt_mask=tm)
+
+    a = method.register(padded(lambda b, k: torch.zeros(b, k, 3))).T_tgt_src
+    b = method.register(padded(lambda b, k: 500 * torch.randn(b, k, 3, generator=g))).T_tgt_src
+    assert torch.allclose(a, b, atol=1e-4), "masked padding changed the result"
+    # a bad pair (NaN in one source) is flagged, never raised, and leaves the others alone
+    src = batch.src.clone()
+    src[1, 3] = float("nan")
+    bad = method.register(batch.replace(src=src))
+    assert bad.T_tgt_src.shape == (B, 4, 4) and torch.isfinite(bad.T_tgt_src[[0, 2]]).all()
+    assert torch.allclose(bad.T_tgt_src[[0, 2]], reg.T_tgt_src[[0, 2]], atol=1e-4), "a bad pair changed the others"
+    assert not bool(bad.ok_mask[1]) or torch.isfinite(bad.T_tgt_src[1]).all(), \
+        "a NaN pair must come back with ok=False or a finite transform"
+
+
+def test_accuracy_is_declared_not_implied_by_kind():
+    """An honest inexact classical method passes the contract without calling itself a floor."""
+    from bench.api import Method, Registration
+
+    class Centroids(Method):
+        kind = "classical"
+        prepares = "centroids only"
+
+        def register(self, batch):
+            sm, tm = batch.masks()
+            T = G.identity(batch.batch_size, batch.src.dtype)
+            c_s = (torch.nan_to_num(batch.src) * sm[..., None]).sum(1) / sm.sum(1, keepdim=True)
+            c_t = (torch.nan_to_num(batch.tgt) * tm[..., None]).sum(1) / tm.sum(1, keepdim=True)
+            T[:, :3, 3] = c_t - c_s
+            ok = torch.isfinite(batch.src).flatten(1).all(1) & torch.isfinite(batch.tgt).flatten(1).all(1)
+            return Registration(T_tgt_src=T, ok=ok)
+
+    m = Centroids()
+    assert m.tolerance_m is None
+    batch = _known_pair()
+    _contract(m, batch, m.register(batch))
 
 
 def test_kiss_icp_recovers_the_known_pair_with_a_sparse_cloud_kernel():

@@ -12,6 +12,8 @@ methods: [identity, constant_motion, descriptor_match, o3d_p2p, o3d_p2l, o3d_gic
 # dataset names; each has bench/conf/data/<name>.yaml (street_sim: simulated KITTI-like centroid pairs)
 datasets: [synthetic, street_sim]
 seed: 0
+# what this suite is (experiment files set it): the first part of its MLflow run name
+name: null
 device: cpu
 # root of a SemanticKITTI copy (folder holding sequences/), for datasets=[kitti_objects]
 kitti_root: null
@@ -31,6 +33,15 @@ method_overrides: {}
 data_overrides: {}
 
 hydra:
+  # hydra's own log lines go to stderr: stdout holds the JSON result lines only
+  hydra_logging:
+    handlers:
+      console:
+        stream: ext://sys.stderr
+  job_logging:
+    handlers:
+      console:
+        stream: ext://sys.stderr
   run:
     dir: ${workdir}/.bench/hydra/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +48,11 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
     """The suite run and a list of cell rows ``{method, dataset, kind, status, metrics...}``."""
     from ..tracking import Tracker, resolve_uri
 
-    tracker = Tracker(resolve_uri(uri), experiment, fallback=False)
-    suite_id = tracker.last_suite() if suite == "last" else suite
-    run = tracker.get_suite(suite_id)
+    uri = resolve_uri(uri)
+    require_store(uri)
+    tracker = Tracker(uri, experiment, fallback=False)
+    suite_id = tracker.last_suite("bench report") if suite == "last" else suite
+    run = tracker.get_suite(suite_id, "bench report --suite ")
     rows = []
     for key, cells in tracker.cells(suite_id).items():
         runs = [tracker.client.get_run(c.run_id) for c in cells]
@@ -68,6 +71,15 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
             **dict(chosen.data.metrics),
         })
     return tracker, run, rows
+
+
+def require_store(uri: str) -> None:
+    """Reading never creates a store: a local SQLite store that does not exist is an error."""
+    if uri.startswith("sqlite:///"):
+        path = Path(uri[len("sqlite:///"):])
+        if not path.exists():
+            raise BenchError(f"no tracking store at {path}: run `bench run` there first, or pass --workdir "
+                             "(or --tracking-uri / MLFLOW_TRACKING_URI) to the store that holds the suite")
 
 
 def _order(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, Any]]:
@@ -214,4 +226,9 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     for p in (plot_rte_rre(rows, out / "rte_rre.png"), plot_step_mse(tracker, rows, out / "step_mse.png")):
         if p is not None:
             paths.append(p)
+    try:  # the rendered report beside the suite's runs, as the parent run's artifacts (report/)
+        for p in paths:
+            tracker.log_file(run.info.run_id, p, "report")
+    except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
+        print(f"bench: warning: could not attach the report to suite {run.info.run_id}: {e}", file=sys.stderr)
     return paths

@@ -82,6 +82,7 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits) -> tupl
     try:
         method = registry.build(spec.name, spec.cfg)
         tracker.set_tags(run_id, {"bench.prepares": method.prepares})
+        _log_datasets(tracker, run_id, vname, splits, learned=isinstance(method, Trainable))
         if isinstance(method, Trainable):
             _fit(suite, run_id, key, spec, vname, method, splits, seed)
         ev = evaluate(method, splits.test, suite.eval_batch_size, suite.device, suite.progress,
@@ -138,6 +139,32 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.name, "method_cfg": spec.cfg,
                                                      "state": method.state_dict()}, key=key)
     tracker.log_file(run_id, model_path)
+    model_id = tracker.log_model(run_id, f"{spec.name}-{vname.replace('@', '_at_')}", model_path,
+                                 {"bench.method": spec.name, "bench.dataset": vname,
+                                  "bench.load": "bench register --checkpoint model.pt (torch.load weights_only=True)"},
+                                 {"method_cfg": spec.cfg})
+    if model_id:
+        tracker.set_tags(run_id, {"bench.model_id": model_id})
+
+
+def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: bool) -> None:
+    """The cell's data as MLflow dataset inputs (test; train and val for a learned method),
+    digest = the dataset's config hash."""
+    for split, ps in splits.items():
+        if split != "test" and not learned:
+            continue
+        meta = ps.meta
+        digest = str(meta.get("hash") or meta.get("config_hash") or "")
+        if not digest:
+            from ..cache import config_hash
+
+            digest = config_hash({k: v for k, v in meta.items() if k != "cache_path"})
+        try:
+            tracker.log_dataset(run_id, f"{vname}:{split}", digest, f"bench:{meta.get('dataset', vname.split('@')[0])}", split,
+                                {"pairs": len(ps), "nodes": [ps.num_src, ps.num_tgt],
+                                 "simulated": bool(meta.get("simulated", False))})
+        except Exception as e:  # noqa: BLE001 - the Datasets panel is a convenience
+            log(f"warning: could not log {vname}/{split} as an MLflow dataset ({type(e).__name__}: {e})")
 
 
 def cfg_for_log(splits: Splits) -> dict[str, Any]:

@@ -57,14 +57,18 @@ def evaluate(method: Method, test: PairSet, batch_size: int, device: str = "cpu"
             t0 = time.perf_counter()
             reg = register_safely(method, batch)
             dt = time.perf_counter() - t0
-            per_pair = (reg.pair_seconds.detach().double().cpu() if reg.pair_seconds is not None
+            timed = reg.pair_seconds is not None
+            per_pair = (reg.pair_seconds.detach().double().cpu() if timed
                         else torch.full((batch.batch_size,), dt / batch.batch_size, dtype=torch.float64))
             regs.append(Registration(**{**reg.detached().__dict__, "ok": reg.ok_mask.detach().cpu(),
-                                        "seconds": dt, "pair_seconds": per_pair}))
+                                        "seconds": dt, "pair_seconds": per_pair,
+                                        "info": {"errors": list(reg.info.get("errors", [])),
+                                                 "timing": ["per pair" if timed else "batch / size"] * batch.batch_size}}))
             bar.update(batch.batch_size)
     r = Registration.concat(regs) if regs else Registration(T_tgt_src=torch.zeros(0, 4, 4))
     ok = r.ok_mask & torch.isfinite(r.T_tgt_src).flatten(1).all(-1)
-    return Registration(**{**r.__dict__, "ok": ok, "info": {"errors": list(r.info.get("errors", []))}})
+    return Registration(**{**r.__dict__, "ok": ok, "info": {"errors": list(r.info.get("errors", [])),
+                                                             "timing": list(r.info.get("timing", []))}})
 
 
 def pair_table(test: PairSet, ev: Registration, teacher: Registration | None, direction: str) -> dict[str, np.ndarray]:
@@ -73,6 +77,9 @@ def pair_table(test: PairSet, ev: Registration, teacher: Registration | None, di
         "id": np.asarray(test.ids if test.ids else [str(i) for i in range(len(test))]),
         "ok": ev.ok_mask.numpy().astype(bool),
         "seconds": pair_seconds(ev),
+        # how "seconds" was measured: "per pair" (the method timed each pair) or "batch / size"
+        # (a batched method's wall clock for the batch divided by its size)
+        "seconds_measured": np.asarray(ev.info.get("timing") or ["batch / size"] * len(test)),
     }
     if ev.steps is not None:
         cols["steps"] = ev.steps.double().numpy()

@@ -39,7 +39,8 @@ def rr_thresholds(cfg: Mapping[str, Any]) -> M.RRThresholds:
 
 
 def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """Run a suite. Returns ``{"suite_run_id": ..., "results": {method: {dataset: {metric: v}}}}``.
+    """Run a suite. Returns ``{"suite_run_id": ..., "results": {method: {dataset: {metric: v}}}}``,
+    plus ``"failed_cells": ["method|dataset", ...]`` when some cell failed (its row is ``{"error": ...}``).
 
     ``resume=<suite_run_id>`` or ``resume=last`` finishes a killed suite with its own
     config: finished cells are kept (not recomputed, not logged again), the cell that
@@ -49,13 +50,16 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
 
     from ..tracking import Tracker, provenance, resolve_uri
 
-    cfg = as_dict(cfg)
+    from ..schema import validate
+
+    cfg = validate(as_dict(cfg))
     workdir = Path(cfg["workdir"])
     uri = resolve_uri(cfg.get("tracking_uri"), workdir)
     tracker = suite_id = None
     if cfg.get("resume"):
         tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
         suite_id, cfg = open_resumed(tracker, cfg)
+        cfg = validate(cfg)
     seed = int(cfg["seed"])
     seed_everything(seed)
     the_plan = plan(cfg)
@@ -64,17 +68,20 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     if tracker is None:
         tracker = Tracker(uri, cfg.get("experiment_name", "bench"), workdir)
     tags = provenance(seed)
+    if cfg.get("sweep_id"):
+        tags["bench.sweep"] = str(cfg["sweep_id"])
     state = ResumeState()
     if suite_id is not None:
         state = ResumeState.of(tracker, suite_id)
     else:
-        suite_id = tracker.start_suite(f"suite-seed{seed}", tags, cfg)
+        suite_id = tracker.start_suite(suite_name(cfg, [m.name for m in the_plan.methods], list(the_plan.variants)),
+                                       tags, cfg)
         tracker.log_text(suite_id, json.dumps(cfg, sort_keys=True, default=str), "suite_config.json")
     log(f"tracking store: {tracker.uri} (suite {suite_id})")
 
     suite = Suite(tracker, suite_id, cfg, tags, thresholds, bool(cfg.get("progress", True)))
     results: dict[str, dict[str, dict[str, Any]]] = {}
-    failed = 0
+    failed_keys: list[str] = []
     status = "FINISHED"
     old_sigterm = _install_sigterm()
     try:
@@ -85,8 +92,7 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
                     results.setdefault(spec.name, {})[vname] = state.done[key]
                     continue
                 state.supersede(tracker, key)
-                ok, row = run_cell(suite, spec, vname, splits)
-                failed += 0 if ok else 1
+                _, row = run_cell(suite, spec, vname, splits)
                 results.setdefault(spec.name, {})[vname] = row
     except KeyboardInterrupt:
         status = "KILLED"
@@ -97,11 +103,45 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     finally:
         if old_sigterm is not None:
             signal.signal(signal.SIGTERM, old_sigterm)
-        tracker.set_tags(suite_id, {"bench.failed_cells": str(failed)})
+        failed_keys = [f"{m}|{d}" for m, per in results.items() for d, row in per.items() if "error" in row]
+        tracker.set_tags(suite_id, {"bench.failed_cells": str(len(failed_keys))})
+        if results:
+            _log_summary(tracker, suite_id, results)
         tracker.end(suite_id, status)
         if tracker.notice():
             log(tracker.notice())
     hint = "bench report" if workdir.resolve() == Path.cwd().resolve() else f"bench report --workdir {workdir}"
-    log(f"suite {suite_id} finished ({failed} failed cell(s)); store: {tracker.uri}; "
-        f"`{hint}` renders its tables into {workdir / 'reports'}")
-    return {"suite_run_id": suite_id, "results": results}
+    total = sum(len(per) for per in results.values())
+    log(f"suite {suite_id} finished; store: {tracker.uri}; `{hint}` renders its tables into {workdir / 'reports'}")
+    if failed_keys:
+        log(f"suite {suite_id}: {len(failed_keys)} of {total} cell(s) FAILED: {', '.join(failed_keys)} "
+            f"(errors in each cell's error.txt and in the JSON below)")
+    else:
+        log(f"suite {suite_id}: all {total} cell(s) finished")
+    out: dict[str, Any] = {"suite_run_id": suite_id, "results": results}
+    if failed_keys:
+        out["failed_cells"] = failed_keys
+    return out
+
+
+#: the metrics of the parent run's summary table (``summary.json``, an MLflow table)
+SUMMARY = ("gt/rte_m", "gt/rre_deg", "gt/rr", "teacher/rte_m", "teacher/rre_deg", "time/s_per_pair", "model/params")
+
+
+def suite_name(cfg: Mapping[str, Any], methods: list[str], datasets: list[str]) -> str:
+    """The parent run's name: what it is (the experiment), which methods on which data, the seed."""
+    def few(names: list[str], what: str) -> str:
+        return ",".join(names) if len(names) <= 3 else f"{len(names)} {what}"
+
+    return f"{cfg.get('name') or 'suite'}: {few(methods, 'methods')} on {few(datasets, 'datasets')}, seed {cfg['seed']}"
+
+
+def _log_summary(tracker, suite_id: str, results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> None:
+    import pandas as pd
+
+    rows = [{"method": m, "dataset": d, "status": "FAILED" if "error" in row else "FINISHED",
+             **{k: row.get(k) for k in SUMMARY}} for m, per in results.items() for d, row in per.items()]
+    try:
+        tracker.log_mlflow_table(suite_id, pd.DataFrame(rows), "summary.json")
+    except Exception as e:  # noqa: BLE001 - a summary is a convenience, never a reason to lose the suite
+        log(f"warning: could not log the suite summary table ({type(e).__name__}: {e})")

@@ -56,11 +56,15 @@ class PairwiseMethod(Method):
         B = batch.batch_size
         T = np.tile(np.eye(4), (B, 1, 1))
         ok = np.ones(B, dtype=bool)
+        each = np.zeros(B, dtype=np.float64)
         for b in range(B):
+            t_b = time.perf_counter()
             try:
                 T[b] = self.register_one(real_points(batch.src[b], sm[b]), real_points(batch.tgt[b], tm[b]))
                 ok[b] = np.isfinite(T[b]).all()
             except Exception:  # noqa: BLE001 - one bad pair never stops the batch
                 ok[b] = False
+            each[b] = time.perf_counter() - t_b
         return Registration(T_tgt_src=torch.as_tensor(T, dtype=batch.src.dtype, device=batch.device),
-                            ok=torch.as_tensor(ok, device=batch.device), seconds=time.perf_counter() - t0)
+                            ok=torch.as_tensor(ok, device=batch.device), seconds=time.perf_counter() - t0,
+                            pair_seconds=torch.as_tensor(each))

@@ -19,6 +19,9 @@ from ._prepare import PairwiseMethod
 class KissICP(PairwiseMethod):
     name = "kiss_icp"
     kind = "classical"
+    #: no accuracy claim on sparse clouds: its default kernel (sigma 2 m) is for dense LiDAR
+    #: (tests/test_conformance.py checks it with a sparse-cloud kernel instead)
+    tolerance_m = None
 
     def __init__(self, voxel_size: float | None = None, max_range: float = 100.0, min_range: float = 0.0,
                  initial_threshold: float = 2.0, max_points_per_voxel: int = 20,

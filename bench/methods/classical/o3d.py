@@ -10,6 +10,8 @@ from ._prepare import PairwiseMethod, Prepare
 class _Open3DICP(PairwiseMethod):
     kind = "classical"
     estimation = "p2p"
+    #: exact on the conformance test's noise-free known pair
+    tolerance_m = 1e-3
 
     def __init__(self, max_iterations: int = 30, relative_fitness: float = 1e-6, relative_rmse: float = 1e-6,
                  normal_neighbours: int = 20, voxel_size: float = 0.5, downsample_above: int = 5000,

@@ -19,6 +19,8 @@ class TeacherMethod(Method):
     kind = "teacher"
     algorithm = "p2p_icp"
     prepares = "as given: every real point is a node (the paper's object-centroid clouds are small)"
+    #: exact on the conformance test's noise-free known pair
+    tolerance_m = 1e-3
 
     def __init__(self, max_iterations: int = 30, tolerance: float = 1e-10, direction: str = "tgt_to_src",
                  k_normals: int = 20, gicp_epsilon: float = 1e-3,
