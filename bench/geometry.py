@@ -172,6 +172,57 @@ def procrustes(
 # ----------------------------------------------------------------------------- neighbours
 
 
+#: query x reference points per pair above which CPU searches use a k-d tree (scipy's
+#: ``cKDTree``) instead of the exact brute-force scan (1024 x 1024 points); object-level
+#: clouds (tens to hundreds of points) never reach it, so their results stay bit-identical
+KDTREE_ABOVE = 1 << 20
+
+
+def use_kdtree(query: Tensor, ref: Tensor) -> bool:
+    return (query.device.type == "cpu" and int(query.shape[1]) * int(ref.shape[1]) > KDTREE_ABOVE
+            and not (torch.is_grad_enabled() and (query.requires_grad or ref.requires_grad)))
+
+
+_TREES: dict[tuple, object] = {}
+
+
+def _tree(pts_t: Tensor, key: tuple):
+    """A k-d tree of ``pts_t (R, 3)``, reused while the same unchanged reference is queried
+    again (an ICP's fixed target: built once, not once per iteration)."""
+    from scipy.spatial import cKDTree
+
+    tree = _TREES.get(key)
+    if tree is None:
+        _TREES.clear()  # one live reference at a time: the memory of one tree
+        tree = _TREES[key] = cKDTree(pts_t.detach().cpu().double().numpy())
+    return tree
+
+
+def _kdtree_knn(query: Tensor, ref: Tensor, ref_mask: Tensor | None, k: int) -> tuple[Tensor, Tensor]:
+    """k nearest real reference points per query by a k-d tree: squared distances and
+    indices into ``ref``, ``(B, N, k)``; ``inf`` and index 0 where a pair has no real
+    reference point. Ties may go to either candidate."""
+    B, N = query.shape[:2]
+    d_out = torch.full((B, N, k), float("inf"), dtype=torch.float64)
+    i_out = torch.zeros((B, N, k), dtype=torch.long)
+    for b in range(B):
+        full = ref_mask is None or bool(ref_mask[b].all())
+        real = None if full else torch.nonzero(ref_mask[b].cpu(), as_tuple=False)[:, 0]
+        n_real = ref.shape[1] if real is None else len(real)
+        if n_real == 0:
+            continue
+        kk = min(k, n_real)
+        probe = ref[b, :: max(1, ref.shape[1] // 16)].detach().double().sum().item()  # guards a reused buffer
+        key = (ref.data_ptr(), ref._version, tuple(ref.shape), b, probe,
+               None if ref_mask is None else (ref_mask.data_ptr(), ref_mask._version))
+        pts = ref[b] if real is None else ref[b, real]
+        d, j = _tree(pts, key).query(query[b].detach().cpu().double().numpy(), k=kk)
+        j = torch.as_tensor(j, dtype=torch.long).reshape(N, kk)
+        d_out[b, :, :kk] = torch.as_tensor(d, dtype=torch.float64).reshape(N, kk).square()
+        i_out[b, :, :kk] = j if real is None else real[j]
+    return d_out.to(query.dtype).to(query.device), i_out.to(query.device)
+
+
 def _masked_sqdist(query: Tensor, ref: Tensor, ref_mask: Tensor | None) -> Tensor:
     d = torch.cdist(query, ref).square()
     if ref_mask is not None:
@@ -199,6 +250,9 @@ def nearest_neighbor(
     if query.shape[1] == 0 or ref.shape[1] == 0:
         empty = query.new_zeros(query.shape[0], 0)
         return empty, empty.long()
+    if use_kdtree(query, ref):  # a scan, not an object cloud: a k-d tree (KDTREE_ABOVE)
+        d, i = _kdtree_knn(query, ref, ref_mask, 1)
+        return d[..., 0], i[..., 0]
     if (query.device.type == "cpu" and query.dtype == torch.float64 and ref.dtype == torch.float64
             and not (torch.is_grad_enabled() and (query.requires_grad or ref.requires_grad))):
         from . import _kernels
@@ -249,6 +303,12 @@ def knn(
     if ref is None:
         ref, ref_mask = x, (ref_mask if ref_mask is not None else mask)
     k_eff = min(k, ref.shape[1])
+    if use_kdtree(x, ref):  # a scan: a k-d tree (KDTREE_ABOVE); the padding rule below as for the scan
+        d, i = _kdtree_knn(x, ref, ref_mask, k_eff)
+        if k_eff < k:
+            i = torch.cat([i, i[..., :1].expand(*i.shape[:-1], k - k_eff)], -1)
+            d = torch.cat([d, d[..., :1].expand(*d.shape[:-1], k - k_eff)], -1)
+        return d, i
     dists, idxs = [], []
     for s in range(0, x.shape[1], chunk):
         d = _masked_sqdist(x[:, s : s + chunk], ref, ref_mask)
@@ -281,7 +341,7 @@ def gather_points(x: Tensor, idx: Tensor) -> Tensor:
 def local_covariances(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
     """Covariance of each point's ``k`` nearest neighbours (itself included),
     normalised by the neighbour count as Open3D does: ``(B, N, 3)`` -> ``(B, N, 3, 3)``."""
-    if (x.device.type == "cpu" and x.dtype == torch.float64 and x.shape[1] > 0
+    if (x.device.type == "cpu" and x.dtype == torch.float64 and x.shape[1] > 0 and not use_kdtree(x, x)
             and not (torch.is_grad_enabled() and x.requires_grad)):
         from . import _kernels
 

@@ -224,3 +224,44 @@ def test_20_training_raises_no_requires_grad_warning(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         m.fit(make_split(cfg, 4, 0, "train"), None, FitContext(progress=True, checkpoint_dir=str(tmp_path)))
+
+
+# ----------------------------------------------------------------------------- 13: teachers on a real scan
+def test_13_kdtree_search_equals_the_exact_scan_above_the_threshold():
+    from bench import geometry as G
+
+    g = torch.Generator().manual_seed(0)
+    q = torch.rand(1, 1500, 3, generator=g, dtype=torch.float64) * 50
+    r = torch.rand(1, 1400, 3, generator=g, dtype=torch.float64) * 50
+    mask = torch.rand(1, 1400, generator=g) > 0.2
+    assert G.use_kdtree(q, r)  # above KDTREE_ABOVE: the k-d tree path
+    d, i = G.nearest_neighbor(q, r, ref_mask=mask)
+    full = torch.cdist(q, r).square().masked_fill(~mask[:, None], float("inf"))
+    assert torch.equal(i, full.argmin(-1)) and torch.allclose(d, full.min(-1).values, rtol=1e-12, atol=1e-9)
+    dk, ik = G.knn(q, 5, ref=r, ref_mask=mask)
+    assert torch.equal(ik, full.topk(5, largest=False).indices) and bool(mask[0, ik[0]].all())
+
+
+@pytest.mark.parametrize("name, peer", [("p2p_icp", "o3d_p2p"), ("g_icp", "o3d_gicp")])
+def test_13_teachers_register_a_real_scan_pair_as_the_open3d_peers_do(shared_data, name, peer):
+    """A raw KITTI pair (every 3rd point: ~41k a scan, still a scan): prepared as the peers
+    prepare it, the teachers agree with Open3D on the same prepared clouds (before: minutes of
+    brute-force search over every point, and metres off)."""
+    from bench import metrics as M
+    from bench.api import PairBatch
+    from bench.data import semantickitti as sk
+    from bench.registry import create
+
+    seq = shared_data / "semantickitti" / "sequences" / "00"
+    poses, Tr = sk.read_poses(seq / "poses.txt"), sk.read_calib(seq / "calib.txt")
+    src = torch.as_tensor(sk.read_bin(seq / "velodyne" / "000000.bin")[::3, :3], dtype=torch.float64)
+    tgt = torch.as_tensor(sk.read_bin(seq / "velodyne" / "000002.bin")[::3, :3], dtype=torch.float64)
+    gt = torch.as_tensor(sk.relative_transform(poses[2], poses[0], Tr))[None]
+    batch = PairBatch(src=src[None], tgt=tgt[None])
+    ours, theirs = create(name), create(peer)
+    assert "voxels" in ours.prepares
+    r = ours.register(batch)
+    T, T_o3d = r.T_tgt_src, theirs.register(batch).T_tgt_src
+    assert bool(r.ok[0]) and r.info["prepared_pairs"] == [0]
+    assert float(M.rte_m(T, gt)[0]) < 0.15 and float(M.rre_deg(T, gt)[0]) < 0.3
+    assert float(M.rte_m(T, gt)[0]) < float(M.rte_m(T_o3d, gt)[0]) + 0.05

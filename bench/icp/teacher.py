@@ -84,6 +84,9 @@ class TeacherConfig:
         max_correspondence_distance: metres; correspondences longer than this get zero
             weight in phase 2 and in the error (they stay in ``corr``). None: no cut-off
             (the paper's).
+        relative_tolerance: also stop once the error changed by at most this fraction in
+            an iteration (Open3D's relative criterion; the teachers use it for scans only).
+            None: off (the paper's).
     """
 
     algorithm: str = "p2p_icp"
@@ -96,6 +99,13 @@ class TeacherConfig:
     gicp_epsilon: float = 1e-3
     p1i_chunks: int = 4
     max_correspondence_distance: float | None = None
+    relative_tolerance: float | None = None
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        if out["relative_tolerance"] is None:  # off: the config (and its cache key) as before the option existed
+            out.pop("relative_tolerance")
+        return out
 
     def __post_init__(self) -> None:
         from ..api import BenchError
@@ -110,9 +120,6 @@ class TeacherConfig:
             raise BenchError(f"TeacherConfig.max_iterations must be >= 1, got {self.max_iterations}")
         if int(self.p1i_chunks) < 1 or int(self.k_normals) < 3:
             raise BenchError("TeacherConfig: p1i_chunks must be >= 1 and k_normals >= 3")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -251,8 +258,11 @@ def _compiled_ok(batch: PairBatch, cfg: TeacherConfig) -> bool:
     which is also its reference (tests/test_icp_compiled.py)."""
     from .. import _kernels
 
+    from ..geometry import use_kdtree
+
     return (cfg.algorithm in ("p2p_icp", "p2l_icp") and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
-            and not batch.src.requires_grad and _kernels.available())
+            and not batch.src.requires_grad and _kernels.available()
+            and not use_kdtree(batch.tgt, batch.src))  # scans: the torch loop, whose searches use a k-d tree
 
 
 def _run_compiled(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
@@ -464,6 +474,8 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
 
         # ---- termination (Algorithm 2 line 9)
         stop_now = active & ((err <= cfg.tolerance) | torch.tensor(k + 1 >= cfg.max_iterations, device=dev))
+        if cfg.relative_tolerance is not None:
+            stop_now |= active & ((error - err).abs() <= cfg.relative_tolerance * err.abs())
         iterations = iterations + active.long()
         if all_active:
             error, src_h, T_acc, corr_last = err, src_new, T_new, idx

@@ -4,28 +4,39 @@ A pair the teacher cannot take (NaN coordinates, fewer than 3 real points, ident
 collinear points: :func:`bench.icp.batch_problems`) is not run; it gets the identity and
 ``ok = False``. A pair whose ICP hit a degenerate step keeps its (guarded, finite) result
 and gets ``ok = False`` too.
+
+Large clouds (a scan, not an object cloud: more than ``downsample_above`` points) are
+prepared as the Open3D peers prepare them (:class:`bench.methods.classical._prepare.Prepare`):
+voxel-downsampled by Open3D at ``voxel_size`` and matched within
+``large_max_correspondence_distance``; their nearest-neighbour searches then run on a k-d
+tree (:data:`bench.geometry.KDTREE_ABOVE`). Object-level pairs run exactly as before.
 """
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
+import numpy as np
 import torch
 
 from ...api import Method, PairBatch, Registration
+from ...geometry import apply_transform
 from ...icp import TeacherConfig, batch_problems, run_icp
+from ..classical._prepare import Prepare, real_points
 
 
 class TeacherMethod(Method):
     kind = "teacher"
     algorithm = "p2p_icp"
-    prepares = "as given: every real point is a node (the paper's object-centroid clouds are small)"
+    prepares = "object clouds as given (every real point is a node)"
     #: exact on the conformance test's noise-free known pair
     tolerance_m = 1e-3
 
     def __init__(self, max_iterations: int = 30, tolerance: float = 1e-10, direction: str = "tgt_to_src",
                  k_normals: int = 20, gicp_epsilon: float = 1e-3,
                  max_correspondence_distance: float | None = None, batch_size: int = 1024,
-                 device: str | None = None):
+                 device: str | None = None, voxel_size: float = 0.5, downsample_above: int = 5000,
+                 large_max_correspondence_distance: float = 2.0):
         self.cfg = TeacherConfig(
             algorithm=self.algorithm, max_iterations=int(max_iterations), tolerance=float(tolerance),
             direction=direction, hints="P2", k_normals=int(k_normals), gicp_epsilon=float(gicp_epsilon),
@@ -33,15 +44,39 @@ class TeacherMethod(Method):
         )
         self.batch_size = int(batch_size)
         self.device = device
+        self.prep = Prepare(float(voxel_size), int(downsample_above), self.cfg.max_correspondence_distance,
+                            float(large_max_correspondence_distance))
+        self.prepares = f"object clouds as given (every real point is a node); {self.prep.describe()}"
 
     def to(self, device: torch.device | str) -> "TeacherMethod":
         self.device = str(device)
         return self
 
+    def _register_large(self, batch: PairBatch, b: int) -> tuple[torch.Tensor, bool, int]:
+        """One scan pair: downsampled by Open3D as the peers do, matched within the large cut-off."""
+        import open3d as o3d
+
+        sm, tm = batch.masks()
+
+        def down(x, m):
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(real_points(x, m)))
+            return torch.as_tensor(np.asarray(pc.voxel_down_sample(self.prep.voxel_size).points), dtype=torch.float64)[None]
+
+        sub = PairBatch(src=down(batch.src[b], sm[b]), tgt=down(batch.tgt[b], tm[b]))
+        # as the peers run scans: Open3D's direction (each source point to its nearest target point, so the
+        # k-d tree is built once, on the target) and its relative stopping rule
+        tr = run_icp(sub, replace(self.cfg, max_correspondence_distance=self.prep.distance(True),
+                                  direction="src_to_tgt", relative_tolerance=1e-6))
+        return tr.T_final[0], not bool(tr.degenerate[0]), int(tr.iterations[0])
+
     def register(self, batch: PairBatch) -> Registration:
         t0 = time.perf_counter()
         out_dev, dtype = batch.device, batch.src.dtype
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
+        sm_all, tm_all = batch.masks()
+        large = [b for b in range(B) if self.prep.is_large(int(sm_all[b].sum()), int(tm_all[b].sum()))]
+        if large:
+            return self._register_scans(batch, large, t0)
         bad = sorted({b for b, _ in batch_problems(batch)})
         good = [b for b in range(B) if b not in set(bad)]
         T = torch.eye(4, dtype=dtype, device=out_dev).repeat(B, 1, 1)
@@ -71,6 +106,39 @@ class TeacherMethod(Method):
         return Registration(T_tgt_src=T, ok=ok, src_final=src_final, adj=adj, steps=steps, trace=trace,
                             seconds=time.perf_counter() - t0,
                             info={"teacher": self.cfg.to_dict(), "skipped_pairs": bad})
+
+    def _register_scans(self, batch: PairBatch, large: list[int], t0: float) -> Registration:
+        """A batch holding scans: pair by pair (large pairs prepared, the others as given), with
+        no dense correspondences or per-point trace (a scan's would not fit in memory)."""
+        from ...api import InputError
+
+        B, dtype = batch.batch_size, batch.src.dtype
+        T = torch.eye(4, dtype=dtype).repeat(B, 1, 1)
+        ok = torch.zeros(B, dtype=torch.bool)
+        steps = torch.zeros(B, dtype=torch.long)
+        sm, tm = batch.masks()
+        bad = set()
+        for b in range(B):
+            if b in large:  # checked as prepared (run_icp refuses a degenerate prepared cloud)
+                if not (torch.isfinite(batch.src[b][sm[b]]).all() and torch.isfinite(batch.tgt[b][tm[b]]).all()):
+                    bad.add(b)
+                    continue
+                try:
+                    T_b, ok_b, it = self._register_large(batch, b)
+                except InputError:
+                    bad.add(b)
+                    continue
+            else:
+                r = self.register(batch.select([b]))
+                T_b, ok_b, it = r.T_tgt_src[0], bool(r.ok_mask[0]), int(r.steps[0])
+            T[b], ok[b], steps[b] = T_b.to(dtype), ok_b, it
+            if b not in large and not ok_b and r.info.get("skipped_pairs"):
+                bad.add(b)
+        dev = batch.device
+        T = T.to(dev)
+        return Registration(T_tgt_src=T, ok=ok.to(dev), src_final=apply_transform(T, batch.src), steps=steps.to(dev),
+                            seconds=time.perf_counter() - t0,
+                            info={"teacher": self.cfg.to_dict(), "skipped_pairs": sorted(bad), "prepared_pairs": large})
 
 
 class P2PICP(TeacherMethod):
