@@ -20,6 +20,10 @@ class PresetSchema:
 class SuiteSchema:
     methods: list[str] = field(default_factory=list)
     datasets: list[str] = field(default_factory=list)
+    #: learned methods train on this dataset (its train/val splits) and are tested on ``datasets``
+    train_data: Optional[str] = None
+    #: another name for ``datasets`` (the datasets the table reports), beside ``train_data``
+    test_data: Optional[list[str]] = None
     seed: int = 0
     #: what the suite is (an experiment's name): the first part of its MLflow run name
     name: Optional[str] = None
@@ -114,6 +118,8 @@ def validate(cfg: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(cfg.get("resume"), int) and not isinstance(cfg.get("resume"), bool):
         cfg["resume"] = str(cfg["resume"])  # a run id of digits only
     out = _validate(SuiteSchema, cfg)
+    if out.get("test_data"):
+        out["datasets"] = list(out["test_data"])
     if out["rr_protocol"] not in M.RR_PROTOCOLS:
         raise BenchError(f"config key 'rr_protocol': use one of {sorted(M.RR_PROTOCOLS)}, got {out['rr_protocol']!r}")
     check_device(out["device"])

@@ -153,3 +153,26 @@ def test_teacher_metrics_use_the_settings_that_made_the_hints(tmp_path, monkeypa
     assert taught["teacher/rte_m"] < 1e-5 and taught["teacher/rre_deg"] < 1e-3  # the 1-iteration teacher
     # ... while the p2p_icp row (its own config) iterated further and differs from it
     assert abs(out["results"]["p2p_icp"]["synthetic"]["gt/rte_m"] - taught["gt/rte_m"]) > 1e-3
+
+
+def test_train_on_one_dataset_test_on_another(tmp_path):
+    """train_data: the learned cells fit on another dataset's train split (here: the street
+    simulator's mean motion as constant_motion's prior) and are tested on `datasets`."""
+    from bench.methods.floors.constant_motion import mean_transform
+    from bench.runner import plan
+
+    street = ["+data_overrides.street_sim.sizes={train: 6, val: 2, test: 2}",
+              "+data_overrides.street_sim.protocol=geotransformer"]
+    cfg = _cfg(tmp_path, "methods=[identity,constant_motion]", "train_data=street_sim", *street)
+    p = plan(cfg)
+    name, splits = p.training_for("synthetic")
+    assert name == "street_sim@10" and len(splits.train) == 6
+    out = run(cfg)
+    tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
+    (cell,) = tr.cells(out["suite_run_id"])["constant_motion|synthetic"]
+    run_ = tr.client.get_run(cell.run_id)
+    assert run_.data.tags["bench.train_dataset"] == "street_sim@10"
+    expected = mean_transform(splits.train.T_gt)[:3, 3].norm()
+    assert run_.data.metrics["fit/translation_m"] == pytest.approx(float(expected), rel=1e-5)
+    (ident,) = tr.cells(out["suite_run_id"])["identity|synthetic"]
+    assert tr.client.get_run(ident.run_id).data.tags["bench.train_dataset"] == ""

@@ -11,6 +11,10 @@ defaults:
 methods: [identity, constant_motion, descriptor_match, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp]
 # dataset names; each has bench/conf/data/<name>.yaml (street_sim: simulated KITTI-like centroid pairs)
 datasets: [synthetic, street_sim]
+# train on one dataset, test on another: learned methods fit on train_data's train/val splits (the variant of the
+# same band where there is one) and every dataset above is tested (test_data: another name for datasets)
+train_data: null
+test_data: null
 seed: 0
 # what this suite is (experiment files set it): the first part of its MLflow run name
 name: null

@@ -219,22 +219,27 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
                     for k in SPLITS:
                         if p[1] in blocks[k] and p[2] in blocks[k]:
                             per[k].append(p)
-            elif split_mode == "random":
+            elif split_mode in ("random", "all"):
                 pooled += pairs
             else:
-                raise BenchError(f"data {NAME}: split must be 'random' or 'frames', got {split_mode!r}")
-        if pooled:
+                raise BenchError(f"data {NAME}: split must be 'random', 'frames' or 'all', got {split_mode!r}")
+        if pooled and split_mode == "all":  # a set nothing is trained on: every pair tests
+            per = {"train": [], "val": [], "test": pooled}
+        elif pooled:
             idx = split_random(len(pooled), seed=int(cfg.get("split_seed", 0)))
             per = {k: [pooled[i] for i in idx[k]] for k in SPLITS}
         cap = cfg.get("max_pairs")
         if cap:
             per = {k: v_[: int(cap.get(k, len(v_)) if isinstance(cap, dict) else int(cap))] for k, v_ in per.items()}
-        empty = [k for k in SPLITS if not per[k]]
+        empty = [k for k in SPLITS if not per[k] and not (split_mode == "all" and k != "test")]
         if empty:
+            n_pairs = sum(len(x) for x in per.values())
             raise BenchError(
                 f"data {NAME}@{v}: split(s) {', '.join(empty)} are empty with the sequences found under {root} "
-                f"(used {info['sequences_used']}, missing {info['sequences_missing']}); "
-                + ("a small copy can use split: frames" if proto == "paper" else "the GeoTransformer protocol needs sequences 00-10"))
+                f"(used {info['sequences_used']}, missing {info['sequences_missing']}; {n_pairs} pair(s) in this band); "
+                + ("a copy this small can be a test set only: split: all tests every pair, and learned methods train "
+                   "elsewhere with train_data=<dataset> (e.g. train_data=street_sim)" if proto == "paper"
+                   else "the GeoTransformer protocol needs sequences 00-10"))
         out[v] = per
     info["_sequences"] = {s: v[0] for s, v in found.items()}
     return out, info

@@ -68,6 +68,7 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
             "error": tags.get("bench.error", ""),
             "run_id": chosen.info.run_id,
             "teacher": tags.get("bench.teacher", ""),
+            "train_dataset": tags.get("bench.train_dataset", ""),
             **dict(chosen.data.metrics),
         })
     return tracker, run, rows
@@ -127,7 +128,11 @@ def markdown(run, rows: list[dict[str, Any]], uri: str) -> str:
                 lines.append(f"| {r['method']} | {r['kind']} | {r['status']}: {r['error'][:80]} |" + " |" * (len(MAIN_COLUMNS) - 1))
                 continue
             lines.append(f"| {r['method']} | {r['kind']} | " + " | ".join(_fmt(r, k, f) for _, k, f in MAIN_COLUMNS) + " |")
+        elsewhere = [f"{r['method']} on {r['train_dataset']}" for r in drows
+                     if r.get("train_dataset") and r["train_dataset"] != ds]
         lines.append("")
+        if elsewhere:
+            lines += [f"Trained on another dataset, tested here: {', '.join(elsewhere)}.", ""]
     return "\n".join(lines)
 
 

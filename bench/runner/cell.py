@@ -61,9 +61,13 @@ class Suite:
         return self.teachers[key]
 
 
-def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits) -> tuple[bool, dict[str, Any]]:
-    """One (method, dataset) cell in its own child run. Returns ``(True, metrics)``, or
-    ``(False, {"error": message})`` if it crashed (the run is then FAILED; the suite goes on)."""
+def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
+             training: tuple[str, Splits] | None = None) -> tuple[bool, dict[str, Any]]:
+    """One (method, dataset) cell in its own child run: a learned method trains on
+    ``training`` (variant name and splits; default: ``vname``'s own) and is tested on
+    ``splits.test``. Returns ``(True, metrics)``, or ``(False, {"error": message})`` if it
+    crashed (the run is then FAILED; the suite goes on)."""
+    train_name, train_splits = training if training is not None else (vname, splits)
     import pandas as pd
 
     from ..tracking import finite
@@ -74,17 +78,25 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits) -> tupl
     seed_everything(seed)
     params = {"method": spec.name, "dataset": vname, "method_cfg": spec.cfg, "data_cfg": cfg_for_log(splits),
               "seed": int(cfg["seed"]), "cell_seed": seed, "preset": cfg["preset"]["name"]}
+    learned = issubclass(spec.cls, Trainable)
+    if learned and train_name != vname:
+        params["train_dataset"] = train_name
     run_id = tracker.start_cell(suite.suite_id, key, f"{spec.name} on {vname}",
                                 {**suite.tags, "bench.method": spec.name, "bench.dataset": vname,
                                  "bench.method_kind": spec.cls.kind,
+                                 "bench.train_dataset": train_name if learned else "",
                                  "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
                                 params)
     try:
         method = registry.build(spec.name, spec.cfg)
         tracker.set_tags(run_id, {"bench.prepares": method.prepares})
-        _log_datasets(tracker, run_id, vname, splits, learned=isinstance(method, Trainable))
+        _log_datasets(tracker, run_id, vname, splits, learned=False)
         if isinstance(method, Trainable):
-            _fit(suite, run_id, key, spec, vname, method, splits, seed)
+            if train_name != vname or train_splits is not splits:
+                _log_datasets(tracker, run_id, train_name, train_splits, learned=True, test=False)
+            else:
+                _log_datasets(tracker, run_id, vname, splits, learned=True, test=False)
+            _fit(suite, run_id, key, spec, vname, method, train_splits, seed)
         ev = evaluate(method, splits.test, suite.eval_batch_size, suite.device, suite.progress,
                       desc=f"{spec.name} on {vname}")
         suite.own[(spec.name, vname)] = ev
@@ -147,11 +159,11 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
         tracker.set_tags(run_id, {"bench.model_id": model_id})
 
 
-def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: bool) -> None:
+def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: bool, test: bool = True) -> None:
     """The cell's data as MLflow dataset inputs (test; train and val for a learned method),
     digest = the dataset's config hash."""
     for split, ps in splits.items():
-        if split != "test" and not learned:
+        if (split != "test" and not learned) or (split == "test" and not test):
             continue
         meta = ps.meta
         digest = str(meta.get("hash") or meta.get("config_hash") or "")

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .. import registry
-from ..api import BenchError, Method
+from ..api import BenchError, Method, Trainable
 from ..config import data_config, method_config
 from ..data import Splits
 from ..data import registry as data_registry
@@ -26,11 +26,26 @@ class MethodSpec:
 
 @dataclass
 class Plan:
-    """Everything checked and built before the store is touched."""
+    """Everything checked and built before the store is touched. ``train_variants``: the
+    variants of ``train_data`` when learned methods train on another dataset than they
+    are tested on (None: each variant trains on its own train split)."""
 
     methods: list[MethodSpec]
     variants: dict[str, Splits]
     data_cfgs: dict[str, dict[str, Any]]
+    train_variants: dict[str, Splits] | None = None
+
+    def training_for(self, vname: str) -> tuple[str, Splits]:
+        """The variant a learned method trains on before it is tested on ``vname``: the test
+        variant itself, or the ``train_data`` variant of the same band (``@11.3``), else its first."""
+        if self.train_variants is None:
+            return vname, self.variants[vname]
+        band = vname.partition("@")[2]
+        for name, splits in self.train_variants.items():
+            if band and name.partition("@")[2] == band:
+                return name, splits
+        name = next(iter(self.train_variants))
+        return name, self.train_variants[name]
 
 
 def as_dict(cfg: Any) -> dict[str, Any]:
@@ -83,13 +98,27 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     cache_dir = Path(cfg["workdir"]) / ".bench" / "cache"
     variants: dict[str, Splits] = {}
     data_cfgs: dict[str, dict[str, Any]] = {}
-    for dname in datasets:
+
+    def build(dname: str) -> dict[str, tuple[Splits, dict[str, Any]]]:
         data_registry.resolve(dname)
         dcfg = data_config(dname, preset, data_over.get(dname))
         if cfg.get("kitti_root") and dname.startswith("kitti"):
             dcfg["root"] = cfg["kitti_root"]
         built = data_registry.build(dname, dcfg, int(cfg["seed"]), cache_dir, progress=bool(cfg.get("progress", True)))
-        for vname, splits in built.items():
+        return {v: (sp, dcfg) for v, sp in built.items()}
+
+    for dname in datasets:
+        for vname, (splits, dcfg) in build(dname).items():
             variants[vname] = splits
             data_cfgs[vname] = dcfg
-    return Plan(methods, variants, data_cfgs)
+    train_variants = None
+    if cfg.get("train_data"):
+        train_variants = {v: sp for v, (sp, _) in build(str(cfg["train_data"])).items()}
+    the_plan = Plan(methods, variants, data_cfgs, train_variants)
+    learned = [m.name for m in methods if issubclass(m.cls, Trainable)]
+    for vname in variants:
+        tname, tsplits = the_plan.training_for(vname)
+        if learned and len(tsplits.train) == 0:
+            raise BenchError(f"dataset {tname} has no training pairs (split: all?), and {', '.join(learned)} must "
+                             "train: pass train_data=<dataset> to train on another dataset and test on this one")
+    return the_plan

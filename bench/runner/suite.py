@@ -92,7 +92,7 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
                     results.setdefault(spec.name, {})[vname] = state.done[key]
                     continue
                 state.supersede(tracker, key)
-                _, row = run_cell(suite, spec, vname, splits)
+                _, row = run_cell(suite, spec, vname, splits, the_plan.training_for(vname))
                 results.setdefault(spec.name, {})[vname] = row
     except KeyboardInterrupt:
         status = "KILLED"

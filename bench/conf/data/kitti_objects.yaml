@@ -2,7 +2,7 @@
 root: null                   # filled from kitti_root by the runner
 protocol: paper              # paper (60/20/20 over sequences, bands) | geotransformer (00-05 / 06-07 / 08-10, 10 m pairs)
 sequences: ["00", "02", "04", "06"]   # paper protocol; missing ones are skipped and listed in meta
-split: random                # random (pooled pairs, seeded 60/20/20) | frames (contiguous 60/20/20 blocks per sequence)
+split: random                # random (pooled pairs, seeded 60/20/20) | frames (contiguous 60/20/20 blocks per sequence) | all (every pair tests: a set nothing trains on; learned methods need train_data=...)
 split_seed: 0
 bands:                       # distance bands [lo, hi] in metres, keyed by their centre (variant name)
   "1.6": [1.0, 2.2]
