@@ -296,7 +296,7 @@ def knn(
     ref_mask: Tensor | None = None,
     chunk: int = 2048,
 ) -> tuple[Tensor, Tensor]:
-    """k nearest neighbours of every point of ``x (B, N, 3)`` in ``ref`` (default: ``x``
+    """k nearest neighbours of every point of ``x (B, N, D)`` in ``ref`` (default: ``x``
     itself, the point included). Returns squared distances and indices ``(B, N, k)``;
     where fewer than ``k`` real neighbours exist, the nearest one is repeated.
     ``mask`` is accepted for symmetry and is the default ``ref_mask``."""

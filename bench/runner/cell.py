@@ -151,7 +151,7 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.name, "method_cfg": spec.cfg,
                                                      "state": method.state_dict()}, key=key)
     tracker.log_file(run_id, model_path)
-    model_id = tracker.log_model(run_id, f"{spec.name}-{vname.replace('@', '_at_')}", model_path,
+    model_id = tracker.log_model(run_id, f"{spec.name}-{vname}".replace('@', '_at_').replace('.', '_'), model_path,
                                  {"bench.method": spec.name, "bench.dataset": vname,
                                   "bench.load": "bench register --checkpoint model.pt (torch.load weights_only=True)"},
                                  {"method_cfg": spec.cfg})
