@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--init", metavar="T.txt", help="initial guess: a 4x4 T_tgt_src text file (np.loadtxt)")
     r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
-    rep.add_argument("--suite", default="last", help="suite run id, or 'last' (default)")
+    rep.add_argument("--suite", default="last", help="suite run id, 'last' (default), ids joined by commas, or sweep:<id> (the suites of one bench run -m)")
     rep.add_argument("--workdir", default=".", help="the suite's workdir (holds mlflow.db); default: here")
     rep.add_argument("--out", default=None, help="output folder (default: <workdir>/reports)")
     rep.add_argument("--tracking-uri", default=None, help="default: $MLFLOW_TRACKING_URI, else <workdir>/mlflow.db")

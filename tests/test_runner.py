@@ -176,3 +176,20 @@ def test_train_on_one_dataset_test_on_another(tmp_path):
     assert run_.data.metrics["fit/translation_m"] == pytest.approx(float(expected), rel=1e-5)
     (ident,) = tr.cells(out["suite_run_id"])["identity|synthetic"]
     assert tr.client.get_run(ident.run_id).data.tags["bench.train_dataset"] == ""
+
+
+def test_report_renders_several_suites_as_one_table(tmp_path):
+    """Datasets run side by side (one suite each) render into one report; the same dataset
+    in two suites is refused (means over seeds are not rendered yet)."""
+    from bench.report import render
+
+    a = run(_cfg(tmp_path, "methods=[identity]"))["suite_run_id"]
+    b = run(compose([f"workdir={tmp_path}", "methods=[identity]", "datasets=[street_sim]", "progress=false",
+                     "+data_overrides.street_sim.sizes={train: 2, val: 2, test: 2}",
+                     "+data_overrides.street_sim.protocol=geotransformer"]))["suite_run_id"]
+    render(default_uri(tmp_path), f"{a},{b}", tmp_path / "rep")
+    md = (tmp_path / "rep" / "suite.md").read_text()
+    assert f"# Suites {a}, {b}" in md and "### synthetic" in md and "### street_sim@10 (simulated)" in md
+    c = run(_cfg(tmp_path, "methods=[identity]"))["suite_run_id"]
+    with pytest.raises(BenchError, match="dataset synthetic is in suites"):
+        render(default_uri(tmp_path), f"{a},{c}", tmp_path / "rep2")

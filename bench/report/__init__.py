@@ -53,6 +53,43 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
     tracker = Tracker(uri, experiment, fallback=False)
     suite_id = tracker.last_suite("bench report") if suite == "last" else suite
     run = tracker.get_suite(suite_id, "bench report --suite ")
+    return tracker, run, _rows(tracker, suite_id)
+
+
+def load_suites(uri: str | None = None, suites: str = "last", experiment: str = "bench"):
+    """Several suites as one table: ``suites`` is ``last``, a suite id, ids joined by commas,
+    or ``sweep:<id>`` (every suite of a ``bench run -m`` sweep). Each dataset must come from
+    one suite only (the suites of a dataset split, e.g. one per dataset run side by side)."""
+    from ..tracking import SUITE_TAG, Tracker, resolve_uri
+
+    uri = resolve_uri(uri)
+    require_store(uri)
+    tracker = Tracker(uri, experiment, fallback=False)
+    if suites.startswith("sweep:"):
+        sweep = suites.split(":", 1)[1]
+        found = tracker.client.search_runs([tracker.experiment_id],
+                                           filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.sweep` = '{sweep}'",
+                                           order_by=["attributes.start_time ASC"])
+        if not found:
+            raise BenchError(f"bench report --suite {suites}: no suite of that sweep in the store {uri}")
+        ids = [r.info.run_id for r in found]
+    else:
+        ids = list(dict.fromkeys(tracker.last_suite("bench report") if s == "last" else s.strip()
+                                 for s in suites.split(",") if s.strip()))
+    runs, rows, owner = [], [], {}
+    for sid in ids:
+        run = tracker.get_suite(sid, "bench report --suite ")
+        runs.append(run)
+        for r in _rows(tracker, sid):
+            if r["dataset"] in owner and owner[r["dataset"]] != sid:
+                raise BenchError(f"bench report --suite {suites}: dataset {r['dataset']} is in suites {owner[r['dataset']]} "
+                                 f"and {sid}; report them one at a time (means over seeds are not rendered yet)")
+            owner[r["dataset"]] = sid
+            rows.append({**r, "suite": sid})
+    return tracker, runs, rows
+
+
+def _rows(tracker, suite_id: str) -> list[dict[str, Any]]:
     rows = []
     for key, cells in tracker.cells(suite_id).items():
         runs = [tracker.client.get_run(c.run_id) for c in cells]
@@ -71,7 +108,7 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
             "train_dataset": tags.get("bench.train_dataset", ""),
             **dict(chosen.data.metrics),
         })
-    return tracker, run, rows
+    return rows
 
 
 def require_store(uri: str) -> None:
@@ -88,22 +125,29 @@ def _order(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, Any
     return sorted(rows, key=lambda r: (rank.get(r["method"], 10**6), r["method"]))
 
 
-def markdown(run, rows: list[dict[str, Any]], uri: str) -> str:
+def markdown(runs, rows: list[dict[str, Any]], uri: str) -> str:
     import json
 
-    tags = run.data.tags
+    runs = runs if isinstance(runs, (list, tuple)) else [runs]
+    run = runs[0]
     params = run.data.params
-    try:
-        methods = json.loads(params.get("methods", "[]"))
-    except ValueError:
-        methods = []
+    methods: list[str] = []
+    for r_ in runs:
+        try:
+            methods += [m for m in json.loads(r_.data.params.get("methods", "[]")) if m not in methods]
+        except ValueError:
+            pass
     protocol = params.get("rr_protocol", "paper")
     thr = {"paper": "RTE < 2 m and RRE < 0.6 deg", "geotransformer": "RTE < 2 m and RRE < 5 deg"}.get(protocol, protocol)
-    lines = [
-        f"# Suite {run.info.run_id}",
-        "",
-        f"- store: `{uri}`; status {run.info.status}; seed {tags.get('bench.seed', '?')}; "
-        f"preset {params.get('preset.name', '?')}; commit {tags.get('bench.git_commit', '?')[:12]}",
+    title = f"# Suite {run.info.run_id}" if len(runs) == 1 else f"# Suites {', '.join(r_.info.run_id for r_ in runs)}"
+    lines = [title, ""]
+    for r_ in runs:
+        tags, ps = r_.data.tags, r_.data.params
+        datasets = sorted({row["dataset"] for row in rows if row.get("suite", r_.info.run_id) == r_.info.run_id})
+        lines.append(f"- {'suite ' + r_.info.run_id + ' (' + ', '.join(datasets) + '): ' if len(runs) > 1 else ''}"
+                     f"{r_.info.run_name or ''}; store: `{uri}`; status {r_.info.status}; seed {tags.get('bench.seed', '?')}; "
+                     f"preset {ps.get('preset.name', '?')}; commit {tags.get('bench.git_commit', '?')[:12]}")
+    lines += [
         f"- RR^GT: percentage of test pairs with {thr} ({protocol} protocol).",
         "- Means are over **all** test pairs (a pair a method could not register keeps its error); "
         "means over registered pairs only are the `*_registered` columns of `suite.csv`.",
@@ -219,21 +263,23 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     from ..tracking import resolve_uri
 
     uri = resolve_uri(uri)
-    tracker, run, rows = load_suite(uri, suite, experiment)
+    tracker, runs, rows = load_suites(uri, suite, experiment)
+    run = runs[0]
     if not rows:
         raise BenchError(f"suite {run.info.run_id} has no cells to report")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write_text(out / "suite.md", markdown(run, rows, uri))]
+    paths = [atomic_write_text(out / "suite.md", markdown(runs, rows, uri))]
     csv = pd.DataFrame(rows).to_csv(index=False)
     paths.append(atomic_write_text(out / "suite.csv", csv))
     paths.append(atomic_write_text(out / "suite.tex", latex(rows)))
     for p in (plot_rte_rre(rows, out / "rte_rre.png"), plot_step_mse(tracker, rows, out / "step_mse.png")):
         if p is not None:
             paths.append(p)
-    try:  # the rendered report beside the suite's runs, as the parent run's artifacts (report/)
-        for p in paths:
-            tracker.log_file(run.info.run_id, p, "report")
+    try:  # the rendered report beside the suite's runs, as the parent runs' artifacts (report/)
+        for r_ in runs:
+            for p in paths:
+                tracker.log_file(r_.info.run_id, p, "report")
     except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
         print(f"bench: warning: could not attach the report to suite {run.info.run_id}: {e}", file=sys.stderr)
     return paths

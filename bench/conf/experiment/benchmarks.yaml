@@ -15,3 +15,4 @@ rr_protocol: paper
 data_overrides:
   street_sim: {protocol: geotransformer}
   kitti_objects: {protocol: geotransformer}
+# On a 2-core CPU: experiment=benchmarks_cpu (the same, 32 nodes a cloud).
