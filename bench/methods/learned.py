@@ -65,7 +65,8 @@ class LearnedMethod(Trainable):
         unknown = sorted(set(train) - set(TRAIN_KEYS))
         if unknown:
             raise TypeError(f"unknown config key(s) {unknown}")
-        self.train_settings = TrainConfig(**train)
+        # the training pairs are known at fit, which sets num_pairs; a placeholder lets `epochs:` configs construct
+        self.train_settings = TrainConfig(**train, **({"num_pairs": 1} if train.get("epochs") is not None else {}))
         self.use_features = bool(use_features)
         #: the model's settings (subclasses fill it); part of the checkpoint key
         self.hparams: dict[str, Any] = {}
