@@ -36,6 +36,7 @@ def resolve_uri(explicit: str | None, workdir: str | os.PathLike = ".") -> str:
 
 
 def _quiet_mlflow() -> None:
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # bench draws its own bars
     import logging
 
     for name in ("mlflow", "alembic", "sqlalchemy"):

@@ -157,8 +157,9 @@ def markdown(runs, rows: list[dict[str, Any]], uri: str) -> str:
     ]
     from .tables import paper_sections
 
-    lines += ["## Paper-style tables", "", "Best value of each column in bold. Datasets marked simulated in the "
-              "per-dataset tables below are not real scans.", ""] + paper_sections(rows, methods)
+    lines += ["## Paper-style tables", "", "Best value of each column in bold (floor rows, the references every "
+              "method must beat, are never marked). Datasets marked simulated in the per-dataset tables below are "
+              "not real scans.", ""] + paper_sections(rows, methods)
     lines += ["## Per dataset", ""]
     by_ds: dict[str, list[dict[str, Any]]] = {}
     for r in rows:

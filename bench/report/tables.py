@@ -56,12 +56,13 @@ def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_i
     lower = ([bool(lower_is_better)] * len(columns) if isinstance(lower_is_better, bool)
              else [bool(v) for v in lower_is_better])
     cell = {(r["method"], r["dataset"]): r for r in rows if r.get("status") == "FINISHED"}
+    floors = {r["method"] for r in rows if r.get("kind") == "floor"}  # reference rows: never "best"
     header = "| method | " + " | ".join(f"{ds} {c}" for ds in datasets for c, _ in columns) + " |"
     lines = [header, "|---|" + "---|" * (len(datasets) * len(columns))]
     best: dict[tuple[str, str], float] = {}
     for ds in datasets:
         for (_, key), low in zip(columns, lower):
-            vals = [_num(cell[(m, ds)].get(key)) for m in methods if (m, ds) in cell]
+            vals = [_num(cell[(m, ds)].get(key)) for m in methods if (m, ds) in cell and m not in floors]
             vals = [v for v in vals if v is not None and not (key == "model/params" and v == 0)]
             if len(vals) > 1 and key != "step/mse_outliers":
                 best[(ds, key)] = min(vals) if low else max(vals)
@@ -71,7 +72,7 @@ def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_i
             for _, key in columns:
                 v = _num(cell[(m, ds)].get(key)) if (m, ds) in cell else None
                 s = _fmt(v)
-                if v is not None and best.get((ds, key)) == v:
+                if v is not None and best.get((ds, key)) == v and m not in floors:
                     s = f"**{s}**"
                 parts.append(s)
         lines.append(f"| {m} | " + " | ".join(parts) + " |")
