@@ -1,0 +1,81 @@
+"""Seconds per pair of every learned method at its ``paper`` preset, side by side in one run
+(the paper's runtime/parameters table: NAR-P2Pv2+ 0.02 s against DCP 0.03 s and
+GeoTransformer 0.13 s, on a GPU).
+
+    python -m bench.perf.learned [--pairs 16] [--points 64] [--batch 1] [--repeats 3] [--threads 1]
+
+Each model is built at its paper sizes with the seed's initial weights (the architecture's
+cost, not a trained model's accuracy: a paper-scale training is a GPU job) and registers the
+same synthetic pairs, one pair per call by default as the paper times them; warm-up excluded,
+best of ``--repeats``. A NAR model's time depends on how many processor steps it runs: an
+untrained stop flag stops at random, so NAR models run the teacher's full trajectory length
+here: their stop head is set to never fire, so each runs its full ``max_steps`` (the teacher's
+trajectory length at the paper's 30 iterations plus the ground-truth step), the upper end of its
+cost; a trained model that stops earlier is faster. Ratios are against ``naricp_p2pv2_plus``.
+The last line of output is one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+LEARNED = ("naricp_p2pv1_plus", "naricp_p2pv2_plus", "naricp_p2l_plus", "naricp_gicp_plus",
+           "dcp", "difficp", "dgr", "geotransformer_lite", "predator_lite")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=16)
+    ap.add_argument("--points", type=int, default=64)
+    ap.add_argument("--batch", type=int, default=1, help="pairs per register call (the paper: one)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--methods", nargs="*", default=list(LEARNED))
+    a = ap.parse_args(argv)
+    os.environ["OMP_NUM_THREADS"] = str(a.threads)
+    import torch
+
+    from bench.api import FitContext
+    from bench.data.synthetic import DEFAULTS, make_split
+    from bench.registry import create
+
+    torch.set_num_threads(a.threads)
+    cfg = dict(DEFAULTS, num_points=a.points)
+    pairs = make_split(cfg, a.pairs, 0, "test")
+    tiny = make_split(cfg, 8, 1, "train")
+    rows: dict[str, dict] = {}
+    for name in a.methods:
+        over = {"steps": 1, "val_every": 10**6, "checkpoint_every": 10**6}
+        m = create(name, "paper", **over)
+        m.fit(tiny, None, FitContext(seed=0, progress=False))  # builds the paper-size model (one step)
+        stop = getattr(getattr(m.model, "decoders", None), "stop", None)
+        if stop is not None:  # NAR: an untrained stop flag fires at random; never stop, run max_steps
+            with torch.no_grad():
+                for lin in (stop.l1, stop.l2):
+                    lin.weight.zero_()
+                    lin.bias.copy_(torch.tensor([10.0, -10.0]))
+        m.register(pairs.batch(slice(0, a.batch)))  # warm-up
+        best = float("inf")
+        steps = None
+        for _ in range(a.repeats):
+            t0 = time.perf_counter()
+            for s in range(0, len(pairs), a.batch):
+                r = m.register(pairs.batch(slice(s, min(len(pairs), s + a.batch))))
+            best = min(best, (time.perf_counter() - t0) / len(pairs))
+            steps = None if r.steps is None else float(r.steps.double().mean())
+        rows[name] = {"s_per_pair": best, "params": m.num_parameters(), "steps": steps}
+        print(f"{name:22s} {best * 1e3:9.2f} ms/pair  {m.num_parameters():>12,d} params"
+              + (f"  {steps:.1f} steps" if steps is not None else ""), flush=True)
+    ref = rows.get("naricp_p2pv2_plus", {}).get("s_per_pair")
+    if ref:
+        for r in rows.values():
+            r["ratio_vs_naricp_p2pv2_plus"] = r["s_per_pair"] / ref
+    out = {"benchmark": "learned", "threads": a.threads, "points": a.points, "batch": a.batch, "methods": rows}
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()
