@@ -1,0 +1,270 @@
+"""PredatorLite: Predator (Huang et al. 2021) adapted to object-centroid clouds, as the paper says.
+
+Kept: the KPFCNN encoder (rigid KPConv, simple/resnetb blocks), the overlap-attention GNN
+(self/cross/self), per-point overlap and saliency scores, the cross-overlap score, the
+decoder with skips, circle loss + overlap BCE + saliency BCE, rotation augmentation, and
+at inference points sampled by ``overlap * saliency`` and matched by descriptor.
+
+Adapted (see each module's docstring): no subsampling (tens of points); masked norms
+(padding never in a statistic); repeated points counted once; closest-match labels instead
+of radius filtering; each pair normalised (each cloud centred, one pair scale); a sampler
+that keeps every point when a cloud has no more than ``num_samples`` real points; a
+point-drop augmentation (missed detections) against overfitting the few training streets;
+and RANSAC replaced by the benchmark's weighted Procrustes (``bench.geometry.procrustes``)
+over mutual descriptor matches, weighted by the product of the matched points'
+``overlap * saliency`` to the power ``score_power`` (0.5: the scores' ranking is kept,
+their overconfidence damped), followed by ``robust_iters`` annealed Geman-McClure
+reweightings (IRLS; scale from the median residual halving each iteration down to
+``robust_min_ratio`` x the point spacing).
+
+Training (``bench/conf/method/predator_lite.yaml``): the paper's lr 0.01 with Predator's
+optimiser, SGD with momentum 0.98, cosine decay.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import torch
+
+from ... import geometry as G
+from ...api import PairBatch, Registration
+from ..learned import LearnedMethod
+from .losses import balanced_bce, circle_loss, closest_match_labels, descriptor_distance, saliency_labels
+from .model import PredatorNet, masked_median, nn_spacing, normalise_pair
+
+Tensor = torch.Tensor
+
+#: the constructor keys that build the network (the rest are loss / inference settings)
+NET_KEYS = ("hidden", "stages", "blocks", "gnn_dim", "out_dim", "gnn_layers", "gnn_k", "heads", "num_kernel",
+            "kp_ratio", "sigma_ratio", "radius_growth", "norm")
+
+
+def sample_keep(score: Tensor, mask: Tensor, n: int) -> Tensor:
+    """Which points to keep, ``(B, N)`` bool: every real point where a cloud has at most ``n``
+    (the paper's resampling that retains all points below the target size); otherwise ``n``
+    drawn without replacement with probability proportional to ``score (B, N)`` (Gumbel
+    top-k with fixed noise: deterministic and independent of the batch's other pairs)."""
+    count = mask.sum(-1)
+    if n <= 0 or bool((count <= n).all()):
+        return mask.clone()
+    N = score.shape[-1]
+    g = torch.Generator().manual_seed(12345)
+    u = torch.rand(N, generator=g, dtype=torch.float64).clamp(1e-12, 1 - 1e-12)
+    gumbel = (-torch.log(-torch.log(u))).to(score.device, score.dtype)
+    key = torch.log(score.clamp_min(1e-12)) + gumbel
+    key = key.masked_fill(~mask, float("-inf"))
+    top = key.topk(min(n, N), -1).indices
+    keep = torch.zeros_like(mask).scatter_(-1, top, True) & mask
+    return torch.where((count <= n)[:, None], mask, keep)
+
+
+class PredatorLite(LearnedMethod):
+    """Predator with a KPConv encoder and overlap attention for tens of points (see module docstring)."""
+
+    name = "predator_lite"
+    kind = "learned"
+    teacher = None
+    prepares = ("each cloud centred on its own real points, the pair scaled by one factor (mean RMS radius); "
+                "KPConv radius from the median nearest-neighbour spacing; fixed node count, padding masked")
+
+    def __init__(self, hidden: int = 32, stages: int = 2, blocks: int = 1, gnn_dim: int = 64, out_dim: int = 32,
+                 gnn_layers: tuple[str, ...] | list[str] = ("self", "cross", "self"), gnn_k: int = 10, heads: int = 4,
+                 num_kernel: int = 15, kp_ratio: float = 0.6, sigma_ratio: float = 0.5, radius_mult: float = 2.5,
+                 radius_growth: float = 2.0, norm: str = "batch", w_circle: float = 1.0, w_overlap: float = 1.0,
+                 w_saliency: float = 1.0,
+                 log_scale: float = 24.0, pos_margin: float = 0.1, neg_margin: float = 1.4, pos_optimal: float = 0.1,
+                 neg_optimal: float = 1.4, safe_ratio: float = 0.25, augment_deg: float = 0.0,
+                 augment_axis: str = "any", augment_noise: float = 0.0, augment_drop: float = 0.0,
+                 num_samples: int = 256, matching: str = "mutual", score_power: float = 0.5, robust_iters: int = 5,
+                 robust_min_ratio: float = 0.05, use_features: bool = False, **train: Any):
+        super().__init__(use_features=use_features, **train)
+        if augment_axis not in ("any", "z"):
+            raise ValueError(f"predator_lite: augment_axis must be 'any' or 'z', got {augment_axis!r}")
+        if matching not in ("mutual", "both"):
+            raise ValueError(f"predator_lite: matching must be 'mutual' or 'both', got {matching!r}")
+        self.hparams = {
+            "hidden": int(hidden), "stages": int(stages), "blocks": int(blocks), "gnn_dim": int(gnn_dim),
+            "out_dim": int(out_dim), "gnn_layers": list(gnn_layers), "gnn_k": int(gnn_k), "heads": int(heads),
+            "num_kernel": int(num_kernel), "kp_ratio": float(kp_ratio), "sigma_ratio": float(sigma_ratio),
+            "radius_growth": float(radius_growth), "norm": str(norm), "radius_mult": float(radius_mult),
+            "w_circle": float(w_circle), "w_overlap": float(w_overlap), "w_saliency": float(w_saliency),
+            "log_scale": float(log_scale), "pos_margin": float(pos_margin), "neg_margin": float(neg_margin),
+            "pos_optimal": float(pos_optimal), "neg_optimal": float(neg_optimal), "safe_ratio": float(safe_ratio),
+            "augment_deg": float(augment_deg), "augment_axis": augment_axis, "augment_noise": float(augment_noise),
+            "augment_drop": float(augment_drop),
+        }
+        self.num_samples = int(num_samples)
+        self.matching = matching
+        self.score_power = float(score_power)
+        self.robust_iters = int(robust_iters)
+        self.robust_min_ratio = float(robust_min_ratio)
+
+    # ------------------------------------------------------------------ model
+    def model_args(self, train) -> dict[str, Any]:
+        return {**{k: self.hparams[k] for k in NET_KEYS}, "radius_mult": self.hparams["radius_mult"],
+                "feat_dim": self.feature_dim(train)}
+
+    def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
+        net = {k: v for k, v in args.items() if k != "radius_mult"}
+        net["gnn_layers"] = tuple(net["gnn_layers"])
+        return PredatorNet(**net)
+
+    def _forward(self, model: PredatorNet, src: Tensor, tgt: Tensor, sm: Tensor, tm: Tensor,
+                 fs: Tensor | None, ft: Tensor | None) -> tuple[dict[str, Tensor], Tensor]:
+        """Network outputs for ``src (B, N, 3)``, ``tgt (B, M, 3)`` in metres, and the pair's point
+        spacing in metres ``(B,)``."""
+        xs, xt, spacing, scale = normalise_pair(src, tgt, sm, tm)
+        radius_mult = float((self.model_args_ or {}).get("radius_mult", self.hparams["radius_mult"]))
+        if not model.feat_dim:
+            fs = ft = None
+        out = model(xs, xt, sm, tm, radius_mult * spacing, fs, ft)
+        return out, spacing * scale
+
+    # ------------------------------------------------------------------ training
+    def _augment(self, b: PairBatch, gen: torch.Generator) -> PairBatch:
+        """Predator's training augmentation: the source rotated about its centroid by a random
+        angle up to ``augment_deg`` (axis random, or ``z`` for upright scenes), ``T_gt`` updated so
+        that ``tgt = T_gt' src'`` still holds; Gaussian jitter of ``augment_noise`` x the point
+        spacing on both clouds (labels are computed after it); each real point dropped (masked out)
+        with probability ``augment_drop`` (missed detections; at least 3 points stay)."""
+        hp = self.hparams
+        B, dt, dev = b.batch_size, b.src.dtype, b.device
+        sm, tm = b.masks()
+        src, tgt, T_gt = b.src, b.tgt, b.T_gt
+        if hp["augment_deg"] > 0:
+            if hp["augment_axis"] == "z":
+                ang = (torch.rand(B, generator=gen, dtype=torch.float64) * 2 - 1) * torch.pi * hp["augment_deg"] / 180
+                axis = torch.zeros(B, 3, dtype=torch.float64)
+                axis[:, 2] = 1.0
+                A = G.axis_angle_to_matrix(axis, ang).to(dev, dt)
+            else:
+                A = G.random_rotation(B, hp["augment_deg"], generator=gen, dtype=dt).to(dev)
+            mu = (torch.where(sm[..., None], src, torch.zeros_like(src)).sum(1)
+                  / sm.sum(1).clamp_min(1)[:, None].to(dt))
+            TA = G.make_transform(A, mu - (A @ mu[..., None])[..., 0])  # rotation about the centroid
+            src, T_gt = G.apply_transform(TA, src), G.compose(T_gt, G.invert(TA))
+        if hp["augment_noise"] > 0:
+            spacing = torch.nan_to_num(nn_spacing(torch.where(sm[..., None], src, torch.zeros_like(src)), sm), nan=1.0)
+            sig = (hp["augment_noise"] * spacing)[:, None, None].to(dt)
+            src = src + sig * torch.randn(src.shape, generator=gen, dtype=dt).to(dev)
+            tgt = tgt + sig * torch.randn(tgt.shape, generator=gen, dtype=dt).to(dev)
+        if hp["augment_drop"] > 0:
+            def drop(m):
+                d = m & (torch.rand(m.shape, generator=gen).to(dev) < hp["augment_drop"])
+                keep = m & ~d
+                return torch.where((keep.sum(-1) >= 3)[:, None], keep, m)
+
+            sm, tm = drop(sm), drop(tm)
+        return b.replace(src=src, tgt=tgt, T_gt=T_gt, src_mask=sm, tgt_mask=tm)
+
+    def loss(self, model, b: PairBatch, gen):
+        hp = self.hparams
+        if gen is not None and (hp["augment_deg"] > 0 or hp["augment_noise"] > 0 or hp["augment_drop"] > 0):
+            b = self._augment(b, gen)
+        sm, tm = b.masks()
+        src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
+        tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
+        out, spacing_m = self._forward(model, src, tgt, sm, tm, b.src_feat, b.tgt_feat)
+        sm, tm = out["distinct_s"], out["distinct_t"]  # each repeated point once in every label and loss
+        labels = closest_match_labels(src, tgt, sm, tm, b.T_gt, hp["safe_ratio"] * spacing_m)
+        dist = descriptor_distance(out["desc_s"], out["desc_t"])
+        circ = circle_loss(dist, labels, hp["log_scale"], hp["pos_margin"], hp["neg_margin"], hp["pos_optimal"],
+                           hp["neg_optimal"])
+        over = 0.5 * (balanced_bce(out["overlap_logit_s"], labels["over_s"], sm)
+                      + balanced_bce(out["overlap_logit_t"], labels["over_t"], tm))
+        sal_s, sal_t = saliency_labels(dist, labels, sm, tm)
+        sal = 0.5 * (balanced_bce(out["saliency_logit_s"], sal_s, labels["over_s"])
+                     + balanced_bce(out["saliency_logit_t"], sal_t, labels["over_t"]))
+        total = hp["w_circle"] * circ + hp["w_overlap"] * over + hp["w_saliency"] * sal
+        n_anchor = labels["over_s"].sum().clamp_min(1)
+        figures = {"loss": float(total.detach()), "circle": float(circ.detach()), "overlap": float(over.detach()),
+                   "saliency": float(sal.detach()),
+                   "match_acc": float((sal_s & labels["over_s"]).sum() / n_anchor)}
+        return total, figures
+
+    # ------------------------------------------------------------------ inference
+    def _estimate(self, out: dict[str, Tensor], src: Tensor, tgt: Tensor, sm: Tensor, tm: Tensor,
+                  spacing_m: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Sample, match, weighted Procrustes + IRLS. Returns ``T (B, 4, 4)``, ``ok (B,)`` and
+        the number of correspondences used per pair ``(B,)``. ``sm`` / ``tm``: the distinct real points."""
+        p_s = torch.where(sm, out["overlap_s"] * out["saliency_s"], torch.zeros_like(out["overlap_s"]))
+        p_t = torch.where(tm, out["overlap_t"] * out["saliency_t"], torch.zeros_like(out["overlap_t"]))
+        ks, kt = sample_keep(p_s, sm, self.num_samples), sample_keep(p_t, tm, self.num_samples)
+        D = descriptor_distance(out["desc_s"], out["desc_t"])
+        D = D.masked_fill(~(ks[:, :, None] & kt[:, None, :]), float("inf"))
+        d_i, j_of_i = D.min(-1)  # (B, N): each kept source's nearest kept target in descriptor space
+        d_j, i_of_j = D.min(-2)  # (B, M)
+        mutual = ks & (d_i <= d_j.gather(1, j_of_i) + 1e-6)  # repeated points (equal descriptors) tie
+        w_s = (p_s * p_t.gather(1, j_of_i)).clamp_min(0).pow(self.score_power)
+        w_t = (p_t * p_s.gather(1, i_of_j)).clamp_min(0).pow(self.score_power)
+        if self.matching == "mutual":
+            few = mutual.sum(-1) < 3  # too few mutual matches: take both directions' matches
+            ws = torch.where(few[:, None], torch.where(ks, w_s, torch.zeros_like(w_s)),
+                             torch.where(mutual, w_s, torch.zeros_like(w_s)))
+            wt = torch.where(few[:, None] & kt, w_t, torch.zeros_like(w_t))
+        else:
+            ws = torch.where(ks, w_s, torch.zeros_like(w_s))
+            wt = torch.where(kt, w_t, torch.zeros_like(w_t))
+        cs = torch.cat([src, G.gather_points(src, i_of_j)], 1)  # (B, N + M, 3)
+        ct = torch.cat([G.gather_points(tgt, j_of_i), tgt], 1)
+        w0 = torch.cat([ws, wt], 1).clamp_min(0)
+        w0 = w0 + 1e-12 * (w0 > 0)  # scores may underflow: a chosen match keeps a weight
+        T, ok = G.procrustes(cs, ct, w0)
+        tau_min = (self.robust_min_ratio * spacing_m).clamp_min(1e-6)
+        tau0 = None
+        for it in range(self.robust_iters):
+            r = (G.apply_transform(T, cs) - ct).norm(dim=-1)
+            if tau0 is None:
+                tau0 = masked_median_residual(r, w0 > 0)
+            tau = torch.maximum(tau_min, tau0 * 0.5**it)[:, None]
+            w = w0 * (tau.square() / (tau.square() + r.square())).square()
+            T_new, ok_new = G.procrustes(cs, ct, w)
+            T = torch.where(ok_new[:, None, None], T_new, T)
+        return T, ok, (w0 > 0).sum(-1)
+
+    @torch.no_grad()
+    def _register(self, model, batch: PairBatch) -> tuple[Tensor, Tensor, Tensor]:
+        sm, tm = batch.masks()
+        fin_s, fin_t = torch.isfinite(batch.src).all(-1), torch.isfinite(batch.tgt).all(-1)
+        bad = ((sm & ~fin_s).any(-1) | (tm & ~fin_t).any(-1) | (sm.sum(-1) < 3) | (tm.sum(-1) < 3))
+        sm, tm = sm & fin_s, tm & fin_t
+        src = torch.where(sm[..., None], batch.src, torch.zeros_like(batch.src))
+        tgt = torch.where(tm[..., None], batch.tgt, torch.zeros_like(batch.tgt))
+        net = next(model.parameters()).dtype  # the network in its own precision, the geometry in the input's
+        out, spacing_m = self._forward(model, src.to(net), tgt.to(net), sm, tm, batch.src_feat, batch.tgt_feat)
+        out = {k: (v.to(src.dtype) if v.is_floating_point() else v) for k, v in out.items()}
+        T, ok, n_corr = self._estimate(out, src, tgt, out["distinct_s"], out["distinct_t"], spacing_m.to(src.dtype))
+        good = ~bad & ok & torch.isfinite(T).all(-1).all(-1)  # a degenerate or bad pair: the identity, ok False
+        eye = G.identity(T.shape[0], dtype=T.dtype, device=T.device)
+        return torch.where(good[:, None, None], T, eye), good, n_corr
+
+    @torch.no_grad()
+    def register(self, batch: PairBatch) -> Registration:
+        t0 = time.perf_counter()
+        model = self.require_model()
+        model.eval()
+        batch = self.prepare_batch(batch)
+        fallback = False
+        try:
+            T, ok, n_corr = self._register(model, batch)
+        except Exception:  # one pathological pair must not sink the batch: retry pair by pair
+            fallback = True
+            Ts, oks, ns = [], [], []
+            for i in range(batch.batch_size):
+                try:
+                    t, o, n = self._register(model, batch.select([i]))
+                except Exception:
+                    t = G.identity(1, dtype=batch.src.dtype, device=batch.device)
+                    o, n = torch.zeros(1, dtype=torch.bool, device=batch.device), torch.zeros(1, dtype=torch.long)
+                Ts.append(t), oks.append(o), ns.append(n.to(batch.device))
+            T, ok, n_corr = torch.cat(Ts), torch.cat(oks), torch.cat(ns)
+        return Registration(T_tgt_src=T, ok=ok, seconds=time.perf_counter() - t0,
+                            info={"correspondences": n_corr.tolist(), "estimator": "weighted Procrustes + IRLS",
+                                  "pair_by_pair_fallback": fallback})
+
+
+def masked_median_residual(r: Tensor, valid: Tensor) -> Tensor:
+    """Median of ``r (B, K)`` over ``valid``; 1.0 where nothing is valid."""
+    med = masked_median(r, valid)
+    return torch.where(torch.isfinite(med), med, torch.ones_like(med))
