@@ -1,27 +1,52 @@
-"""Processor speed and memory: the factorised bipartite Triplet-MPNN against the naive
-dense CLRS implementation of the same computation (``(B, L, L, L, F)`` triplets over all
-``L = N + M`` nodes), side by side in one run.
+"""Processor speed and memory on both graphs: the factorised Triplet-MPNN against the
+naive dense CLRS implementation of the same computation (``(B, L, L, L, F)`` triplets
+over all ``L = N + M`` nodes), side by side in one run.
 
     python -m bench.perf.processor [--sizes 32 64 128] [--hidden 128] [--batch 8] [--steps 15]
+                                   [--naive-steps K] [--impls ...]
+
+Implementations (``--impls``; default all): on the bipartite graph ``factorised``,
+``factorised_ckpt`` (each processor step recomputed in backward,
+``torch.utils.checkpoint``) and ``naive``; on the full graph (CLRS's: every node
+receives from every node, triplets over all nodes) ``full``, ``full_ckpt``,
+``full_all`` (edge outputs for every pair, ``edge_out="all"``: the max-plus product;
+the model's decoders read only the source->target block) and ``naive_full``.
 
 One *training step* = ``--steps`` recurrent processor steps on random embeddings,
 a loss on the node and edge outputs, backward, Adam. Every (implementation, size)
 runs in a fresh subprocess so its peak resident memory (``ru_maxrss``, minus the
 memory held before the first step) is its own; the child allocates large blocks
 through ``mmap`` (``MALLOC_MMAP_THRESHOLD_``) so that freed memory leaves the
-process and the peak RSS is the peak of live memory, not of allocator caching. The naive implementation is skipped
-above ``--naive-max`` nodes per cloud (its triplet tensor alone is
-``B * L^3 * F * 4`` bytes; the estimate is printed). Ends with one JSON line.
+process and the peak RSS is the peak of live memory, not of allocator caching. The naive implementations are skipped
+above ``--naive-max`` nodes per cloud (the triplet tensor alone is
+``B * L^3 * F * 4`` bytes; the estimate is printed). With ``--naive-steps K`` (K <
+``--steps``; the naive version keeps ``B L^3 F`` floats per step for backward), every
+implementation also runs K steps at the sizes the naive one runs, and the speed-ups
+compare those like-for-like rows. Ends with one JSON line.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
 import sys
 import time
+
+#: impl -> (graph, naive, checkpoint, edge_out)
+IMPLS = {
+    "factorised": ("bipartite", False, False, "cross"),
+    "factorised_ckpt": ("bipartite", False, True, "cross"),
+    "naive": ("bipartite", True, False, "cross"),
+    "full": ("full", False, False, "cross"),
+    "full_ckpt": ("full", False, True, "cross"),
+    "full_all": ("full", False, False, "all"),
+    "naive_full": ("full", True, False, "cross"),
+}
+#: the naive reference of each implementation
+REFERENCE = {k: ("naive" if v[0] == "bipartite" else "naive_full") for k, v in IMPLS.items() if not v[1]}
 
 
 def _child(impl: str, n: int, hidden: int, batch: int, steps: int, reps: int, threads: int,
@@ -31,32 +56,36 @@ def _child(impl: str, n: int, hidden: int, batch: int, steps: int, reps: int, th
     from bench.methods.naricp.processors import TripletMPNN
     from bench.perf.naive_processor import NaiveDenseTripletMPNN
 
+    graph, naive, ckpt, edge_out = IMPLS[impl]
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     if mem_gib:
         cap = int(mem_gib * 2**30)
         resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
-    core = TripletMPNN(hidden)
-    proc = NaiveDenseTripletMPNN(core) if impl == "naive" else core
+    core = TripletMPNN(hidden, graph=graph)
+    proc = NaiveDenseTripletMPNN(core) if naive else core
     opt = torch.optim.Adam(core.parameters(), 1e-3)
     B, N, M, H = batch, n, n, hidden
     nodes = torch.randn(B, N + M, H)
     edges = torch.randn(B, N, M, H)
-    graph = torch.randn(B, H)
+    graph_fts = torch.randn(B, H)
     sm = torch.ones(B, N, dtype=torch.bool)
     tm = torch.ones(B, M, dtype=torch.bool)
     base_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+    def call(h):
+        return proc(nodes, edges, graph_fts, h, sm, tm, None, edge_out)
 
     def step() -> None:
         h = torch.zeros(B, N + M, H)
         loss = 0.0
         for _ in range(steps):
-            if impl == "factorised_ckpt":
+            if ckpt:
                 from torch.utils.checkpoint import checkpoint
 
-                h, tri = checkpoint(proc, nodes, edges, graph, h, sm, tm, use_reentrant=False)
+                h, tri = checkpoint(call, h, use_reentrant=False)
             else:
-                h, tri = proc(nodes, edges, graph, h, sm, tm)
+                h, tri = call(h)
             loss = loss + h.square().mean() + tri.square().mean()
         opt.zero_grad()
         loss.backward()
@@ -68,8 +97,26 @@ def _child(impl: str, n: int, hidden: int, batch: int, steps: int, reps: int, th
         step()
         times.append(time.perf_counter() - t0)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return {"impl": impl, "nodes": f"2x{n}", "n": n, "step_s": min(times), "step_s_all": times,
-            "peak_mib": (peak_kib - base_kib) / 1024.0}
+    return {"impl": impl, "graph": graph, "nodes": f"2x{n}", "n": n, "processor_steps": steps,
+            "step_s": min(times), "step_s_all": times, "peak_mib": (peak_kib - base_kib) / 1024.0}
+
+
+def _run(a, impl: str, n: int, steps: int) -> dict:
+    cmd = [sys.executable, "-m", "bench.perf.processor", "--child", impl, str(n), "--hidden", str(a.hidden),
+           "--batch", str(a.batch), "--steps", str(steps), "--reps", str(a.reps), "--threads", str(a.threads),
+           "--child-mem-gib", str(a.child_mem_gib)]
+    # large blocks through mmap, returned to the OS when freed: peak RSS ~ peak live memory
+    env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "65536"}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if out.returncode != 0:
+        row = {"impl": impl, "nodes": f"2x{n}", "n": n, "processor_steps": steps,
+               "error": out.stderr.strip().splitlines()[-1:]}
+    else:
+        row = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"{impl:>16} 2x{n:<4} {steps:>3} steps   step {row.get('step_s', float('nan')):8.3f} s   "
+          f"peak {row.get('peak_mib', float('nan')):9.1f} MiB" + (f"   {row['error']}" if "error" in row else ""),
+          flush=True)
+    return row
 
 
 def main(argv=None) -> None:
@@ -78,6 +125,10 @@ def main(argv=None) -> None:
     ap.add_argument("--hidden", type=int, default=128)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--steps", type=int, default=15)
+    ap.add_argument("--naive-steps", type=int, default=None,
+                    help="processor steps of the like-for-like rows at the sizes the naive versions run "
+                         "(default: --steps)")
+    ap.add_argument("--impls", nargs="+", default=list(IMPLS), choices=list(IMPLS))
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--naive-max", type=int, default=64)
@@ -90,48 +141,47 @@ def main(argv=None) -> None:
         try:
             res = _child(a.child[0], int(a.child[1]), a.hidden, a.batch, a.steps, a.reps, a.threads, a.child_mem_gib)
         except (MemoryError, RuntimeError) as e:  # the address-space cap
-            res = {"impl": a.child[0], "nodes": f"2x{a.child[1]}", "n": int(a.child[1]),
+            res = {"impl": a.child[0], "nodes": f"2x{a.child[1]}", "n": int(a.child[1]), "processor_steps": a.steps,
                    "error": f"{type(e).__name__}: {str(e)[:160]}", "over_mem_gib": a.child_mem_gib}
         print(json.dumps(res))
         return
+    cmp_steps = a.naive_steps or a.steps
     rows = []
     for n in a.sizes:
-        for impl in ("factorised", "factorised_ckpt", "naive"):
-            if impl == "naive" and n > a.naive_max:
-                L = 2 * n
-                est = a.batch * L**3 * 8 * 4 / 2**30
-                row = {"impl": impl, "nodes": f"2x{n}", "n": n, "skipped": True,
-                       "triplet_tensor_gib_per_step": est}
-                print(f"naive 2x{n}: skipped (one triplet tensor is {est:.1f} GiB, x{a.steps} steps kept for backward)",
-                      flush=True)
-                rows.append(row)
-                continue
-            cmd = [sys.executable, "-m", "bench.perf.processor", "--child", impl, str(n), "--hidden", str(a.hidden),
-                   "--batch", str(a.batch), "--steps", str(a.steps), "--reps", str(a.reps), "--threads", str(a.threads),
-                   "--child-mem-gib", str(a.child_mem_gib)]
-            # large blocks through mmap, returned to the OS when freed: peak RSS ~ peak live memory
-            env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "65536"}
-            out = subprocess.run(cmd, capture_output=True, text=True, env=env)
-            if out.returncode != 0:
-                row = {"impl": impl, "nodes": f"2x{n}", "n": n, "error": out.stderr.strip().splitlines()[-1:]}
+        plan = []  # (impl, steps)
+        for impl in a.impls:
+            if IMPLS[impl][1]:
+                if n > a.naive_max:
+                    L = 2 * n
+                    est = a.batch * L**3 * 8 * 4 / 2**30
+                    rows.append({"impl": impl, "nodes": f"2x{n}", "n": n, "skipped": True,
+                                 "triplet_tensor_gib_per_step": est})
+                    print(f"{impl:>16} 2x{n}: skipped (one triplet tensor is {est:.1f} GiB, "
+                          f"x{a.steps} steps kept for backward)", flush=True)
+                else:
+                    plan.append((impl, cmp_steps))
             else:
-                row = json.loads(out.stdout.strip().splitlines()[-1])
-            rows.append(row)
-            print(f"{impl:>10} 2x{n:<4} step {row.get('step_s', float('nan')):8.3f} s   peak {row.get('peak_mib', float('nan')):9.1f} MiB",
-                  flush=True)
-    fig = {"hidden": a.hidden, "batch": a.batch, "processor_steps": a.steps, "threads": a.threads, "rows": rows}
-    by = {(r["impl"], r["n"]): r for r in rows}
-    import math
-
+                plan.append((impl, a.steps))
+                if cmp_steps != a.steps and n <= a.naive_max:
+                    plan.append((impl, cmp_steps))
+        rows += [_run(a, impl, n, s) for impl, s in plan]
+    fig = {"hidden": a.hidden, "batch": a.batch, "processor_steps": a.steps, "naive_processor_steps": cmp_steps,
+           "threads": a.threads, "child_mem_gib": a.child_mem_gib, "rows": rows}
+    by = {(r["impl"], r["n"], r.get("processor_steps")): r for r in rows}
+    ok = lambda r: r is not None and "step_s" in r  # noqa: E731
     for n in a.sizes:
-        d = by.get(("naive", n))
-        for impl in ("factorised", "factorised_ckpt"):
-            f = by.get((impl, n))
-            if f and d and "step_s" in f and "step_s" in d:
+        for impl, ref in REFERENCE.items():  # like for like: the naive rows' step count
+            f, d = by.get((impl, n, cmp_steps)), by.get((ref, n, cmp_steps))
+            if ok(f) and ok(d):
                 fig[f"{impl}_speedup_2x{n}"] = d["step_s"] / f["step_s"]
                 fig[f"{impl}_memory_ratio_2x{n}"] = d["peak_mib"] / max(f["peak_mib"], 1e-9)
-    for impl in ("factorised", "factorised_ckpt", "naive"):
-        fs = [by[(impl, n)] for n in a.sizes if "peak_mib" in by.get((impl, n), {})]
+        f, b = by.get(("full", n, a.steps)), by.get(("factorised", n, a.steps))
+        if ok(f) and ok(b):
+            fig[f"full_over_bipartite_step_time_2x{n}"] = f["step_s"] / b["step_s"]
+            fig[f"full_over_bipartite_peak_2x{n}"] = f["peak_mib"] / max(b["peak_mib"], 1e-9)
+    for impl in a.impls:
+        steps = cmp_steps if IMPLS[impl][1] else a.steps
+        fs = [by[(impl, n, steps)] for n in a.sizes if ok(by.get((impl, n, steps)))]
         for r in fs:
             fig[f"{impl}_peak_mib_2x{r['n']}"] = r["peak_mib"]
             fig[f"{impl}_step_s_2x{r['n']}"] = r["step_s"]
@@ -139,6 +189,11 @@ def main(argv=None) -> None:
             lo, hi = fs[-2], fs[-1]
             fig[f"{impl}_memory_exponent"] = (math.log(max(hi["peak_mib"], 1e-9) / max(lo["peak_mib"], 1e-9))
                                               / math.log(hi["n"] / lo["n"]))
+    big = max(a.sizes)
+    for impl in a.impls:
+        r = by.get((impl, big, a.steps))
+        if ok(r):
+            fig[f"{impl}_2x{big}_within_8gib"] = r["peak_mib"] <= 8 * 1024
     print(json.dumps(fig))
 
 

@@ -8,6 +8,7 @@ processor: triplet_mpnn   # triplet_mpnn | mpnn | pgn | gat | gatv2 (the paper's
 triplet_fts: 8
 use_ln: true
 aggregation: max          # node-message reduction: max (CLRS, the paper) | mean (ablation)
+graph: full               # full (CLRS's triplet_mpnn graph: every node receives from every node, triplets over all) | bipartite (messages across the clouds only; a departure)
 stop_loss: mask           # stop flag: mask (weighted BCE, the paper's termination paragraph) | categorical (CE)
 use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)

@@ -43,7 +43,7 @@ class NARICP(LearnedMethod):
 
     teacher: ``algorithm``, ``hints``, ``max_iterations``, ``tolerance``, ``direction``,
     ``k_normals``; model: ``hidden``, ``processor``, ``triplet_fts``, ``heads``,
-    ``use_ln``, ``aggregation``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
+    ``use_ln``, ``aggregation``, ``graph``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
     ``stop_loss``, ``descriptor_k``, ``descriptor_edges``, ``out_positions``, ``grad_checkpoint``,
     ``output_weight``; ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
     ``plus`` (ground-truth step), ``termination`` (learned stop; False = NAR-CLRS),
@@ -93,6 +93,8 @@ class NARICP(LearnedMethod):
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         if "nar_config" in state:  # model.pt files written before the learned-method base
             state = {"model": state["model"], "model_args": state["nar_config"]}
+        if "graph" not in state["model_args"]:  # written before the graph option: the bipartite graph
+            state = {**state, "model_args": {**state["model_args"], "graph": "bipartite"}}
         super().load_state_dict(state)
 
     def prepare(self, train, val, ctx: FitContext) -> None:

@@ -41,6 +41,10 @@ class NARConfig:
     triplet_fts: int = 8
     #: node-message reduction of the MPNN processors: "max" (CLRS, the paper) or "mean" (ablation)
     aggregation: str = "max"
+    #: the processor's graph: "full" (CLRS's: every node receives from every node, itself included;
+    #: triplets over all nodes) or "bipartite" (messages only across the clouds: a departure, the
+    #: behaviour before this option). See processors.py
+    graph: str = "full"
     use_ln: bool = True
     heads: int = 1
     feat_dim: int = 0
@@ -92,7 +96,7 @@ class NARModel(nn.Module):
             raise ValueError("descriptor_edges needs descriptor_k > 0")
         self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k, cfg.descriptor_edges)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
-                                        heads=cfg.heads, aggregation=cfg.aggregation)
+                                        heads=cfg.heads, aggregation=cfg.aggregation, graph=cfg.graph)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
         self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions, cfg.out_positions)
 
