@@ -36,6 +36,7 @@ def _installed_plugin(tmp_path: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------- 1. plugins bring their config
+@pytest.mark.slow
 def test_1_an_installed_plugin_runs_with_its_own_yaml(tmp_path):
     env = _installed_plugin(tmp_path)
     listed = run_cli("list", "--json", env=env)
@@ -133,6 +134,7 @@ def test_9_report_errors_name_the_report_and_never_create_a_store(tmp_path):
 
 
 # ----------------------------------------------------------------------------- 10, 11: register
+@pytest.mark.slow
 def test_10_11_register_checks_its_preset_takes_settings_and_an_initial_guess(tmp_path):
     from bench import geometry as G
 
