@@ -1,0 +1,182 @@
+"""``DCP``: Deep Closest Point (Wang & Solomon 2019) as the NAR-*ICP paper adapts it
+to object centroids, on the learned-method base.
+
+Kept: DGCNN (EdgeConv) embeddings, DCP-v2's Transformer pointer, the SVD head on
+feature-similarity correspondences, DCP's loss ``||R^T R_gt - I||_F^2 + ||t - t_gt||^2``
+(weight decay from the optimiser config standing in for the paper's ``lambda ||theta||^2``).
+Adapted (the paper's "Learned Baselines"): input-aware k (never above a padded cloud's
+real points), soft correspondences, ``iterations`` circular passes on the progressively
+moved source with the loss on every accumulated transform, no cycle consistency;
+per-pair normalised inputs (shared scale, translation in normalised units in the loss),
+the final transform in metres. Beyond the paper, both measured on street_sim: per-pair
+instead of batch statistics in DGCNN's norms (``norm``, ``layers.py``) and a "no match"
+slack in the soft assignment (``weighting``, ``model.py``). See ``layers.py``, ``model.py``.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import torch
+
+from bench import geometry as G
+from bench.api import PairBatch, Registration
+from bench.methods.learned import LearnedMethod
+
+from .model import DCPNet, normalise, to_metres, to_normalised
+
+Tensor = torch.Tensor
+
+
+class DCP(LearnedMethod):
+    """Deep Closest Point, adapted.
+
+    Args:
+        hidden: ``emb_dims``, the DGCNN output and Transformer width (DCP-v2: 512).
+        channels: the four EdgeConv widths (DCP: 64, 64, 128, 256).
+        k: neighbours per point at most (DCP: 20); each cloud uses ``min(k, real - 1)``.
+        n_blocks, n_heads, ff_dims: Transformer layers, heads, feed-forward width (1, 4, 1024).
+        iterations: circular passes (the paper: 5).
+        detach: stop gradients through the previous iterations' estimate.
+        weighting: ``mask`` (DCP: every real source point alike in Procrustes) or ``slack`` (a
+            learned "no match" logit joins each source point's softmax; its match is the
+            normalised mix of targets and its Procrustes weight the mass on real targets).
+        norm: DGCNN's norm: ``pair`` (statistics per pair), ``instance`` (per cloud) or ``batch``
+            (DCP's batch norm, masked); see ``layers.py``.
+        learn_scale: learn a multiplier of DCP's ``1/sqrt(d)`` similarity scale (init 1).
+        augment_mirror, augment_yaw_deg, augment_rotation_deg, augment_drop: training
+            augmentation (see :meth:`augment`).
+        **train: ``use_features`` and :class:`bench.train.TrainConfig` keys.
+    """
+
+    name = "dcp"
+    kind = "learned"
+    teacher = None
+    prepares = ("each pair normalised: each cloud centred on its own centroid, one shared scale; "
+                "fixed node count (the dataset's padding/masking)")
+
+    def __init__(self, hidden: int = 512, channels=(64, 64, 128, 256), k: int = 20, n_blocks: int = 1,
+                 n_heads: int = 4, ff_dims: int = 1024, iterations: int = 5, detach: bool = False,
+                 weighting: str = "slack", norm: str = "pair", learn_scale: bool = False, augment_mirror: bool = False,
+                 augment_yaw_deg: float = 0.0, augment_rotation_deg: float = 0.0, augment_drop: float = 0.0,
+                 **train: Any):
+        super().__init__(**train)
+        self.augment_rotation_deg, self.augment_drop = float(augment_rotation_deg), float(augment_drop)
+        self.augment_mirror, self.augment_yaw_deg = bool(augment_mirror), float(augment_yaw_deg)
+        heads = int(n_heads)
+        while int(hidden) % heads:  # a tiny width (e.g. conformance's hidden=8) keeps a divisor head count
+            heads -= 1
+        self.hparams = {"emb_dims": int(hidden), "channels": [int(c) for c in channels], "k": int(k),
+                        "n_blocks": int(n_blocks), "n_heads": heads, "ff_dims": int(ff_dims),
+                        "iterations": int(iterations), "detach": bool(detach),
+                        "weighting": str(weighting), "norm": str(norm), "learn_scale": bool(learn_scale)}
+
+    def key_parts(self) -> Mapping[str, Any]:
+        return {**self.hparams, "augment_rotation_deg": self.augment_rotation_deg, "augment_drop": self.augment_drop,
+                "augment_mirror": self.augment_mirror, "augment_yaw_deg": self.augment_yaw_deg}
+
+    def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
+        return DCPNet(**args)
+
+    # ------------------------------------------------------------------ inputs
+    def _inputs(self, b: PairBatch):
+        """Padding zeroed, bad pairs (non-finite real input, < 3 real points) blanked out,
+        clouds normalised. Returns ``(src, tgt, sm, tm, sf, tf, frame, good (B,))``."""
+        sm, tm = b.masks()
+        src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
+        tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
+        good = torch.isfinite(src).all(-1).all(-1) & torch.isfinite(tgt).all(-1).all(-1)
+        good &= (sm.sum(-1) >= 3) & (tm.sum(-1) >= 3)
+        sf = tf = None
+        if b.src_feat is not None and b.tgt_feat is not None:
+            sf = torch.where(sm[..., None], b.src_feat, torch.zeros_like(b.src_feat)).to(src.dtype)
+            tf = torch.where(tm[..., None], b.tgt_feat, torch.zeros_like(b.tgt_feat)).to(src.dtype)
+            good &= torch.isfinite(sf).all(-1).all(-1) & torch.isfinite(tf).all(-1).all(-1)
+            sf = torch.where(good[:, None, None], sf, torch.zeros_like(sf))
+            tf = torch.where(good[:, None, None], tf, torch.zeros_like(tf))
+        src = torch.where(good[:, None, None], src, torch.zeros_like(src))
+        tgt = torch.where(good[:, None, None], tgt, torch.zeros_like(tgt))
+        src_n, tgt_n, frame = normalise(src, tgt, sm, tm)
+        return src_n, tgt_n, sm, tm, sf, tf, frame, good
+
+    # ------------------------------------------------------------------ training
+    def augment(self, b: PairBatch, gen: torch.Generator | None) -> PairBatch:
+        """Training augmentation (DCP draws fresh transforms of its shapes every epoch).
+
+        * ``augment_mirror``: with probability 1/2 the whole pair is mirrored (``y -> -y``):
+          ``F src``, ``F tgt``, ``T_gt -> F T_gt F`` (still a proper rigid transform);
+        * ``augment_yaw_deg``: the whole pair is turned about ``z`` by up to that angle
+          (``Q src``, ``Q tgt``, ``T_gt -> Q T_gt Q^T``): the same relative motion seen in
+          another frame;
+        * ``augment_rotation_deg``: the source alone turned (uniform axis, up to that
+          angle), ``T_gt -> T_gt A^-1``: larger relative rotations;
+        * ``augment_drop``: up to that fraction of each cloud's real points masked out.
+
+        ``gen``: the step's generator (None, as in validation: no augmentation)."""
+        if gen is None:
+            return b
+        B, dtype, dev = b.batch_size, b.src.dtype, b.device
+        src, tgt, T_gt = b.src, b.tgt, b.T_gt
+        sm, tm = b.masks()
+        zero = torch.zeros(B, 3, dtype=dtype, device=dev)
+        if self.augment_mirror or self.augment_yaw_deg > 0:
+            Q = torch.eye(3, dtype=dtype).repeat(B, 1, 1)
+            if self.augment_mirror:
+                Q[:, 1, 1] = torch.where(torch.rand(B, generator=gen) < 0.5, -1.0, 1.0).to(dtype)
+            if self.augment_yaw_deg > 0:
+                a = torch.deg2rad((torch.rand(B, generator=gen) * 2 - 1) * self.augment_yaw_deg).to(dtype)
+                Z = G.axis_angle_to_matrix(torch.tensor([0.0, 0.0, 1.0], dtype=dtype).expand(B, 3), a)
+                Q = Z @ Q
+            A = G.make_transform(Q.to(dev), zero)  # det -1 where mirrored: A T A^-1 stays proper
+            A_inv = G.make_transform(A[:, :3, :3].transpose(1, 2), zero)
+            src, tgt, T_gt = G.apply_transform(A, src), G.apply_transform(A, tgt), A @ T_gt @ A_inv
+        if self.augment_rotation_deg > 0:
+            R = G.random_rotation(B, self.augment_rotation_deg, generator=gen, dtype=dtype).to(dev)
+            A = G.make_transform(R, zero)
+            src, T_gt = G.apply_transform(A, src), T_gt @ G.invert(A)
+        if self.augment_drop > 0:
+            def drop(m: Tensor) -> Tensor:
+                frac = torch.rand(B, 1, generator=gen) * self.augment_drop
+                keep = (torch.rand(m.shape, generator=gen) >= frac).to(m.device) & m
+                return torch.where(keep.sum(-1, keepdim=True) >= 3, keep, m)
+            sm, tm = drop(sm), drop(tm)
+        return b.replace(src=src, tgt=tgt, T_gt=T_gt, src_mask=sm, tgt_mask=tm)
+
+    def loss(self, model, b: PairBatch, gen):
+        b = self.augment(b, gen)
+        src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
+        Ts, _, _ = model(src, tgt, sm, tm, sf, tf)
+        gt = to_normalised(b.T_gt.to(src.dtype), frame)
+        R_gt, t_gt = gt[:, :3, :3], gt[:, :3, 3]
+        eye = torch.eye(3, dtype=src.dtype, device=src.device)
+        w = good.to(src.dtype) / good.sum().clamp_min(1)
+        total = src.new_zeros(())
+        figures: dict[str, float] = {}
+        for i, T in enumerate(Ts):
+            rot = (T[:, :3, :3].transpose(1, 2) @ R_gt - eye).square().sum((-1, -2))
+            tr = (T[:, :3, 3] - t_gt).square().sum(-1)
+            total = total + ((rot + tr) * w).sum()
+            if i == len(Ts) - 1:
+                figures = {"loss_rot": float((rot * w).sum().detach()), "loss_trans": float((tr * w).sum().detach())}
+        return total, {"loss": float(total.detach()), **figures}
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def register(self, batch: PairBatch) -> Registration:
+        t0 = time.perf_counter()
+        model = self.require_model()
+        b = self.prepare_batch(batch)
+        dtype = next(model.parameters()).dtype
+        b = b.replace(src=b.src.to(dtype), tgt=b.tgt.to(dtype))
+        src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
+        Ts, ok, _ = model(src, tgt, sm, tm, sf, tf)
+        T = to_metres(Ts[-1], frame)
+        finite = torch.isfinite(T).all(-1).all(-1)
+        ok = ok & good & finite
+        eye = G.identity(T.shape[0], dtype=T.dtype, device=T.device)
+        T = torch.where((good & finite)[:, None, None], T, eye)
+        steps = torch.full((T.shape[0],), len(Ts), dtype=torch.long, device=T.device)
+        sm = b.masks()[0]
+        moved = G.apply_transform(T, torch.where(sm[..., None], torch.nan_to_num(b.src), torch.zeros_like(b.src)))
+        return Registration(T_tgt_src=T, ok=ok, src_final=moved,
+                            steps=steps, seconds=time.perf_counter() - t0)
