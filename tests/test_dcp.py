@@ -2,7 +2,6 @@
 round trip, overfitting, checkpoints, seeds and bad pairs."""
 import copy
 import io
-import math
 
 import pytest
 import torch
