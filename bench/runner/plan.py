@@ -59,15 +59,6 @@ def as_dict(cfg: Any) -> dict[str, Any]:
     return dict(cfg)
 
 
-def names_of(value: Any, key: str) -> list[str]:
-    """A list of names from the config: a bare string is a one-element list."""
-    if value is None:
-        return []
-    if isinstance(value, str):
-        return [v.strip() for v in value.split(",") if v.strip()]
-    return [str(v) for v in value]
-
-
 def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any]) -> None:
     """The config must bind to the constructor and construct (no model is built yet)."""
     try:
@@ -78,10 +69,13 @@ def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any]) -> None
 
 
 def plan(cfg: Mapping[str, Any]) -> Plan:
+    from ..schema import validate
+
+    cfg = validate(cfg)  # typed, name lists normalised (a bare name is one name)
     preset = cfg["preset"]["name"]
     method_over = cfg.get("method_overrides") or {}
     data_over = cfg.get("data_overrides") or {}
-    names = names_of(cfg.get("methods"), "methods")
+    names = list(cfg["methods"])
     if not names:
         raise BenchError("methods=[] is empty: name at least one method (bench list)")
     methods = []
@@ -92,7 +86,7 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
         methods.append(MethodSpec(name, cls, mcfg))
     for t in {getattr(m.cls, "teacher", None) for m in methods} - {None}:
         registry.resolve(t)
-    datasets = names_of(cfg.get("datasets"), "datasets")
+    datasets = list(cfg["datasets"])
     if not datasets:
         raise BenchError("datasets=[] is empty: name at least one dataset")
     cache_dir = Path(cfg["workdir"]) / ".bench" / "cache"
