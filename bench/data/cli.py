@@ -1,4 +1,5 @@
-"""``bench data kitti``: build SemanticKITTI object-centroid pairs from a raw copy, with a summary.
+"""``bench data kitti``: build SemanticKITTI object-centroid pairs from a raw copy, with a summary;
+``bench data stats``: statistics of a centroid dataset (:mod:`bench.data.stats`).
 
 The lead wires it into ``bench/cli.py``: ``add_parser(subparsers)`` adds ``data``;
 ``run(args)`` returns the exit code (BenchError / InputError are left to the
@@ -26,9 +27,66 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     k.add_argument("--preset", choices=["quick", "paper"], default="paper")
     k.add_argument("--seed", type=int, default=0)
     k.add_argument("--icp-refine", action="store_true", help="refine poses.txt by ICP on the full scans")
+    k.add_argument("--frame", choices=["sensor", "aligned"], default=None, help="frame protocol (default sensor: realistic)")
+    k.add_argument("--frame-protocol", choices=["realistic", "paper"], default=None, help="a named frame protocol")
+    k.add_argument("--perturb", nargs=2, type=float, metavar=("ROT_DEG", "TRANS_M"),
+                   help="bounded random perturbation of the source: rotation <= ROT_DEG, translation <= TRANS_M")
     k.add_argument("--quiet", action="store_true", help="no progress bar")
+    st = sub.add_parser("stats", help="statistics of a centroid dataset: objects per scan, NN spacing, heights, "
+                                      "per-band relative motion (every object a node)")
+    st.add_argument("dataset", choices=["kitti_objects", "street_sim"])
+    st.add_argument("--root", help="SemanticKITTI root (kitti_objects)")
+    st.add_argument("--out", default=".bench/cache", help="cache folder")
+    st.add_argument("--geometry-only", action="store_true")
+    st.add_argument("--sequences", nargs="+")
+    st.add_argument("--preset", choices=["quick", "paper"], default="paper")
+    st.add_argument("--seed", type=int, default=0)
+    st.add_argument("--split", default="test", help="which split's pairs (default test; kitti split: all puts every pair there)")
+    st.add_argument("--set", action="append", default=[], metavar="KEY=YAML",
+                    help="a data config override, e.g. --set range_m=40 (repeatable)")
+    st.set_defaults(func=run_stats)
     p.set_defaults(func=run)
     return p
+
+
+def _overrides(items: list[str]) -> dict:
+    import yaml
+
+    from ..api import BenchError
+
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise BenchError(f"--set {it!r}: expected KEY=VALUE")
+        k, v = it.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def stats_config(dataset: str, preset: str, root: str | None, geometry_only: bool, sequences, extra: dict) -> dict:
+    """The data config ``bench data stats`` builds: every object a node (mask mode, 512 nodes)."""
+    from ..config import data_config
+
+    over: dict = {"fixed_nodes": {"n": 512, "mode": "mask"}}
+    if dataset == "kitti_objects":
+        over.update({"root": root, "geometry_only": bool(geometry_only), "split": "all"})
+        if sequences:
+            over["sequences"] = [f"{int(s):02d}" for s in sequences]
+    over.update(extra)
+    return data_config(dataset, preset, over)
+
+
+def run_stats(args: argparse.Namespace) -> int:
+    from . import registry
+    from .stats import format_table, pairset_stats
+
+    cfg = stats_config(args.dataset, args.preset, args.root, args.geometry_only, args.sequences, _overrides(args.set))
+    out = registry.build(args.dataset, cfg, args.seed, Path(args.out), progress=False)
+    rows = {name: pairset_stats(getattr(splits, args.split)) for name, splits in out.items()}
+    print(format_table(rows))
+    print(json.dumps({k: {m: round(v, 4) for m, v in r.items()} for k, r in rows.items()}))
+    sys.stdout.flush()
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
         over["split"] = args.split
     if args.icp_refine:
         over["icp_refine"] = True
+    if args.frame:
+        over["frame"] = args.frame
+    if args.frame_protocol:
+        over["frame_protocol"] = args.frame_protocol
+    if args.perturb:
+        over["perturb"] = {"rotation_deg": args.perturb[0], "translation_m": args.perturb[1]}
     cfg = data_config("kitti_objects", args.preset, over)
     t0 = time.perf_counter()
     out = build(cfg, args.seed, Path(args.out), progress=not args.quiet)
@@ -68,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone door: ``python -m bench.data.cli kitti ...`` (same as ``bench data kitti``)."""
+    """Stand-alone door: ``python -m bench.data.cli kitti|stats ...`` (same as ``bench data ...``)."""
     parser = argparse.ArgumentParser(prog="bench")
     add_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["data", *(argv if argv is not None else sys.argv[1:])])

@@ -17,7 +17,13 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
    (``split: random`` pools the pairs and splits them seeded; ``split: frames``
    cuts each sequence's frames into contiguous 60/20/20 blocks so that no scan is
    in two splits); ``protocol: geotransformer`` = train 00-05, val 06-07,
-   test 08-10 with the 10 m pair rule (variant ``kitti_objects@10``).
+   test 08-10 with the 10 m pair rule (variant ``kitti_objects@10``);
+5. frame protocol (``frame``, ``perturb``, ``frame_protocol``;
+   :func:`bench.data.centroid_pairs.frame_protocol`): ``sensor`` (default, realistic:
+   both scans in their sensor frames) or ``aligned`` (the source moved into the target's
+   frame through the poses, ground truth the identity), optionally with a bounded random
+   perturbation of the source; a non-realistic protocol is named in the variant
+   (``kitti_objects-paper@11.3``) and in ``meta["frame_protocol"]``.
 """
 from __future__ import annotations
 
@@ -32,7 +38,7 @@ import torch
 from ..api import BenchError, InputError
 from ..cache import cached, config_hash
 from . import semantickitti as sk
-from .centroid_pairs import CentroidPair, make_pairset
+from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
 from .objects import LABEL_NAMES, ExtractConfig, Objects, extract
 from .options import builder_cfg
 from .pairset import Splits
@@ -250,9 +256,10 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     cfg = builder_cfg(dict(cfg), NAME)
     root = _root(cfg)
     cfg["root"] = str(root.resolve())
+    proto = frame_protocol(cfg, NAME)  # checked before anything is read
     cache_dir = Path(cache_dir)
-    key = config_hash({"cfg": cfg, "seed": seed, "v": 2})  # v2: shuffled target nodes
-    return {f"{NAME}@{v}": Splits(**{k: _from(d[k]) for k in SPLITS}) for v, d in
+    key = config_hash({"cfg": hash_cfg(cfg, proto), "seed": seed, "v": 2})  # v2: shuffled target nodes
+    return {variant_name(NAME, v, proto): Splits(**{k: _from(d[k]) for k in SPLITS}) for v, d in
             cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key)).items()}
 
 
@@ -287,6 +294,7 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
     classes = ["object"] if geometry_only else list(cfg.get("classes", list(ecfg.rules)))
     fixed = cfg.get("fixed_nodes", {})
     n, mode = int(fixed.get("n", 64)), fixed.get("mode", "repeat")
+    proto = frame_protocol(cfg, NAME)
     out = {}
     for v, per in pairs.items():
         out[v] = {}
@@ -301,7 +309,8 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
                     T = cached(cache_dir / NAME / "icp" / s / f"{j:06d}_{i:06d}.pt", config_hash([icp, T.tolist()]),
                                lambda: torch.from_numpy(icp_refine(seqs[s], j, i, T, **icp))).numpy()
                 cps.append(CentroidPair(src, tgt, np.asarray(T), f"{s}/{i:06d}-{j:06d}", d))
-            meta = {"dataset": NAME, "band": v, "split": k, "gt": "icp-refined" if refine else "poses.txt",
+            cps = reframe_all(cps, proto, (seed, SPLITS.index(k), int(round(float(v) * 10)), 17))
+            meta = {**proto.to_dict(), "dataset": NAME, "band": v, "split": k, "gt": "icp-refined" if refine else "poses.txt",
                     "simulated": False, "hash": key, "mode": "geometry-only" if geometry_only else "labelled",
                     "split_rule": cfg.get("split", "random") if info["protocol"] == "paper" else "sequences",
                     **{kk: vv for kk, vv in info.items()}}

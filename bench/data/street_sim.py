@@ -15,7 +15,8 @@ distance bands as ``kitti_objects`` (``band_pairs``: ``protocol: paper``, varian
 about 10 m apart (``dgr_pairs``: ``protocol: geotransformer``, variant ``@10``, the
 learned baselines' benchmark); src = earlier scan, tgt = later scan,
 ``T_gt = T_tgt_src``. Train / val / test come from different streets (seeded), so no
-scan is shared.
+scan is shared. Frame protocols (``frame``, ``perturb``, ``frame_protocol``) as
+``kitti_objects``'s (:func:`bench.data.centroid_pairs.frame_protocol`).
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ import numpy as np
 
 from ..api import BenchError
 from ..cache import cached, config_hash
-from .centroid_pairs import CentroidPair, make_pairset
+from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
 from .kitti_objects import band_pairs, dgr_pairs
 from .objects import LABEL_IDS, Objects
 from .options import builder_cfg
@@ -220,7 +221,8 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     if proto == "geotransformer":  # one variant, pairs about pair_distance_m apart; the bands do not apply
         d = float(cfg.get("pair_distance_m", 10.0))
         cfg["bands"] = {f"{d:g}": [0.0, d]}
-    key = config_hash({"cfg": cfg, "seed": seed, "v": 2})  # v2: shuffled target nodes
+    fproto = frame_protocol(cfg, NAME)
+    key = config_hash({"cfg": hash_cfg(cfg, fproto), "seed": seed, "v": 2})  # v2: shuffled target nodes
     # a band set to null is dropped (``+data_overrides.street_sim.bands={"1.6": null}``: config merges cannot delete keys)
     bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()
              if v is not None}
@@ -237,10 +239,11 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
             out[b] = {}
             for k in SPLITS:
                 ps = _split_pairs(cfg, seed, k, int(sizes[k]), (float(lo), float(hi), float(b)))
-                meta = {"dataset": NAME, "band": b, "split": k, "gt": "simulated", "simulated": True, "hash": key,
+                ps = reframe_all(ps, fproto, (seed, SPLITS.index(k), int(round(float(b) * 10)), 17))
+                meta = {**fproto.to_dict(), "dataset": NAME, "band": b, "split": k, "gt": "simulated", "simulated": True, "hash": key,
                         "protocol": proto}
                 out[b][k] = make_pairset(ps, classes, n, mode, seed * 1000 + SPLITS.index(k), meta).to_dict()
         return out
 
     data = cached(Path(cache_dir) / NAME / f"splits-{key}.pt", key, make)
-    return {f"{NAME}@{b}": Splits(**{k: PairSet.from_dict(d[k]) for k in SPLITS}) for b, d in data.items()}
+    return {variant_name(NAME, b, fproto): Splits(**{k: PairSet.from_dict(d[k]) for k in SPLITS}) for b, d in data.items()}

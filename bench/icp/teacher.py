@@ -23,6 +23,23 @@ source point queries the target, as Open3D does):
   target's (Open3D). Normals: ``bench.geometry.normals`` with ``k_normals`` neighbours,
   computed once on the input clouds (fallback for a degenerate neighbourhood: +z).
   Error = sum of squared point-to-plane distances.
+  *Stability fallback* (``p2l_stability``, ``TeacherConfig`` default None = Open3D's behaviour; the ``p2l_icp`` method and the NAR-P2L hints set 100): a pair
+  whose reference cloud is geometrically unstable under point-to-plane (Gelfand et al.
+  2003, "Geometrically stable sampling for the ICP algorithm": the condition number of
+  the 6x6 point-to-plane covariance ``sum [p x n; n][p x n; n]^T`` of the reference points
+  ``p`` (centred, scaled to unit RMS radius) and their normals ``n`` is over
+  ``p2l_stability``) runs as point-to-point ICP instead (its steps are Procrustes steps,
+  its error the point-to-point error; ``Trajectory.meta["p2p_fallback"]`` lists it).
+  Object centroids of a street all lie near one plane, so their normals are nearly all
+  vertical (99 % with |n_z| > 0.9 on street_sim): x, y and yaw are unconstrained, the
+  normal equations are near-singular without being exactly singular, and the solve
+  takes steps of tens of metres to 1e9 m (Open3D's estimator does the same). On those
+  clouds the condition number (:func:`p2l_condition`) is 80-12,000 (median ~1000;
+  street_sim and the real scans of sequence 00); on 64 points uniform in a cube 4-42
+  (256 points: 4-7), so ``p2l_stability: 100`` leaves dense-cloud runs as they were
+  (equal to Open3D) and takes the fallback on ~97 % of centroid pairs (the few under 100
+  still diverge less often). Small or nearly flat clouds (32 random points: up to ~300)
+  are less stable too, and fall back where they are.
 * ``g_icp``: one Gauss-Newton step on SE(3) per iteration, exactly Open3D's
   ``TransformationEstimationForGeneralizedICP``; covariances
   ``bench.geometry.regularized_covariances`` (eigenvalues -> ``(eps, 1, 1)``, Segal et
@@ -87,6 +104,11 @@ class TeacherConfig:
         relative_tolerance: also stop once the error changed by at most this fraction in
             an iteration (Open3D's relative criterion; the teachers use it for scans only).
             None: off (the paper's).
+        p2l_stability: point-to-plane only: the largest condition number of the reference
+            cloud's point-to-plane covariance (:func:`p2l_condition`) for which a pair runs
+            as point-to-plane; less stable pairs run as point-to-point. None: off (every
+            pair point-to-plane, as Open3D). 100 separates dense clouds (64 random points:
+            <= 42) from object centroids (median ~1000).
     """
 
     algorithm: str = "p2p_icp"
@@ -100,11 +122,13 @@ class TeacherConfig:
     p1i_chunks: int = 4
     max_correspondence_distance: float | None = None
     relative_tolerance: float | None = None
+    p2l_stability: float | None = None
 
     def to_dict(self) -> dict:
         out = asdict(self)
-        if out["relative_tolerance"] is None:  # off: the config (and its cache key) as before the option existed
-            out.pop("relative_tolerance")
+        for k in ("relative_tolerance", "p2l_stability"):
+            if out[k] is None:  # off: the config (and its cache key) as before the option existed
+                out.pop(k)
         return out
 
     def __post_init__(self) -> None:
@@ -120,6 +144,8 @@ class TeacherConfig:
             raise BenchError(f"TeacherConfig.max_iterations must be >= 1, got {self.max_iterations}")
         if int(self.p1i_chunks) < 1 or int(self.k_normals) < 3:
             raise BenchError("TeacherConfig: p1i_chunks must be >= 1 and k_normals >= 3")
+        if self.p2l_stability is not None and not (float(self.p2l_stability) >= 1.0):
+            raise BenchError(f"TeacherConfig.p2l_stability must be null or a condition number >= 1, got {self.p2l_stability!r}")
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -221,6 +247,60 @@ def _running_nn(query: Tensor, ref: Tensor, ref_mask: Tensor, chunks: int) -> li
 CHUNK_PAIRS = {"p2p_icp": 1024, "p2l_icp": 1024, "g_icp": 256}
 
 
+def p2l_condition(x: Tensor, k: int = 20, mask: Tensor | None = None) -> Tensor:
+    """Point-to-plane stability of clouds ``x (B, N, 3)`` (Gelfand et al. 2003): the
+    condition number ``lambda_max / lambda_min`` of ``C = mean_k [p_k x n_k; n_k][p_k x n_k; n_k]^T``
+    with ``p`` the real points centred on their mean and scaled to unit RMS radius (so
+    rotations and translations are comparable) and ``n`` their normals
+    (:func:`bench.geometry.normals` with ``k`` neighbours, the teacher's). ``(B,)``
+    float64; inf where ``C`` is singular (a flat cloud)."""
+    x = x.double()
+    B, N = x.shape[:2]
+    m = torch.ones(B, N, dtype=torch.bool, device=x.device) if mask is None else mask
+    n = normals(x, k, m)
+    w = m.to(x.dtype)
+    cnt = w.sum(1).clamp_min(1.0)
+    c = (x * w[..., None]).sum(1) / cnt[:, None]
+    p = (x - c[:, None]) * w[..., None]
+    radius = ((p.square().sum(-1)).sum(1) / cnt).sqrt().clamp_min(1e-12)
+    p = p / radius[:, None, None]
+    J = torch.cat([torch.linalg.cross(p, n), n], -1) * w[..., None]
+    ev = torch.linalg.eigvalsh(J.transpose(1, 2) @ J / cnt[:, None, None])
+    return torch.where(ev[:, 0] > 1e-15 * ev[:, -1].clamp_min(1e-300), ev[:, -1] / ev[:, 0].clamp_min(1e-300),
+                       torch.full_like(ev[:, 0], float("inf")))
+
+
+def p2l_unstable(batch: PairBatch, cfg: TeacherConfig) -> Tensor:
+    """``(B,)`` bool: pairs whose reference cloud (the source under ``tgt_to_src``, the
+    target under ``src_to_tgt``) is too unstable for point-to-plane under
+    ``cfg.p2l_stability`` (all False when it is None)."""
+    sm, tm = batch.masks()
+    if cfg.p2l_stability is None or cfg.algorithm != "p2l_icp":
+        return torch.zeros(batch.batch_size, dtype=torch.bool, device=batch.device)
+    ref, m = (batch.src, sm) if cfg.direction == "tgt_to_src" else (batch.tgt, tm)
+    return p2l_condition(ref.detach(), cfg.k_normals, m) > float(cfg.p2l_stability)
+
+
+def _run_with_fallback(batch: PairBatch, cfg: TeacherConfig, unstable: Tensor, chunk_pairs: int | None) -> Trajectory:
+    """Point-to-plane on the stable pairs, point-to-point on the others, in the batch's order."""
+    from dataclasses import replace
+
+    bad = unstable.nonzero().flatten()
+    good = (~unstable).nonzero().flatten()
+    parts, order = [], []
+    if len(good):
+        parts.append(run_icp(batch.select(good), replace(cfg, p2l_stability=None), chunk_pairs))
+        order.append(good)
+    parts.append(run_icp(batch.select(bad), replace(cfg, algorithm="p2p_icp", p2l_stability=None), chunk_pairs))
+    order.append(bad)
+    tr = concat(parts) if len(parts) > 1 else parts[0]
+    inv = torch.empty(batch.batch_size, dtype=torch.long)
+    inv[torch.cat(order).cpu()] = torch.arange(batch.batch_size)
+    tr = tr.subset(inv.to(tr.src_h.device))
+    meta = dict(tr.meta, teacher=cfg.to_dict(), p2p_fallback=unstable.cpu().tolist())
+    return replace(tr, meta=meta)
+
+
 def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None) -> Trajectory:
     """Run teacher ``cfg.algorithm`` on every pair of ``batch`` and record its trajectory.
 
@@ -241,6 +321,10 @@ def run_icp(batch: PairBatch, cfg: TeacherConfig, chunk_pairs: int | None = None
         raise InputError(problems[0][1] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     if cfg.gt_optimisation and batch.T_gt is None:
         raise InputError("gt_optimisation needs the ground-truth transforms T_gt in the batch")
+    if cfg.p2l_stability is not None:
+        unstable = p2l_unstable(batch, cfg)
+        if bool(unstable.any()):
+            return _run_with_fallback(batch, cfg, unstable, chunk_pairs)
     if _compiled_ok(batch, cfg):
         return _run_compiled(batch, cfg)
     if chunk_pairs is None:

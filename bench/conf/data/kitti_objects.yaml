@@ -21,6 +21,9 @@ geometry_only: false         # true: ground removed + Euclidean clusters (unlabe
 icp_refine: false            # true: refine poses.txt by point-to-point ICP on the full scans (meta gt: icp-refined)
 icp: {voxel_m: 0.3, max_dist_m: 1.0}
 classes: [car, truck, other-vehicle, building, fence, vegetation, trunk, pole, traffic-sign]  # one-hot node feature
+frame: sensor                # sensor: each scan in its own sensor frame, T_gt from the poses (realistic) | aligned: the source moved into the target's frame through the poses (T_gt = identity)
+perturb: null                # {rotation_deg: R, translation_m: t, yaw_only: false}: a bounded random rigid motion of the source on top of the frame (angle uniform in [0, R], translation uniform in the ball of radius t)
+frame_protocol: null         # a named protocol instead of frame/perturb: realistic (= sensor, no perturbation) | paper (the one calibrated against the paper's teacher rows, reports/calibration.md); null: frame/perturb as written
 shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
 fixed_nodes: {n: 64, mode: repeat}   # repeat (random repetition) | mask
 extract:                     # SGPR's clustering rules (kxhit/SG_PR data_process/gen_label_graph.py)

@@ -17,6 +17,9 @@ miss_prob: 0.1               # plus 0.3 * (distance / range)^4
 pairs_per_street: 40
 window: 200
 classes: [car, truck, other-vehicle, building, fence, vegetation, trunk, pole, traffic-sign]
+frame: sensor                # sensor: each scan in its own sensor frame, T_gt from the poses (realistic) | aligned: the source moved into the target's frame through the poses (T_gt = identity)
+perturb: null                # {rotation_deg: R, translation_m: t, yaw_only: false}: a bounded random rigid motion of the source on top of the frame (angle uniform in [0, R], translation uniform in the ball of radius t)
+frame_protocol: null         # a named protocol instead of frame/perturb: realistic (= sensor, no perturbation) | paper (the one calibrated against the paper's teacher rows, reports/calibration.md); null: frame/perturb as written
 shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
 fixed_nodes: {n: 64, mode: repeat}   # repeat | mask
 presets:

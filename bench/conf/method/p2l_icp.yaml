@@ -6,6 +6,10 @@ direction: tgt_to_src     # the paper's: each target point takes its nearest mov
 k_normals: 20             # neighbours for normals (p2l) / covariances (g_icp)
 gicp_epsilon: 1.0e-3
 max_correspondence_distance: null   # null: no cut-off (the paper's)
+# pairs whose source is unstable under point-to-plane (Gelfand et al. 2003: condition number of the 6x6
+# point-to-plane covariance over this) run as point-to-point: object centroids of a street lie near one plane,
+# their normals are nearly all vertical and the solve diverges (to 1e9 m with Open3D's). null: off (Open3D's)
+p2l_stability: 100.0
 batch_size: 1024
 # scans (over downsample_above points, not object clouds) are prepared as the Open3D peers prepare them:
 # Open3D voxel-downsampling, correspondences within a cut-off, k-d tree searches

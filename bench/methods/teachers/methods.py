@@ -36,11 +36,12 @@ class TeacherMethod(Method):
                  k_normals: int = 20, gicp_epsilon: float = 1e-3,
                  max_correspondence_distance: float | None = None, batch_size: int = 1024,
                  device: str | None = None, voxel_size: float = 0.5, downsample_above: int = 5000,
-                 large_max_correspondence_distance: float = 2.0):
+                 large_max_correspondence_distance: float = 2.0, p2l_stability: float | None = None):
         self.cfg = TeacherConfig(
             algorithm=self.algorithm, max_iterations=int(max_iterations), tolerance=float(tolerance),
             direction=direction, hints="P2", k_normals=int(k_normals), gicp_epsilon=float(gicp_epsilon),
             max_correspondence_distance=None if max_correspondence_distance is None else float(max_correspondence_distance),
+            p2l_stability=None if p2l_stability is None else float(p2l_stability),
         )
         self.batch_size = int(batch_size)
         self.device = device

@@ -1,0 +1,214 @@
+"""Calibration of the teachers' regime against the paper's Table I teacher rows (issue 12).
+
+``python -m bench.data.calibrate [--kitti-root PATH] [--out reports/calibration.md]``
+sweeps candidate protocols (frame, perturbation ranges, object mode, node cap; for the
+synthetic set the rotation and translation ranges), runs the three teachers
+(``p2p_icp``, ``p2l_icp``, ``g_icp``: the registry's methods with their ``paper``
+preset settings; point-to-plane also with the stability fallback,
+``TeacherConfig.p2l_stability``) on each, and scores each candidate by its distance to
+the paper's numbers: the mean of ``|ours - paper| / paper`` over RTE and RRE, the three
+teachers and the dataset's columns (``worst``: the largest such ratio). Means are over
+all pairs (the paper's tables do not say; failed pairs count with their errors).
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+#: the paper's Table I teacher rows: (RTE m, RRE deg) per column
+PAPER: dict[str, dict[str, tuple[float, float]]] = {
+    "p2p_icp": {"synthetic": (0.859, 1.654), "1.6": (0.402, 0.800), "11.3": (1.003, 2.007), "24": (0.934, 1.912)},
+    "p2l_icp": {"synthetic": (0.986, 2.092), "1.6": (0.446, 0.993), "11.3": (1.147, 2.043), "24": (1.032, 2.050)},
+    "g_icp": {"synthetic": (0.901, 2.063), "1.6": (0.518, 1.232), "11.3": (1.022, 2.168), "24": (0.944, 1.981)},
+}
+TEACHERS = ("p2p_icp", "p2l_icp", "g_icp")
+#: the stability limit the calibrated point-to-plane teacher uses
+P2L_STABILITY = 100.0
+
+
+def teachers(p2l_stability: float | None = P2L_STABILITY, preset: str = "paper",
+             over: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The three teacher methods as the registry builds them (``preset`` settings, then
+    ``over``, e.g. ``max_correspondence_distance``), the point-to-plane one with the
+    stability fallback (None: Open3D's behaviour)."""
+    from .. import registry
+    from ..config import method_config
+
+    out = {m: registry.build(m, {**method_config(m, preset), **dict(over or {})}) for m in TEACHERS}
+    if p2l_stability is not None:
+        out["p2l_icp"].cfg = replace(out["p2l_icp"].cfg, p2l_stability=float(p2l_stability))
+    return out
+
+
+def teacher_rows(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """Mean RTE^GT / RRE^GT over all pairs and the failed pairs of each method on ``ps``."""
+    from ..metrics import rre_deg, rte_m
+
+    b = ps.batch(slice(0, len(ps)))
+    out = {}
+    for name, m in methods.items():
+        r = m.register(b)
+        e = rte_m(r.T_tgt_src.double(), b.T_gt.double())
+        a = rre_deg(r.T_tgt_src.double(), b.T_gt.double())
+        out[name] = {"rte": float(e.mean()), "rre": float(a.mean()), "rte_median": float(e.median()),
+                     "failed": int((~r.ok_mask).sum()), "pairs": len(ps)}
+    return out
+
+
+def distance(rows: Mapping[str, Mapping[str, Mapping[str, float]]], columns: Iterable[str]) -> tuple[float, float]:
+    """``(mean, worst)`` of ``|ours - paper| / paper`` over teachers, ``columns`` and both metrics."""
+    rel = []
+    for t in TEACHERS:
+        for c in columns:
+            if c in rows and t in rows[c]:
+                for k, m in enumerate(("rte", "rre")):
+                    p = PAPER[t][c][k]
+                    rel.append(abs(rows[c][t][m] - p) / p)
+    return (float(np.mean(rel)), float(np.max(rel))) if rel else (math.nan, math.nan)
+
+
+def _pool(parts: list[dict[str, dict[str, dict[str, float]]]]) -> dict[str, dict[str, dict[str, float]]]:
+    """Pair-weighted means of several seeds' rows (the same columns and teachers)."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for c in parts[0]:
+        out[c] = {}
+        for t in parts[0][c]:
+            rs = [p[c][t] for p in parts if c in p]
+            n = np.array([r["pairs"] for r in rs], float)
+            out[c][t] = {k: float(np.sum([r[k] for r in rs] * n) / n.sum()) for k in ("rte", "rre", "rte_median")}
+            out[c][t]["failed"] = int(sum(r["failed"] for r in rs))
+            out[c][t]["pairs"] = int(n.sum())
+    return out
+
+
+def centroid_rows(dataset: str, over: Mapping[str, Any], seeds: Iterable[int], methods, cache: Path,
+                  preset: str = "paper") -> dict[str, dict[str, dict[str, float]]]:
+    """Teacher rows per band of ``dataset`` built with ``over``, pooled over ``seeds``
+    (perturbations and node subsamples differ by seed; the pairs are the same)."""
+    from ..config import data_config
+    from . import registry
+
+    parts = []
+    for seed in seeds:
+        out = registry.build(dataset, data_config(dataset, preset, dict(over)), int(seed), cache, progress=False)
+        parts.append({v.rpartition("@")[2]: teacher_rows(sp.test, methods) for v, sp in out.items()})
+    return _pool(parts)
+
+
+def synthetic_rows(over: Mapping[str, Any], seeds: Iterable[int], methods, cache: Path, preset: str = "paper"):
+    from ..config import data_config
+    from . import registry
+
+    parts = []
+    for seed in seeds:
+        out = registry.build("synthetic", data_config("synthetic", preset, dict(over)), int(seed), cache, progress=False)
+        parts.append({"synthetic": teacher_rows(out["synthetic"].test, methods)})
+    return _pool(parts)
+
+
+# ----------------------------------------------------------------------------- the sweep
+
+def kitti_candidates(root: str) -> list[tuple[str, dict[str, Any]]]:
+    base = {"root": root, "sequences": ["00"], "split": "all"}
+    out = []
+    for geo, cap in itertools.product((True,), ("64 repeat", "real (mask)")):
+        fixed = {"n": 64, "mode": "repeat"} if cap == "64 repeat" else {"n": 256, "mode": "mask"}
+        common = {**base, "geometry_only": geo, "fixed_nodes": fixed}
+        tag = f"geometry-only, nodes {cap}"
+        out.append((f"sensor; {tag}", {**common, "frame": "sensor"}))
+        out.append((f"aligned; {tag}", {**common, "frame": "aligned"}))
+        for r, t in ((2.0, 0.5), (5.0, 1.0), (10.0, 2.0)):
+            out.append((f"aligned + <= {r:g} deg, <= {t:g} m; {tag}",
+                        {**common, "frame": "aligned", "perturb": {"rotation_deg": r, "translation_m": t}}))
+        for r, t in ((5.0, 1.0),):
+            out.append((f"sensor + <= {r:g} deg, <= {t:g} m; {tag}",
+                        {**common, "frame": "sensor", "perturb": {"rotation_deg": r, "translation_m": t}}))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.data.calibrate")
+    ap.add_argument("--kitti-root", default=str(Path(__file__).resolve().parents[3] / "shared" / "data" / "semantickitti"))
+    ap.add_argument("--cache", default=".bench/cache")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--only", choices=["kitti", "street_sim", "synthetic"], action="append")
+    ap.add_argument("--json", default=None, help="write every candidate's rows here")
+    args = ap.parse_args(argv)
+    cache = Path(args.cache)
+    methods = teachers()
+    methods["p2l_icp (Open3D, no fallback)"] = teachers(None)["p2l_icp"]
+    seeds = range(args.seeds)
+    results = []
+    only = set(args.only or ["kitti", "street_sim", "synthetic"])
+    t0 = time.perf_counter()
+    cut_methods = {c: teachers(over={"max_correspondence_distance": c}) for c in (2.0, 4.0)}
+    if "kitti" in only:
+        for name, over in kitti_candidates(args.kitti_root):
+            rows = centroid_rows("kitti_objects", over, seeds, methods, cache)
+            results.append({"dataset": "kitti_objects", "candidate": name, "over": over, "rows": rows,
+                            "distance": distance(rows, ("1.6", "11.3", "24"))})
+            print(json.dumps({"dataset": "kitti_objects", "candidate": name, "distance": results[-1]["distance"],
+                              "s": round(time.perf_counter() - t0, 1)}), file=sys.stderr, flush=True)
+            if "aligned +" in name:  # the teachers with a correspondence cut-off (a teacher knob, not the data's)
+                for c, ms in cut_methods.items():
+                    rows = centroid_rows("kitti_objects", over, seeds, ms, cache)
+                    results.append({"dataset": "kitti_objects", "candidate": f"{name}; teachers cut-off {c:g} m",
+                                     "over": over, "rows": rows, "distance": distance(rows, ("1.6", "11.3", "24"))})
+    if "street_sim" in only:
+        for name, over in sim_candidates():
+            rows = centroid_rows("street_sim", over, seeds, methods, cache)
+            results.append({"dataset": "street_sim", "candidate": name, "over": over, "rows": rows,
+                            "distance": distance(rows, ("1.6", "11.3", "24"))})
+            print(json.dumps({"dataset": "street_sim", "candidate": name, "distance": results[-1]["distance"]}),
+                  file=sys.stderr, flush=True)
+            if "aligned +" in name:
+                for c, ms in cut_methods.items():
+                    rows = centroid_rows("street_sim", over, seeds, ms, cache)
+                    results.append({"dataset": "street_sim", "candidate": f"{name}; teachers cut-off {c:g} m",
+                                    "over": over, "rows": rows, "distance": distance(rows, ("1.6", "11.3", "24"))})
+    if "synthetic" in only:
+        for rot, tr, noise in itertools.product((30.0, 45.0, 60.0, 90.0), (1.0, 10.0), (0.0, 0.5, 1.0)):
+            over = {"rotation_max_deg": rot, "translation_max_m": tr, "noise_std_m": noise}
+            rows = synthetic_rows(over, seeds, methods, cache)
+            results.append({"dataset": "synthetic", "candidate": f"rotation <= {rot:g} deg, translation <= {tr:g} m, noise {noise:g} m",
+                            "over": over, "rows": rows, "distance": distance(rows, ("synthetic",))})
+            print(json.dumps({"dataset": "synthetic", "candidate": results[-1]["candidate"],
+                              "distance": results[-1]["distance"]}), file=sys.stderr, flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1, default=str))
+    for r in results:
+        print(format_candidate(r))
+    return 0
+
+
+def sim_candidates() -> list[tuple[str, dict[str, Any]]]:
+    out = []
+    for cap in ("64 repeat",):
+        fixed = {"n": 64, "mode": "repeat"}
+        common = {"fixed_nodes": fixed, "sizes": {"train": 1, "val": 1, "test": 128}}  # only test pairs are scored
+        out.append(("sensor", {**common, "frame": "sensor"}))
+        out.append(("aligned", {**common, "frame": "aligned"}))
+        for r, t in ((2.0, 0.5), (5.0, 1.0), (10.0, 2.0)):
+            out.append((f"aligned + <= {r:g} deg, <= {t:g} m", {**common, "frame": "aligned",
+                                                               "perturb": {"rotation_deg": r, "translation_m": t}}))
+    return out
+
+
+def format_candidate(r: Mapping[str, Any]) -> str:
+    cells = []
+    for c, per in r["rows"].items():
+        cells.append(f"{c}: " + ", ".join(f"{t} {v['rte']:.3f}/{v['rre']:.3f} (fail {v['failed']})" for t, v in per.items()))
+    return f"{r['dataset']} | {r['candidate']} | distance {r['distance'][0]:.3f} worst {r['distance'][1]:.3f} | " + " ; ".join(cells)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""Statistics of a centroid dataset (``bench data stats``): what a simulator must match to
+stand in for real scans.
+
+Per variant (distance band), from the pairs' **target** scans (the target never moves
+under any frame protocol, so it is always in its own sensor frame) and every pair's
+ground truth:
+
+* ``objects_per_scan``: real (mask True, distinct) nodes per scan: median, min, max;
+* ``nn_spacing_m``: median distance from a centroid to the nearest other centroid of its scan;
+* ``height_m``: median centroid height (z) in the sensor frame;
+* ``motion_m`` / ``motion_deg``: median relative translation and rotation of the pairs
+  (= the identity's RTE / RRE), and the pairs' count.
+
+Count statistics need every object as a node: build the dataset with
+``fixed_nodes: {n: <large>, mode: mask}`` (the CLI does); under ``mode: repeat``
+repeated nodes are counted once, and a scan over ``n`` objects counts ``n``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from .. import geometry as G
+from .pairset import PairSet
+
+KEYS = ("pairs", "objects_per_scan", "objects_min", "objects_max", "nn_spacing_m", "height_m", "motion_m", "motion_deg")
+
+
+def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
+    """Per-scan statistics of centroid clouds ``[(K_i, 3)]`` (distinct real nodes)."""
+    counts = np.array([len(c) for c in clouds], float)
+    nn, z = [], []
+    for c in clouds:
+        z += list(c[:, 2])
+        if len(c) >= 2:
+            nn += list(cKDTree(c).query(c, k=2)[0][:, 1])
+    return {"objects_per_scan": float(np.median(counts)) if len(counts) else math.nan,
+            "objects_min": float(counts.min()) if len(counts) else math.nan,
+            "objects_max": float(counts.max()) if len(counts) else math.nan,
+            "nn_spacing_m": float(np.median(nn)) if nn else math.nan,
+            "height_m": float(np.median(z)) if z else math.nan}
+
+
+def _distinct(x: torch.Tensor, m: torch.Tensor) -> np.ndarray:
+    pts = x[m].double().numpy()
+    return np.unique(pts, axis=0) if len(pts) else pts.reshape(0, 3)
+
+
+def pairset_stats(ps: PairSet) -> dict[str, float]:
+    """:data:`KEYS` of one split."""
+    clouds = [_distinct(ps.tgt[k], ps.tgt_mask[k]) for k in range(len(ps))]
+    out = {"pairs": float(len(ps)), **scan_stats(clouds)}
+    T = ps.T_gt.double()
+    out["motion_m"] = float(T[:, :3, 3].norm(dim=1).median()) if len(ps) else math.nan
+    out["motion_deg"] = float(G.rotation_angle_deg(T[:, :3, :3]).median()) if len(ps) else math.nan
+    return out
+
+
+def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.2) -> dict[str, Any]:
+    """Relative difference ``|sim - real| / |real|`` per statistic (heights: over
+    ``max(|real|, 0.5 m)``, a height near 0 has no useful relative scale) and whether
+    each is within ``tol``."""
+    out = {}
+    for k in ("objects_per_scan", "nn_spacing_m", "height_m", "motion_deg"):
+        if k in sim and k in real and np.isfinite(sim[k]) and np.isfinite(real[k]):
+            scale = max(abs(real[k]), 0.5) if k == "height_m" else abs(real[k])
+            rel = abs(sim[k] - real[k]) / scale
+            out[k] = {"sim": sim[k], "real": real[k], "rel": rel, "ok": bool(rel <= tol)}
+    return out
+
+
+def format_table(rows: Mapping[str, Mapping[str, float]]) -> str:
+    """Markdown table: one row per variant."""
+    head = "| variant | pairs | objects/scan (min-max) | NN spacing m | height m | motion m | motion deg |"
+    lines = [head, "|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        lines.append(f"| {name} | {r['pairs']:.0f} | {r['objects_per_scan']:.0f} ({r['objects_min']:.0f}-{r['objects_max']:.0f}) "
+                     f"| {r['nn_spacing_m']:.2f} | {r['height_m']:+.2f} | {r['motion_m']:.2f} | {r['motion_deg']:.2f} |")
+    return "\n".join(lines)
