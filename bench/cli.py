@@ -288,9 +288,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     from .report import render
     from .tracking import resolve_uri
 
+    if args.experiment is not None and args.suite is not None:
+        raise BenchError(f"bench report: pass --experiment {args.experiment} or --suite/--runs {args.suite}, not both")
+    if args.experiment is not None and not args.experiment.strip():
+        raise BenchError("bench report --experiment: expected an experiment name (bench/conf/experiment/<name>.yaml)")
     uri = resolve_uri(args.tracking_uri, args.workdir)
     out = args.out or str(Path(args.workdir) / "reports")
-    for p in render(uri=uri, suite=args.suite, out_dir=out, experiment=args.experiment):
+    for p in render(uri=uri, suite=args.suite or "last", out_dir=out, experiment=args.mlflow_experiment,
+                    name=args.experiment):
         print(p)
     return 0
 
@@ -317,11 +322,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--init", metavar="T.txt", help="initial guess: a 4x4 T_tgt_src text file (np.loadtxt)")
     r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
-    rep.add_argument("--suite", default="last", help="suite run id, 'last' (default), ids joined by commas, or sweep:<id> (the suites of one bench run -m)")
+    rep.add_argument("--suite", "--runs", dest="suite", default=None, metavar="IDS",
+                     help="suite run id, 'last' (default), or sweep:<id> (the suites of one bench run -m), several joined by "
+                          "commas; several seeds of one cell are averaged")
+    rep.add_argument("--experiment", default=None, metavar="NAME",
+                     help="the suites that ran experiment=NAME (bench/conf/experiment/NAME.yaml): the latest finished "
+                          "one of each config and seed")
     rep.add_argument("--workdir", default=".", help="the suite's workdir (holds mlflow.db); default: here")
-    rep.add_argument("--out", default=None, help="output folder (default: <workdir>/reports)")
+    rep.add_argument("--out", default=None, help="output folder (default: <workdir>/reports); index.html is the page")
     rep.add_argument("--tracking-uri", default=None, help="default: $MLFLOW_TRACKING_URI, else <workdir>/mlflow.db")
-    rep.add_argument("--experiment", default="bench")
+    rep.add_argument("--mlflow-experiment", default="bench", help="the MLflow experiment holding the suites (default: bench)")
     for module in _HOOKS.values():
         try:
             importlib.import_module(module).add_parser(sub)

@@ -3,8 +3,12 @@
 ``render()`` reads one suite back from MLflow (its finished child runs; cells that
 were superseded by a resume are left out) and writes, under ``out_dir``:
 ``suite.md`` (one table per dataset), ``suite.csv`` (every metric of every cell),
-``suite.tex`` (the main table), ``rte_rre.png`` and, where models logged per-step
-errors, ``step_mse.png``.
+``suite.tex`` (the main table), ``rte_rre.png``, where models logged per-step
+errors, ``step_mse.png``, where the datasets form a sweep the robustness figures
+(``rr_vs_rotation*.png``, ``rr_vs_noise_*.png``, :mod:`bench.report.robustness`), and
+``index.html``: all of them on one self-contained page (:mod:`bench.report.html`).
+Suites are picked by id (``--suite``/``--runs``) or by the experiment they ran
+(``--experiment``); several seeds of one cell are averaged (:mod:`bench.report.select`).
 """
 from __future__ import annotations
 
@@ -41,6 +45,9 @@ def _fmt(row: dict[str, Any], key: str, fmt: str) -> str:
     v = row.get(key)
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "n/a"
+    std = row.get(f"{key}#std")
+    if std is not None and not (isinstance(std, float) and math.isnan(std)):
+        return f"{fmt.format(v)} ± {fmt.format(std)}"
     return fmt.format(v)
 
 
@@ -56,36 +63,46 @@ def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "b
     return tracker, run, _rows(tracker, suite_id)
 
 
-def load_suites(uri: str | None = None, suites: str = "last", experiment: str = "bench"):
-    """Several suites as one table: ``suites`` is ``last``, a suite id, ids joined by commas,
-    or ``sweep:<id>`` (every suite of a ``bench run -m`` sweep). Each dataset must come from
-    one suite only (the suites of a dataset split, e.g. one per dataset run side by side)."""
+def load_suites(uri: str | None = None, suites: str = "last", experiment: str = "bench", name: str | None = None):
+    """Several suites as one report: ``suites`` is ``last``, a suite id or ``sweep:<id>`` (every
+    suite of a ``bench run -m`` sweep), or several of them joined by commas; or, with ``name``, the suites
+    that ran ``experiment=<name>`` (the latest of each config and seed). One dataset built with
+    different settings in different suites gets one label per setting; the same cell from
+    several seeds is their mean and std (:mod:`bench.report.select`)."""
     from ..tracking import SUITE_TAG, Tracker, resolve_uri
+    from .select import label_datasets, merge_seeds, suites_of_experiment
 
     uri = resolve_uri(uri)
     require_store(uri)
     tracker = Tracker(uri, experiment, fallback=False)
-    if suites.startswith("sweep:"):
-        sweep = suites.split(":", 1)[1]
-        found = tracker.client.search_runs([tracker.experiment_id],
-                                           filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.sweep` = '{sweep}'",
-                                           order_by=["attributes.start_time ASC"])
-        if not found:
-            raise BenchError(f"bench report --suite {suites}: no suite of that sweep in the store {uri}")
-        ids = [r.info.run_id for r in found]
+    if name is not None:
+        runs = suites_of_experiment(tracker, name)
+        ids = [r.info.run_id for r in runs]
     else:
-        ids = list(dict.fromkeys(tracker.last_suite("bench report") if s == "last" else s.strip()
-                                 for s in suites.split(",") if s.strip()))
-    runs, rows, owner = [], [], {}
+        ids = []
+        for item in (s.strip() for s in suites.split(",")):
+            if not item:
+                continue
+            if item.startswith("sweep:"):
+                sweep = item.split(":", 1)[1]
+                found = tracker.client.search_runs(
+                    [tracker.experiment_id], order_by=["attributes.start_time ASC"],
+                    filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.sweep` = '{sweep}'")
+                if not found:
+                    raise BenchError(f"bench report --suite {item}: no suite of that sweep in the store {uri}")
+                ids += [r.info.run_id for r in found]
+            else:
+                ids.append(tracker.last_suite("bench report") if item == "last" else item)
+        ids = list(dict.fromkeys(ids))
+        if not ids:
+            raise BenchError(f"bench report --suite {suites!r}: no suite id in it")
+    runs, rows = [], []
     for sid in ids:
         run = tracker.get_suite(sid, "bench report --suite ")
         runs.append(run)
-        for r in _rows(tracker, sid):
-            if r["dataset"] in owner and owner[r["dataset"]] != sid:
-                raise BenchError(f"bench report --suite {suites}: dataset {r['dataset']} is in suites {owner[r['dataset']]} "
-                                 f"and {sid}; report them one at a time (means over seeds are not rendered yet)")
-            owner[r["dataset"]] = sid
-            rows.append({**r, "suite": sid})
+        rows += [{**r, "suite": sid} for r in _rows(tracker, sid)]
+    label_datasets(runs, rows)
+    rows = merge_seeds(rows, explicit=name is None)
     return tracker, runs, rows
 
 
@@ -95,7 +112,7 @@ def _rows(tracker, suite_id: str) -> list[dict[str, Any]]:
         runs = [tracker.client.get_run(c.run_id) for c in cells]
         finished = [r for r in runs if r.info.status == "FINISHED" and r.data.tags.get("bench.superseded") != "true"]
         chosen = finished[0] if finished else runs[0]
-        tags = chosen.data.tags
+        tags, params = chosen.data.tags, chosen.data.params
         rows.append({
             "method": tags.get("bench.method", key.split("|")[0]),
             "dataset": tags.get("bench.dataset", key.split("|")[-1]),
@@ -106,6 +123,13 @@ def _rows(tracker, suite_id: str) -> list[dict[str, Any]]:
             "run_id": chosen.info.run_id,
             "teacher": tags.get("bench.teacher", ""),
             "train_dataset": tags.get("bench.train_dataset", ""),
+            "seed": tags.get("bench.seed", params.get("seed", "")),
+            "preset": params.get("preset", ""),
+            "pairs": params.get("data_cfg.sizes.test", ""),
+            "split": params.get("data_cfg.meta.split", "test"),
+            "rr_protocol": tags.get("bench.rr_protocol", ""),
+            "commit": tags.get("bench.git_commit", ""),
+            "dirty": tags.get("bench.git_dirty", ""),
             **dict(chosen.data.metrics),
         })
     return rows
@@ -125,59 +149,90 @@ def _order(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, Any
     return sorted(rows, key=lambda r: (rank.get(r["method"], 10**6), r["method"]))
 
 
-def markdown(runs, rows: list[dict[str, Any]], uri: str) -> str:
+def method_order(runs) -> list[str]:
+    """The methods in the order the suites list them."""
     import json
 
-    runs = runs if isinstance(runs, (list, tuple)) else [runs]
-    run = runs[0]
-    params = run.data.params
     methods: list[str] = []
     for r_ in runs:
         try:
             methods += [m for m in json.loads(r_.data.params.get("methods", "[]")) if m not in methods]
         except ValueError:
             pass
+    return methods
+
+
+def title_of(runs) -> str:
+    return f"Suite {runs[0].info.run_id}" if len(runs) == 1 else f"Suites {', '.join(r_.info.run_id for r_ in runs)}"
+
+
+def suite_lines(runs, rows: list[dict[str, Any]], uri: str) -> list[str]:
+    """One line per suite (what, where, status, seed, preset, commit), then what the columns mean."""
+    params = runs[0].data.params
     protocol = params.get("rr_protocol", "paper")
     thr = {"paper": "RTE < 2 m and RRE < 0.6 deg", "geotransformer": "RTE < 2 m and RRE < 5 deg"}.get(protocol, protocol)
-    title = f"# Suite {run.info.run_id}" if len(runs) == 1 else f"# Suites {', '.join(r_.info.run_id for r_ in runs)}"
-    lines = [title, ""]
+    lines = []
     for r_ in runs:
         tags, ps = r_.data.tags, r_.data.params
-        datasets = sorted({row["dataset"] for row in rows if row.get("suite", r_.info.run_id) == r_.info.run_id})
-        lines.append(f"- {'suite ' + r_.info.run_id + ' (' + ', '.join(datasets) + '): ' if len(runs) > 1 else ''}"
+        datasets = sorted({row["dataset"] for row in rows
+                           if r_.info.run_id in (row.get("suites") or [row.get("suite", r_.info.run_id)])})
+        lines.append(f"{'suite ' + r_.info.run_id + ' (' + ', '.join(datasets) + '): ' if len(runs) > 1 else ''}"
                      f"{r_.info.run_name or ''}; store: `{uri}`; status {r_.info.status}; seed {tags.get('bench.seed', '?')}; "
                      f"preset {ps.get('preset.name', '?')}; commit {tags.get('bench.git_commit', '?')[:12]}")
-    lines += [
-        f"- RR^GT: percentage of test pairs with {thr} ({protocol} protocol).",
-        "- Means are over **all** test pairs (a pair a method could not register keeps its error); "
+    return lines + [
+        f"RR^GT: percentage of test pairs with {thr} ({protocol} protocol).",
+        "Means are over **all** test pairs (a pair a method could not register keeps its error); "
         "means over registered pairs only are the `*_registered` columns of `suite.csv`.",
-        "- ^GT: against the dataset's ground truth; ^T: against the teacher (the algorithm a NAR model was trained on, "
+        "^GT: against the dataset's ground truth; ^T: against the teacher (the algorithm a NAR model was trained on, "
         "on the same pairs); MSE^t: per-step error of a model's trajectory against the teacher's.",
-        "",
     ]
-    from .tables import paper_sections
 
-    lines += ["## Paper-style tables", "", "Best value of each column in bold (floor rows, the references every "
-              "method must beat, are never marked). Datasets marked simulated in the per-dataset tables below are "
-              "not real scans.", ""] + paper_sections(rows, methods)
-    lines += ["## Per dataset", ""]
+
+def dataset_tables(rows: list[dict[str, Any]], methods: list[str], missing: str = "n/a") -> list[dict[str, Any]]:
+    """One table per dataset (label): ``{"title", "table", "rows", "note"}``; a cell that did not
+    finish shows its status and error."""
     by_ds: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         by_ds.setdefault(r["dataset"], []).append(r)
+    out = []
     for ds, drows in by_ds.items():
         sim = " (simulated)" if any(r["simulated"] for r in drows) else ""
-        lines += [f"### {ds}{sim}", "", "| method | kind | " + " | ".join(c[0] for c in MAIN_COLUMNS) + " |",
-                  "|---|---|" + "---|" * len(MAIN_COLUMNS)]
+        body = []
         for r in _order(drows, methods):
             if r["status"] != "FINISHED":
-                lines.append(f"| {r['method']} | {r['kind']} | {r['status']}: {r['error'][:80]} |" + " |" * (len(MAIN_COLUMNS) - 1))
+                body.append([(r["method"], False), (r["kind"], False), (f"{r['status']}: {r['error'][:80]}", False)]
+                            + [("", False)] * (len(MAIN_COLUMNS) - 1))
                 continue
-            lines.append(f"| {r['method']} | {r['kind']} | " + " | ".join(_fmt(r, k, f) for _, k, f in MAIN_COLUMNS) + " |")
+            body.append([(r["method"], False), (r["kind"], False)]
+                        + [(_fmt(r, k, f), False) for _, k, f in MAIN_COLUMNS])
         elsewhere = [f"{r['method']} on {r['train_dataset']}" for r in drows
-                     if r.get("train_dataset") and r["train_dataset"] != ds]
-        lines.append("")
-        if elsewhere:
-            lines += [f"Trained on another dataset, tested here: {', '.join(elsewhere)}.", ""]
+                     if r.get("train_dataset") and r["train_dataset"] != r.get("dataset_name", ds)]
+        out.append({"title": f"{ds}{sim}", "table": {"header": ["method", "kind"] + [c[0] for c in MAIN_COLUMNS],
+                                                     "body": body},
+                    "rows": [r for r in drows if r["status"] == "FINISHED"],
+                    "note": f"Trained on another dataset, tested here: {', '.join(elsewhere)}." if elsewhere else ""})
+    return out
+
+
+def markdown(runs, rows: list[dict[str, Any]], uri: str) -> str:
+    from .protocol import line, statistic
+    from .tables import SECTIONS, markdown_table, paper_tables
+
+    runs = runs if isinstance(runs, (list, tuple)) else [runs]
+    methods = method_order(runs)
+    lines = [f"# {title_of(runs)}", ""] + [f"- {s}" for s in suite_lines(runs, rows, uri)] + [""]
+    keys = {t: [k for _, k in cols] for t, cols, _, _ in SECTIONS}
+    lines += ["## Paper-style tables", "", "Best value of each column in bold (floor rows, the references every "
+              "method must beat, are never marked). Datasets marked simulated in the per-dataset tables below are "
+              "not real scans.", ""]
+    for title, t in paper_tables(rows, methods):
+        lines += [f"### {title}", ""] + markdown_table(t) + ["", line(t["rows"], statistic(keys[title])), ""]
+    lines += ["## Per dataset", ""]
+    for d in dataset_tables(rows, methods):
+        lines += [f"### {d['title']}", ""] + markdown_table(d["table"]) + [""]
+        if d["note"]:
+            lines += [d["note"], ""]
+        lines += [line(d["rows"], statistic([k for _, k, _ in MAIN_COLUMNS])), ""]
     return "\n".join(lines)
 
 
@@ -218,65 +273,132 @@ def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
         ax.set_title(title + " (mean over all pairs, lower is better)", fontsize=9)
     axes[0].legend(fontsize=7, ncol=min(4, len(datasets)))
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    import io
+
+    from ..cache import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
-    return path
+    return atomic_write_bytes(path, buf.getvalue())
 
 
-def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> Path | None:
+STEP_MSE_CAPTION = ("Per-step MSE^t of each model step against the teacher's, per method and dataset: box = IQR, line = "
+                    "median, whiskers = 1.5 IQR. The axis stops just above the highest whisker; outliers beyond it are "
+                    "drawn at its top edge as triangles, with their count.")
+
+
+def step_boxes(series: list[tuple[str, Any]]) -> tuple[list[dict[str, Any]], float]:
+    """Box statistics (1.5 IQR whiskers) of each series, and the axis top: 1.15 x the highest
+    upper whisker (the outliers above it are clipped to it and counted, not drawn to scale)."""
+    import numpy as np
+
+    stats = []
+    for label, v in series:
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        q1, med, q3 = np.percentile(v, [25, 50, 75])
+        iqr = q3 - q1
+        lo_f, hi_f = q1 - 1.5 * iqr, q3 + 1.5 * iqr
+        inside = v[(v >= lo_f) & (v <= hi_f)]
+        stats.append({"label": label, "q1": q1, "med": med, "q3": q3, "whislo": float(inside.min()),
+                      "whishi": float(inside.max()), "fliers": v[(v < lo_f) | (v > hi_f)]})
+    top = max(s["whishi"] for s in stats) if stats else 1.0
+    top = 1.15 * top if top > 0 else 1.0
+    return stats, top
+
+
+def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path | None, list[dict[str, Any]]]:
+    """Box plots of the per-step MSE^t (artifact ``step_mse.txt``), one per method and dataset (every
+    seed's steps pooled); outliers clipped at the axis top and marked. Returns the path (None: no
+    model logged steps) and the rows drawn."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    series = []
+    from ..cache import atomic_write_bytes
+
+    series, drawn = [], []
     for r in rows:
         if r["status"] != "FINISHED" or "step/mse_median" not in r:
             continue
-        try:
-            text = tracker.client.download_artifacts(r["run_id"], "step_mse.txt", dst_path=None)
-            vals = np.loadtxt(text, ndmin=1)
-        except Exception:  # noqa: BLE001 - a missing artifact is skipped, not fatal
-            continue
-        series.append((f"{r['method']}\n{r['dataset']}", vals))
+        parts = []
+        for rid in r.get("run_ids", [r["run_id"]]):
+            text = tracker.load_text(rid, "step_mse.txt")
+            if text and text.strip():
+                parts.append(np.loadtxt(io.StringIO(text), ndmin=1))
+        vals = np.concatenate(parts) if parts else np.zeros(0)
+        if np.isfinite(vals).any():
+            series.append((f"{r['method']}\n{r['dataset']}", vals))
+            drawn.append(r)
     if not series:
-        return None
-    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(series)), 4))
-    ax.boxplot([np.clip(v, 1e-12, None) for _, v in series], whis=1.5)
+        return None, []
+    stats, top = step_boxes(series)
+    fig, ax = plt.subplots(figsize=(max(7, 1.1 * len(series)), 4.5))
+    ax.bxp([{k: (np.minimum(v, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
+           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
+    for i, s in enumerate(stats, start=1):
+        over = int((s["fliers"] > top).sum())
+        if over:
+            ax.plot([i], [top], marker="^", color="crimson", markersize=7, clip_on=False, zorder=5)
+            ax.annotate(f"+{over} > {top:.3g}", (i, top), textcoords="offset points", xytext=(7, -10), fontsize=7,
+                        color="crimson")
+    ax.set_ylim(0, top)
     ax.set_xticks(range(1, len(series) + 1))
     ax.set_xticklabels([s for s, _ in series], rotation=45, ha="right", fontsize=7)
-    ax.set_yscale("log")
     ax.set_ylabel("MSE$^t$ per step (m$^2$)")
-    ax.set_title("Per-step error against the teacher (box: IQR, whiskers: 1.5 IQR)", fontsize=9)
+    ax.set_title("Per-step error against the teacher\n(box: IQR, whiskers: 1.5 IQR, "
+                 "\u25b2: outliers above the axis, with their count)", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
-    return path
+    return atomic_write_bytes(path, buf.getvalue()), drawn
 
 
 def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLike = "reports",
-           experiment: str = "bench") -> list[Path]:
-    """Render the suite's report; returns the paths written."""
+           experiment: str = "bench", name: str | None = None) -> list[Path]:
+    """Render the report of the suites ``suite`` (or of the suites that ran ``experiment=<name>``)
+    into ``out_dir``; returns the paths written (``index.html`` last). ``experiment`` is the MLflow
+    experiment that holds them."""
     import pandas as pd
 
     from ..cache import atomic_write_text
     from ..tracking import resolve_uri
+    from . import robustness
 
     uri = resolve_uri(uri)
-    tracker, runs, rows = load_suites(uri, suite, experiment)
+    tracker, runs, rows = load_suites(uri, suite, experiment, name)
     run = runs[0]
     if not rows:
         raise BenchError(f"suite {run.info.run_id} has no cells to report")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BenchError(f"bench report --out {out}: that is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     paths = [atomic_write_text(out / "suite.md", markdown(runs, rows, uri))]
-    csv = pd.DataFrame(rows).to_csv(index=False)
+    csv = pd.DataFrame([{k: v for k, v in r.items() if k != "data_setting"} for r in rows]).to_csv(index=False)
     paths.append(atomic_write_text(out / "suite.csv", csv))
     paths.append(atomic_write_text(out / "suite.tex", latex(rows)))
-    for p in (plot_rte_rre(rows, out / "rte_rre.png"), plot_step_mse(tracker, rows, out / "step_mse.png")):
-        if p is not None:
-            paths.append(p)
+    figures: list[dict[str, Any]] = []
+    done = [r for r in rows if r["status"] == "FINISHED"]
+    p = plot_rte_rre(rows, out / "rte_rre.png")
+    if p is not None:
+        figures.append({"path": p, "title": "RTE and RRE per method and dataset", "rows": done,
+                        "stat": "means over all test pairs", "caption": "RTE^GT (m, top) and RRE^GT (deg, bottom), "
+                        "mean over all test pairs, one bar per dataset; log axis."})
+    p, step_rows = plot_step_mse(tracker, rows, out / "step_mse.png")
+    if p is not None:
+        figures.append({"path": p, "title": "Per-step error against the teacher, MSE^t", "rows": step_rows,
+                        "stat": "every model step of every test pair", "caption": STEP_MSE_CAPTION})
+    figures += robustness.figures(tracker, rows, out, method_order(runs))
+    paths += [f["path"] for f in figures]
+    paths.append(atomic_write_text(out / "index.html", html_page(runs, rows, uri, figures)))
     try:  # the rendered report beside the suite's runs, as the parent runs' artifacts (report/)
         for r_ in runs:
             for p in paths:
@@ -284,3 +406,29 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
         print(f"bench: warning: could not attach the report to suite {run.info.run_id}: {e}", file=sys.stderr)
     return paths
+
+
+def html_page(runs, rows: list[dict[str, Any]], uri: str, figures: list[dict[str, Any]]) -> str:
+    """``index.html``: the tables of ``suite.md`` and every figure, each with its protocol."""
+    from .html import MISSING, Block, page
+    from .protocol import statistic
+    from .tables import SECTIONS, paper_tables
+
+    methods = method_order(runs)
+    keys = {t: [k for _, k in cols] for t, cols, _, _ in SECTIONS}
+    blocks = [Block("heading", "Paper-style tables"),
+              Block("note", f"Best value of each column in bold (floor rows are never marked); {MISSING}: no run "
+                            "of that method on that dataset; n/a: the run did not log that metric.")]
+    blocks += [Block("table", title, t["rows"], statistic(keys[title]), table=t)
+               for title, t in paper_tables(rows, methods, missing=MISSING)]
+    blocks.append(Block("heading", "Per dataset"))
+    for d in dataset_tables(rows, methods, missing=MISSING):
+        blocks.append(Block("table", d["title"], d["rows"], statistic([k for _, k, _ in MAIN_COLUMNS]), table=d["table"]))
+        if d["note"]:
+            blocks.append(Block("note", d["note"]))
+    if figures:
+        blocks.append(Block("heading", "Figures"))
+        blocks += [Block("figure", f["title"], f["rows"], f["stat"], image=f["path"], caption=f["caption"])
+                   for f in figures]
+    return page(f"bench report: {title_of(runs)}" if len(runs) <= 3 else f"bench report: {len(runs)} suites",
+                [t.replace("`", "").replace("**", "") for t in suite_lines(runs, rows, uri)], blocks)

@@ -49,16 +49,31 @@ def _fmt(v: float | None) -> str:
     return f"{v:.3f}" if a < 10 else f"{v:.1f}"
 
 
-def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool | Sequence[bool],
-         methods: Sequence[str], datasets: Sequence[str]) -> list[str]:
-    """Markdown lines: rows = methods, columns = datasets x metrics, best per column in bold
-    (``lower_is_better``: one flag for every column, or one per column)."""
+def cell_text(row: dict[str, Any] | None, key: str, fmt=None, missing: str = "n/a") -> str:
+    """One value as shown: ``missing`` where there is no run, ``n/a`` where the run did not log
+    the metric, ``mean ± std`` where several seeds ran (``<key>#std``)."""
+    if row is None:
+        return missing
+    fmt = fmt or _fmt
+    v = _num(row.get(key))
+    if v is None:
+        return "n/a"
+    s = fmt(v)
+    std = _num(row.get(f"{key}#std"))
+    return f"{s} ± {fmt(std)}" if std is not None else s
+
+
+def table(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool | Sequence[bool],
+          methods: Sequence[str], datasets: Sequence[str], missing: str = "n/a") -> dict[str, Any]:
+    """A wide table: rows = methods, columns = datasets x metrics, best per column marked
+    (``lower_is_better``: one flag for every column, or one per column). Returns
+    ``{"header": [...], "body": [[(text, best), ...], ...], "rows": the cells it shows}``;
+    a (method, dataset) with no finished run shows ``missing``."""
     lower = ([bool(lower_is_better)] * len(columns) if isinstance(lower_is_better, bool)
              else [bool(v) for v in lower_is_better])
     cell = {(r["method"], r["dataset"]): r for r in rows if r.get("status") == "FINISHED"}
     floors = {r["method"] for r in rows if r.get("kind") == "floor"}  # reference rows: never "best"
-    header = "| method | " + " | ".join(f"{ds} {c}" for ds in datasets for c, _ in columns) + " |"
-    lines = [header, "|---|" + "---|" * (len(datasets) * len(columns))]
+    header = ["method"] + [f"{ds} {c}" for ds in datasets for c, _ in columns]
     best: dict[tuple[str, str], float] = {}
     for ds in datasets:
         for (_, key), low in zip(columns, lower):
@@ -66,26 +81,41 @@ def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_i
             vals = [v for v in vals if v is not None and not (key == "model/params" and v == 0)]
             if len(vals) > 1 and key != "step/mse_outliers":
                 best[(ds, key)] = min(vals) if low else max(vals)
+    body = []
     for m in methods:
-        parts = []
+        parts = [(m, False)]
         for ds in datasets:
             for _, key in columns:
-                v = _num(cell[(m, ds)].get(key)) if (m, ds) in cell else None
-                s = _fmt(v)
-                if v is not None and best.get((ds, key)) == v and m not in floors:
-                    s = f"**{s}**"
-                parts.append(s)
-        lines.append(f"| {m} | " + " | ".join(parts) + " |")
+                r = cell.get((m, ds))
+                v = _num(r.get(key)) if r is not None else None
+                parts.append((cell_text(r, key, missing=missing),
+                              v is not None and best.get((ds, key)) == v and m not in floors))
+        body.append(parts)
+    shown = [cell[(m, ds)] for m in methods for ds in datasets if (m, ds) in cell]
+    return {"header": header, "body": body, "rows": shown}
+
+
+def markdown_table(t: dict[str, Any]) -> list[str]:
+    """Markdown lines of a :func:`table` (best values in bold)."""
+    lines = ["| " + " | ".join(t["header"]) + " |", "|---|" + "---|" * (len(t["header"]) - 1)]
+    for parts in t["body"]:
+        lines.append("| " + " | ".join(f"**{s}**" if b else s for s, b in parts) + " |")
     return lines
 
 
-def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> list[str]:
-    """Every section that has data, as Markdown lines."""
+def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool | Sequence[bool],
+         methods: Sequence[str], datasets: Sequence[str]) -> list[str]:
+    """Markdown lines of :func:`table`."""
+    return markdown_table(table(rows, columns, lower_is_better, methods, datasets))
+
+
+def paper_tables(rows: list[dict[str, Any]], method_order: Sequence[str], missing: str = "n/a") -> list[tuple[str, dict[str, Any]]]:
+    """Every section that has data: ``[(title, table), ...]`` (see :func:`table`)."""
     datasets = sorted({r["dataset"] for r in rows}, key=_dataset_key)
     present = {r["method"] for r in rows}
     methods = [m for m in method_order if m in present] + sorted(present - set(method_order))
     taught = [m for m in methods if any(r["method"] == m and r.get("teacher") for r in rows)]
-    out: list[str] = []
+    out: list[tuple[str, dict[str, Any]]] = []
     for title, columns, lower, which in SECTIONS:
         if which == "learned":
             ms = [m for m in methods if any(r["method"] == m and r.get("kind") == "learned" for r in rows)]
@@ -97,7 +127,15 @@ def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> l
         keys = [k for _, k in columns]
         if not ms or not any(_num(r.get(k)) is not None for r in rows if r["method"] in ms for k in keys):
             continue
-        out += [f"### {title}", ""] + wide(rows, columns, lower, ms, datasets) + [""]
+        out.append((title, table(rows, columns, lower, ms, datasets, missing)))
+    return out
+
+
+def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> list[str]:
+    """Every section that has data, as Markdown lines."""
+    out: list[str] = []
+    for title, t in paper_tables(rows, method_order):
+        out += [f"### {title}", ""] + markdown_table(t) + [""]
     return out
 
 
