@@ -147,6 +147,75 @@ def test_padding_does_not_change_the_registration(trained):
     assert torch.allclose(l1, l2, rtol=1e-5)
 
 
+@pytest.mark.parametrize("norm,weighting,proximity", [("batch", "mask", False), ("instance", "slack", False),
+                                                      ("pair", "mask", False), ("batch", "confidence", True),
+                                                      ("pair", "confidence", True)])
+def test_every_norm_and_head_ignores_padding(norm, weighting, proximity):
+    pairs = make_split(_cfg(), 8, 1, "train")
+    m = _fit(DCP(**{**TINY, "steps": 3, "norm": norm, "weighting": weighting, "proximity": proximity}), pairs)
+    b = _padded_batch()
+    pad_s, pad_t = ~b.src_mask[..., None], ~b.tgt_mask[..., None]
+    moved = b.replace(src=torch.where(pad_s, torch.randn_like(b.src) * 1e3, b.src), tgt=b.tgt - 1e4 * pad_t)
+    assert torch.allclose(m.register(moved).T_tgt_src, m.register(b).T_tgt_src, atol=1e-5)
+
+
+class _FixedLogits(torch.nn.Module):
+    """Stands in for the confidence MLP: the same logit per source point whatever the cue."""
+
+    def __init__(self, logits):
+        super().__init__()
+        self.logits = logits
+
+    def forward(self, cue):
+        return self.logits[..., None].to(cue.dtype).expand(*cue.shape[:-1], 1)
+
+
+def test_confidence_weights_are_the_procrustes_weights(monkeypatch):
+    """``weighting: confidence``: a point whose confidence is ~0 leaves the pass's transform
+    as if it were absent from Procrustes, one with confidence ~1 counts fully."""
+    from bench.methods.dcp.model import DCPNet
+    torch.manual_seed(0)
+    net = DCPNet(16, (8, 8, 16, 16), 4, 1, 2, 32, iterations=1, weighting="confidence").eval()
+    b = _padded_batch(B=2, n_real=(12, 12), N=12)
+    sm, tm = b.masks()
+    src, tgt, _ = normalise(b.src, b.tgt, sm, tm)
+    logits = torch.full((2, 12), 30.0)
+    logits[:, :4] = -30.0  # the first four source points: confidence ~ 0
+    net.confidence = _FixedLogits(logits)
+    captured = {}
+    real = G.procrustes
+
+    def spy(x, corr, w):
+        captured.update(x=x.detach(), corr=corr.detach(), w=w.detach())
+        return real(x, corr, w)
+
+    import bench.methods.dcp.model as model_module
+    monkeypatch.setattr(model_module.G, "procrustes", spy)
+    with torch.no_grad():
+        Ts, _, _ = net(src, tgt, sm, tm)
+    monkeypatch.undo()
+    w = captured["w"]
+    assert (w[:, :4] < 1e-12).all() and torch.allclose(w[:, 4:], torch.ones(2, 8))
+    kept, _ = G.procrustes(captured["x"][:, 4:], captured["corr"][:, 4:])
+    assert torch.allclose(Ts[0], kept, atol=1e-5)
+    everything, _ = G.procrustes(captured["x"], captured["corr"])
+    assert not torch.allclose(Ts[0], everything, atol=1e-3)  # the weights did change the answer
+
+
+def test_augmentation_keeps_the_ground_truth_consistent():
+    b = _padded_batch()
+    m = DCP(**{**TINY, "augment_mirror": True, "augment_yaw_deg": 180.0, "augment_rotation_deg": 30.0,
+               "augment_drop": 0.5})
+    a = m.augment(b, torch.Generator().manual_seed(0))
+    assert torch.allclose(torch.det(a.T_gt[:, :3, :3]), torch.ones(3), atol=1e-5)
+    moved = G.apply_transform(a.T_gt, a.src)
+    for i in range(3):
+        assert (a.src_mask[i] <= b.src_mask[i]).all() and a.src_mask[i].sum() >= 3
+        d = torch.cdist(moved[i][a.src_mask[i]], a.tgt[i][b.tgt_mask[i]]).min(-1).values
+        assert d.max() < 1e-4
+    assert m.augment(b, None) is b  # validation: no augmentation
+
+
 def test_checkpoint_round_trip_gives_identical_predictions(trained):
     m, _ = trained
     buf = io.BytesIO()

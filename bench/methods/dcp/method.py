@@ -8,9 +8,13 @@ Adapted (the paper's "Learned Baselines"): input-aware k (never above a padded c
 real points), soft correspondences, ``iterations`` circular passes on the progressively
 moved source with the loss on every accumulated transform, no cycle consistency;
 per-pair normalised inputs (shared scale, translation in normalised units in the loss),
-the final transform in metres. Beyond the paper, both measured on street_sim: per-pair
-instead of batch statistics in DGCNN's norms (``norm``, ``layers.py``) and a "no match"
-slack in the soft assignment (``weighting``, ``model.py``). See ``layers.py``, ``model.py``.
+the final transform in metres. Beyond the paper, all measured on street_sim (see
+``model.py``, ``layers.py`` and reports/baselines/dcp.md): per-pair instead of batch
+statistics in DGCNN's norms (``norm``), a learned per-point confidence as each source point's
+Procrustes weight (``weighting: confidence``; DCP weighs every point alike, which partial
+overlap punishes), a learned per-pass proximity term in the match logits (``proximity``),
+training augmentation (``augment_*``) and a weight on the loss's rotation term
+(``rotation_weight``, 1 as in DCP).
 """
 from __future__ import annotations
 
@@ -37,15 +41,23 @@ class DCP(LearnedMethod):
         k: neighbours per point at most (DCP: 20); each cloud uses ``min(k, real - 1)``.
         n_blocks, n_heads, ff_dims: Transformer layers, heads, feed-forward width (1, 4, 1024).
         iterations: circular passes (the paper: 5).
-        detach: stop gradients through the previous iterations' estimate.
-        weighting: ``mask`` (DCP: every real source point alike in Procrustes) or ``slack`` (a
-            learned "no match" logit joins each source point's softmax; its match is the
-            normalised mix of targets and its Procrustes weight the mass on real targets).
-        norm: DGCNN's norm: ``pair`` (statistics per pair), ``instance`` (per cloud) or ``batch``
-            (DCP's batch norm, masked); see ``layers.py``.
-        learn_scale: learn a multiplier of DCP's ``1/sqrt(d)`` similarity scale (init 1).
+        detach: stop gradients through the previous iterations' estimate (not in DCP, whose
+            passes are this adaptation's; default False: gradients flow through every pass).
+        weighting: each source point's Procrustes weight: ``mask`` (DCP: every real source
+            point alike), ``slack`` (not in DCP: a learned "no match" logit joins each source
+            point's softmax; its match is the normalised mix of targets and its weight the mass
+            on real targets; measured ineffective once trained, see ``model.py``) or
+            ``confidence`` (not in DCP, the default: DCP's soft match, weighted by a learned
+            sigmoid of the point's feature, its residual to the match and the match's peak).
+        norm: DGCNN's norm: ``pair`` (not in DCP, the default: statistics per pair),
+            ``instance`` (not in DCP: per cloud) or ``batch`` (DCP's batch norm, masked); see
+            ``layers.py``.
+        proximity: not in DCP: add ``-beta_k |x_i - y_j|^2`` to pass ``k``'s match logits
+            (``beta_k`` learned, normalised units), so nearer targets score higher.
         augment_mirror, augment_yaw_deg, augment_rotation_deg, augment_drop: training
-            augmentation (see :meth:`augment`).
+            augmentation (see :meth:`augment`; DCP draws fresh random transforms of ModelNet
+            shapes instead); all off by default.
+        rotation_weight: weight of the loss's rotation term (DCP: 1, the default).
         **train: ``use_features`` and :class:`bench.train.TrainConfig` keys.
     """
 
@@ -57,10 +69,12 @@ class DCP(LearnedMethod):
 
     def __init__(self, hidden: int = 512, channels=(64, 64, 128, 256), k: int = 20, n_blocks: int = 1,
                  n_heads: int = 4, ff_dims: int = 1024, iterations: int = 5, detach: bool = False,
-                 weighting: str = "slack", norm: str = "pair", learn_scale: bool = False, augment_mirror: bool = False,
+                 weighting: str = "confidence", norm: str = "pair", proximity: bool = False,
+                 augment_mirror: bool = False,
                  augment_yaw_deg: float = 0.0, augment_rotation_deg: float = 0.0, augment_drop: float = 0.0,
-                 **train: Any):
+                 rotation_weight: float = 1.0, **train: Any):
         super().__init__(**train)
+        self.rotation_weight = float(rotation_weight)
         self.augment_rotation_deg, self.augment_drop = float(augment_rotation_deg), float(augment_drop)
         self.augment_mirror, self.augment_yaw_deg = bool(augment_mirror), float(augment_yaw_deg)
         heads = int(n_heads)
@@ -69,11 +83,12 @@ class DCP(LearnedMethod):
         self.hparams = {"emb_dims": int(hidden), "channels": [int(c) for c in channels], "k": int(k),
                         "n_blocks": int(n_blocks), "n_heads": heads, "ff_dims": int(ff_dims),
                         "iterations": int(iterations), "detach": bool(detach),
-                        "weighting": str(weighting), "norm": str(norm), "learn_scale": bool(learn_scale)}
+                        "weighting": str(weighting), "norm": str(norm), "proximity": bool(proximity)}
 
     def key_parts(self) -> Mapping[str, Any]:
         return {**self.hparams, "augment_rotation_deg": self.augment_rotation_deg, "augment_drop": self.augment_drop,
-                "augment_mirror": self.augment_mirror, "augment_yaw_deg": self.augment_yaw_deg}
+                "augment_mirror": self.augment_mirror, "augment_yaw_deg": self.augment_yaw_deg,
+                "rotation_weight": self.rotation_weight}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         return DCPNet(**args)
@@ -155,7 +170,7 @@ class DCP(LearnedMethod):
         for i, T in enumerate(Ts):
             rot = (T[:, :3, :3].transpose(1, 2) @ R_gt - eye).square().sum((-1, -2))
             tr = (T[:, :3, 3] - t_gt).square().sum(-1)
-            total = total + ((rot + tr) * w).sum()
+            total = total + ((self.rotation_weight * rot + tr) * w).sum()
             if i == len(Ts) - 1:
                 figures = {"loss_rot": float((rot * w).sum().detach()), "loss_trans": float((tr * w).sum().detach())}
         return total, {"loss": float(total.detach()), **figures}
