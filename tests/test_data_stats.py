@@ -62,3 +62,22 @@ def test_data_stats_cli_on_the_simulator(tmp_path, capsys):
 def test_data_stats_cli_bad_override(tmp_path, capsys):
     assert cli.main(["stats", "street_sim", "--out", str(tmp_path), "--set", "frame_protocol=nope"]) == 2
     assert "frame_protocol must be one of" in capsys.readouterr().err
+
+
+def test_data_stats_cli_kitti00_profile(tmp_path, capsys):
+    rc = cli.main(["stats", "street_sim", "--preset", "quick", "--out", str(tmp_path), "--set", "profile=kitti00",
+                   "--set", "sizes={train: 2, val: 2, test: 6}", "--set", "pairs_per_street=6"])
+    assert rc == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(rows) == {"street_sim-kitti00@1.6", "street_sim-kitti00@11.3", "street_sim-kitti00@24"}
+    assert all(r["pairs"] == 6 and r["objects_per_scan"] > 30 for r in rows.values())
+    assert cli.main(["stats", "street_sim", "--out", str(tmp_path), "--set", "profile=nope"]) == 2
+    assert "profile must be one of legacy, kitti00" in capsys.readouterr().err
+
+
+def test_bench_data_stats_runs_from_the_top_level_cli(tmp_path, capsys):
+    """`bench data stats` goes through bench.cli, which calls bench.data.cli.run for every data command."""
+    from bench.cli import main
+
+    assert main(["data", "stats", "street_sim", "--out", str(tmp_path), "--set", "sizes={train: 4, val: 4, test: 4}"]) == 0
+    assert "street_sim@11.3" in capsys.readouterr().out

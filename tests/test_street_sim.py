@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from scipy.spatial import cKDTree
 
@@ -87,3 +88,110 @@ def test_geotransformer_protocol_pairs_are_about_ten_metres_apart(tmp_path):
     streets = {k: {i.split("/")[1] for i in v.ids} for k, v in sp.items()}
     assert streets["train"] and streets["test"]  # split names prefix ids: train/, val/, test/ use separate streets
     assert all(i.startswith("test/") for i in sp.test.ids) and all(i.startswith("train/") for i in sp.train.ids)
+
+
+# --- profiles (issue 12 item 4): legacy pinned, kitti00 calibrated on SemanticKITTI sequence 00 -----------------------
+
+#: computed from the code before profiles existed (seed 3, SMALL): test ids, sum of T_gt / src of the test split, sum
+#: of the train split's targets, and the cache file name
+LEGACY_SEED3 = {
+    "street_sim@1.6": (["test/street1/00183-00185", "test/street1/00004-00006", "test/street1/00171-00173"],
+                       6.894418433075771, 2091.6628460884094, -179.8631547689438),
+    "street_sim@11.3": (["test/street1/00413-00427", "test/street1/00613-00627", "test/street1/00216-00230"],
+                        -23.240077804774046, 1290.6489013433456, 502.5567715167999),
+    "street_sim@24": (["test/street1/00192-00220", "test/street1/00585-00613", "test/street1/00108-00137"],
+                      -56.53670324385166, 715.5214707609266, 29.202111333608627),
+}
+
+#: ``bench data stats kitti_objects --root ../shared/data/semantickitti --geometry-only --sequences 00``
+#: (paper preset, seed 0, test split = every pair; 29 / 21 / 7 pairs): per band objects per scan, NN spacing (m),
+#: height (m, sensor frame), identity RTE (m) and RRE (deg); "all": the 31 distinct scans (frames 0-30) pooled
+REAL_00 = {
+    "1.6": {"objects_per_scan": 73.0, "nn_spacing_m": 2.8523, "height_m": -0.3955, "motion_m": 1.7201, "motion_deg": 0.3344},
+    "11.3": {"objects_per_scan": 72.0, "nn_spacing_m": 2.8921, "height_m": -0.6782, "motion_m": 11.1649, "motion_deg": 1.3159},
+    "24": {"objects_per_scan": 68.0, "nn_spacing_m": 2.8359, "height_m": -0.9191, "motion_m": 23.2753, "motion_deg": 2.7819},
+    "all": {"objects_per_scan": 74.0, "nn_spacing_m": 2.8523, "height_m": -0.3911},
+}
+
+
+def _rel(sim, real, key):
+    scale = max(abs(real), 0.5) if key == "height_m" else abs(real)  # as bench.data.stats.compare
+    return abs(sim - real) / scale
+
+
+def test_legacy_profile_is_unchanged(tmp_path):
+    for cfg in (SMALL, {**SMALL, "profile": "legacy"}):
+        out = ss.build(cfg, seed=3, cache_dir=tmp_path / str(len(cfg)), progress=False)
+        assert set(out) == set(LEGACY_SEED3)
+        for name, (ids, tsum, ssum, tgsum) in LEGACY_SEED3.items():
+            sp = out[name]
+            assert list(sp.test.ids) == ids and "profile" not in sp.test.meta
+            assert float(sp.test.T_gt.double().sum()) == pytest.approx(tsum, abs=1e-9)
+            assert float(sp.test.src.double().sum()) == pytest.approx(ssum, abs=1e-9)
+            assert float(sp.train.tgt.double().sum()) == pytest.approx(tgsum, abs=1e-9)
+        assert [p.name for p in (tmp_path / str(len(cfg)) / "street_sim").iterdir()] == ["splits-5173ddf9e54f23e8.pt"]
+    # the yaml's `profile: legacy` hashes as before it existed (the cache of `bench data stats street_sim --preset quick`)
+    from bench.data import cli
+    cfg = ss.builder_cfg(dict(cli.stats_config("street_sim", "quick", None, False, None, {})), "street_sim")
+    assert cfg["profile"] == "legacy" and ss.cache_key(cfg, 0) == "0ce8df76c55f1286"
+    assert ss.cache_key({**cfg, "profile": "kitti00"}, 0) != "0ce8df76c55f1286"
+
+
+def test_profile_is_checked(tmp_path):
+    from bench.api import BenchError
+
+    with pytest.raises(BenchError, match="profile must be one of legacy, kitti00, got 'kitti'"):
+        ss.build({**SMALL, "profile": "kitti"}, seed=0, cache_dir=tmp_path, progress=False)
+
+
+def _kitti00_stats(tmp_path, extra=None):
+    from bench.data import cli
+    from bench.data.stats import pairset_stats
+
+    cfg = cli.stats_config("street_sim", "quick", None, False, None,
+                           {"profile": "kitti00", "sizes": {"train": 2, "val": 2, "test": 48}, "pairs_per_street": 8,
+                            **(extra or {})})
+    out = ss.build(ss.builder_cfg(cfg, "street_sim"), seed=0, cache_dir=tmp_path, progress=False)
+    return out, {name: pairset_stats(sp.test) for name, sp in out.items()}
+
+
+def test_kitti00_profile_matches_the_real_scans(tmp_path):
+    out, rows = _kitti00_stats(tmp_path)
+    assert set(rows) == {"street_sim-kitti00@1.6", "street_sim-kitti00@11.3", "street_sim-kitti00@24"}
+    for name, r in rows.items():
+        band = name.split("@")[1]
+        meta = out[name].test.meta
+        assert meta["profile"] == "kitti00" and "kitti00" in meta["description"] and meta["simulated"]
+        for key in ("objects_per_scan", "nn_spacing_m", "motion_m", "motion_deg"):
+            assert _rel(r[key], REAL_00[band][key], key) <= 0.2, (name, key, r[key], REAL_00[band][key])
+        # heights: the pooled 31 scans (and the 1.6 m band, 29 of them); the 11.3 m / 24 m bands' targets are the
+        # last 16 / 2 scans of the 31 (-0.68 / -0.92 m), which no stationary street matches together with -0.40 m
+        assert _rel(r["height_m"], REAL_00["all"]["height_m"], "height_m") <= 0.2, (name, r["height_m"])
+        assert _rel(r["height_m"], REAL_00["1.6"]["height_m"], "height_m") <= 0.2, (name, r["height_m"])
+    legacy = {"1.6": 4.88, "11.3": 4.71, "24": 5.04}  # legacy NN spacing (reports/calibration.md): far off
+    assert all(_rel(legacy[b], REAL_00[b]["nn_spacing_m"], "nn_spacing_m") > 0.5 for b in legacy)
+
+
+def test_kitti00_profile_names_itself_with_a_frame_protocol(tmp_path):
+    cfg = {**SMALL, "profile": "kitti00", "frame_protocol": "paper"}
+    out = ss.build(cfg, seed=0, cache_dir=tmp_path, progress=False)
+    assert set(out) == {"street_sim-kitti00-paper@1.6", "street_sim-kitti00-paper@11.3", "street_sim-kitti00-paper@24"}
+    meta = out["street_sim-kitti00-paper@1.6"].test.meta
+    assert meta["profile"] == "kitti00" and meta["frame_protocol"] == "paper"
+
+
+REAL_ROOT = __import__("pathlib").Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "semantickitti"
+
+
+@pytest.mark.skipif(not (REAL_ROOT / "sequences" / "00" / "velodyne").is_dir(), reason="real scans not present")
+def test_real_constants_still_hold(tmp_path):
+    """REAL_00 recomputed from the scans (when ../shared/data is there), as ``bench data stats kitti_objects``."""
+    from bench.data import cli, registry
+    from bench.data.stats import pairset_stats
+
+    cfg = cli.stats_config("kitti_objects", "paper", str(REAL_ROOT), True, ["00"], {})
+    out = registry.build("kitti_objects", cfg, 0, tmp_path, progress=False)
+    for name, sp in out.items():
+        r, want = pairset_stats(sp.test), REAL_00[name.split("@")[1]]
+        for key, v in want.items():
+            assert r[key] == pytest.approx(v, abs=0.01), (name, key)

@@ -39,7 +39,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     st.add_argument("--out", default=".bench/cache", help="cache folder")
     st.add_argument("--geometry-only", action="store_true")
     st.add_argument("--sequences", nargs="+")
-    st.add_argument("--preset", choices=["quick", "paper"], default="paper")
+    st.add_argument("--preset", choices=["quick", "paper"], default="quick",
+                    help="split sizes (default quick; paper builds 1000 pairs a band with every object a node: GBs)")
     st.add_argument("--seed", type=int, default=0)
     st.add_argument("--split", default="test", help="which split's pairs (default test; kitti split: all puts every pair there)")
     st.add_argument("--set", action="append", default=[], metavar="KEY=YAML",
@@ -90,6 +91,8 @@ def run_stats(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "data_command", None) == "stats":  # the top-level CLI calls run() for every data command
+        return run_stats(args)
     from ..config import data_config
     from .kitti_objects import build
 
