@@ -60,12 +60,21 @@ def test_conformance(name, data, tmp_path):
     assert r.ok.all()
     plus = name.endswith("_plus")
     assert torch.equal(r.steps, r.info["hint_steps"] + (1 if plus else 0))
-    # the transform is the SVD fit of the predicted moved source
-    from bench.geometry import apply_transform
+    # the transform is the (weighted) SVD fit of the predicted moved source, and no worse a fit of it than any
+    # nearby rigid motion
+    from bench.geometry import apply_transform, make_transform, procrustes, random_rotation
 
-    resid = (apply_transform(r.T_tgt_src, b.src) - r.src_final).norm(dim=-1).mean()
-    rigid = (r.src_final - r.src_final.mean(1, keepdim=True)).norm(dim=-1).mean()
-    assert resid <= rigid + 1e-3
+    w = r.info["weights"]
+    assert (w >= 0).all() and (w[~b.masks()[0]] == 0).all()
+    T, _ = procrustes(b.src, r.src_final, w)
+    torch.testing.assert_close(r.T_tgt_src, T)
+
+    def cost(T):
+        return ((apply_transform(T, b.src) - r.src_final).square().sum(-1) * w).sum()
+
+    g = torch.Generator().manual_seed(0)
+    nudge = make_transform(random_rotation(B, 2.0, generator=g), 0.1 * torch.randn(B, 3, generator=g))
+    assert cost(r.T_tgt_src) <= cost(nudge @ r.T_tgt_src) + 1e-4
     assert m.num_parameters() > 0
 
 
@@ -185,3 +194,28 @@ def test_plus_model_with_descriptor_options_beats_its_teacher_at_large_rotations
     assert float(M.rre_deg(teacher, b.T_gt).mean()) > 10  # the regime: ICP fails on many pairs
     assert float(M.rre_deg(model, b.T_gt).mean()) < 0.5 * float(M.rre_deg(teacher, b.T_gt).mean())
     assert float(M.rte_m(model, b.T_gt).mean()) < float(M.rte_m(teacher, b.T_gt).mean())
+
+
+@pytest.mark.slow
+def test_plus_model_with_the_papers_inputs_beats_the_identity():
+    """Issue 11, item 5 in miniature (synthetic 45 deg / 10 m, 16 points, 200 steps): with the paper's
+    inputs, a + model whose final positions are read off its final correspondences ends nearer the
+    ground truth than not moving, on RTE and RRE; the regressed output (the paper's) measured 10.5 m /
+    27.5 deg here against the identity's 7.5 / 25.7, the pointer 3.5 / 12.1."""
+    from bench import metrics as M
+
+    cfg = dict(DEFAULTS, num_points=16, rotation_max_deg=45.0, translation_max_m=10.0)
+    train_set, test = make_split(cfg, 128, 0, "train"), make_split(cfg, 32, 1, "test")
+    b = test.batch(slice(0, len(test)))
+    eye = torch.eye(4).expand(len(test), 4, 4)
+    errs = {}
+    for out in ("pointer", "offset"):
+        m = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick", {
+            "hidden": 16, "steps": 200, "max_iterations": 5, "val_every": 1000, "checkpoint_every": 1000,
+            "out_positions": out}))
+        m.fit(train_set, None, FitContext(seed=0, progress=False))
+        T = m.register(b).T_tgt_src
+        errs[out] = (float(M.rte_m(T, b.T_gt).mean()), float(M.rre_deg(T, b.T_gt).mean()))
+    rte0, rre0 = float(M.rte_m(eye, b.T_gt).mean()), float(M.rre_deg(eye, b.T_gt).mean())
+    assert errs["pointer"][0] < 0.7 * rte0 and errs["pointer"][1] < 0.7 * rre0, (errs, rte0, rre0)
+    assert errs["pointer"][0] < errs["offset"][0] and errs["pointer"][1] < errs["offset"][1], errs

@@ -2,7 +2,7 @@
 (the paper's runtime/parameters table: NAR-P2Pv2+ 0.02 s against DCP 0.03 s and
 GeoTransformer 0.13 s, on a GPU).
 
-    python -m bench.perf.learned [--pairs 16] [--points 64] [--batch 1] [--repeats 3] [--threads 1]
+    python -m bench.perf.learned [--pairs 16] [--points 64] [--batch 1] [--repeats 3] [--threads 1] [--profile 5]
 
 Each model is built at its paper sizes with the seed's initial weights (the architecture's
 cost, not a trained model's accuracy: a paper-scale training is a GPU job) and registers the
@@ -11,7 +11,9 @@ best of ``--repeats``. A NAR model's time depends on how many processor steps it
 untrained stop flag stops at random, so NAR models run the teacher's full trajectory length
 here: their stop head is set to never fire, so each runs its full ``max_steps`` (the teacher's
 trajectory length at the paper's 30 iterations plus the ground-truth step), the upper end of its
-cost; a trained model that stops earlier is faster. Ratios are against ``naricp_p2pv2_plus``.
+cost; a trained model that stops earlier is faster (``s_per_step`` gives the cost of one step).
+For NAR models ``top_ops`` names the operators that take most of one register call (torch's
+profiler, self CPU time), i.e. what dominates. Ratios are against ``naricp_p2pv2_plus``.
 The last line of output is one JSON object.
 """
 from __future__ import annotations
@@ -33,6 +35,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--methods", nargs="*", default=list(LEARNED))
+    ap.add_argument("--profile", type=int, default=5, metavar="K",
+                    help="for each NAR model, the K operators that take most of one register call (0: off)")
     a = ap.parse_args(argv)
     os.environ["OMP_NUM_THREADS"] = str(a.threads)
     import torch
@@ -66,6 +70,10 @@ def main(argv: list[str] | None = None) -> dict:
             best = min(best, (time.perf_counter() - t0) / len(pairs))
             steps = None if r.steps is None else float(r.steps.double().mean())
         rows[name] = {"s_per_pair": best, "params": m.num_parameters(), "steps": steps}
+        if steps:
+            rows[name]["s_per_step"] = best / steps
+        if stop is not None and a.profile > 0:
+            rows[name]["top_ops"] = _top_ops(lambda: m.register(pairs.batch(slice(0, a.batch))), a.profile)
         print(f"{name:22s} {best * 1e3:9.2f} ms/pair  {m.num_parameters():>12,d} params"
               + (f"  {steps:.1f} steps" if steps is not None else ""), flush=True)
     ref = rows.get("naricp_p2pv2_plus", {}).get("s_per_pair")
@@ -75,6 +83,18 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"benchmark": "learned", "threads": a.threads, "points": a.points, "batch": a.batch, "methods": rows}
     print(json.dumps(out))
     return out
+
+
+def _top_ops(call, k: int) -> list[dict]:
+    """The ``k`` operators with the most self CPU time in one ``call()``, with their share."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        call()
+    events = [e for e in prof.key_averages() if e.self_cpu_time_total > 0]
+    total = sum(e.self_cpu_time_total for e in events) or 1.0
+    events.sort(key=lambda e: -e.self_cpu_time_total)
+    return [{"op": e.key, "share": round(e.self_cpu_time_total / total, 3), "calls": e.count} for e in events[:k]]
 
 
 if __name__ == "__main__":

@@ -114,7 +114,8 @@ class Decoders(nn.Module):
         weight of its final position in the transform recovery ``(B, N)`` (1 for the offset
         decoder; the pointer's largest probability for the pointer decoder, 0 on padding).
         ``tgt_s (B, M, 3)``, the scaled target, is needed by the pointer position decoder;
-        ``hard`` decodes its pointer by argmax (inference) instead of the softmax average."""
+        ``hard`` decodes its pointer by argmax (inference) instead of the softmax average (a pair whose
+        argmax names fewer than 3 distinct targets keeps its current moved source instead)."""
         N = e_t.shape[1]
         hs, ht = h_t[:, :N], h_t[:, N:]
         mask = torch.cat([src_mask, tgt_mask], 1)
@@ -143,6 +144,13 @@ class Decoders(nn.Module):
             out_w = conf * src_mask
             if hard:  # CLRS decodes pointers by argmax at evaluation
                 out_src = torch.gather(tgt_s, 1, j[..., None].expand(-1, -1, 3))
+                # ... except where the argmax names fewer than 3 distinct targets (an undertrained model):
+                # those positions leave the transform undetermined, so the pair keeps its current moved
+                # source (the last hint's), uniformly weighted
+                hits = torch.zeros_like(q).scatter_(2, j[..., None], 1.0) * src_mask[..., None]
+                enough = ((hits.amax(1) > 0).sum(1) >= 3)[:, None]
+                out_src = torch.where(enough[..., None], out_src, cur_src)
+                out_w = torch.where(enough, out_w, src_mask.to(out_w.dtype))
             else:
                 out_src = q @ tgt_s
         out_prob = adj_probabilities(out_logits, src_mask, tgt_mask, self.adj_decoder)

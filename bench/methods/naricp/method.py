@@ -192,7 +192,8 @@ class NARICP(LearnedMethod):
         return Registration(
             T_tgt_src=T, ok=ok, src_final=src_final, adj=r["adj"], steps=r["steps"], trace=trace,
             trace_steps=trace_steps, seconds=time.perf_counter() - t0,
-            info={"trace_steps": trace_steps, "hint_steps": r["hint_steps"], "stop_prob": r["stop_prob"]},
+            info={"trace_steps": trace_steps, "hint_steps": r["hint_steps"], "stop_prob": r["stop_prob"],
+                  "weights": w},
         )
 
     def _trace(self, r: dict[str, Tensor], sm: Tensor) -> tuple[Tensor, Tensor]:
