@@ -51,7 +51,8 @@ def main(argv: list[str] | None = None) -> dict:
     tiny = make_split(cfg, 8, 1, "train")
     rows: dict[str, dict] = {}
     for name in a.methods:
-        over = {"steps": 1, "val_every": 10**6, "checkpoint_every": 10**6}
+        # one optimiser step builds the paper-size model (epochs off: a paper preset may train by epochs)
+        over = {"steps": 1, "epochs": None, "val_every": 10**6, "checkpoint_every": 10**6}
         m = create(name, "paper", **over)
         m.fit(tiny, None, FitContext(seed=0, progress=False))  # builds the paper-size model (one step)
         stop = getattr(getattr(m.model, "decoders", None), "stop", None)
