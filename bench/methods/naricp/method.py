@@ -58,7 +58,8 @@ class NARICP(LearnedMethod):
 
     def __init__(self, algorithm: str = "p2p_icp", hints: str = "P12", max_iterations: int = 15,
                  tolerance: float = 1e-10, direction: str = "tgt_to_src", k_normals: int = 20,
-                 plus: bool = False, termination: bool = True, p2l_stability: float | None = None, max_steps: int | None = None,
+                 plus: bool = False, termination: bool = True, p2l_stability: float | None = None,
+                 max_steps: int | None = None,
                  use_features: bool = False, teacher_forcing: float = 0.1, traj_batch_size: int = 256, **kw: Any):
         train = {k: kw.pop(k) for k in list(kw) if k in TRAIN_KEYS}
         unknown = set(kw) - _MODEL_KEYS
