@@ -157,10 +157,9 @@ def random_perturbation(rng: np.random.Generator, rotation_deg: float, translati
     radius = translation_m * rng.random() ** (1.0 / 3.0)
     if yaw_only:
         axis = np.array([0.0, 0.0, 1.0])
-    axis = axis / max(np.linalg.norm(axis), 1e-12)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     T = np.eye(4)
-    T[:3, :3] = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+    T[:3, :3] = geo.axis_angle_to_matrix(torch.as_tensor(axis, dtype=torch.float64)[None],
+                                         torch.tensor([angle], dtype=torch.float64))[0].numpy()
     T[:3, 3] = tdir / max(np.linalg.norm(tdir), 1e-12) * radius
     return T
 

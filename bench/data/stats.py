@@ -22,7 +22,6 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from .. import geometry as G
 from .pairset import PairSet
@@ -37,7 +36,8 @@ def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
     for c in clouds:
         z += list(c[:, 2])
         if len(c) >= 2:
-            nn += list(cKDTree(c).query(c, k=2)[0][:, 1])
+            d2, _ = G.knn(torch.as_tensor(c, dtype=torch.float64)[None], 2)
+            nn += list(d2[0, :, 1].clamp_min(0).sqrt().numpy())
     return {"objects_per_scan": float(np.median(counts)) if len(counts) else math.nan,
             "objects_min": float(counts.min()) if len(counts) else math.nan,
             "objects_max": float(counts.max()) if len(counts) else math.nan,

@@ -74,21 +74,27 @@ class World:
     poses: np.ndarray
 
 
+def _path(curv: np.ndarray, step: float):
+    """A road from its curvature every ``step`` metres: positions ``xy (n, 2)``, ``heading (n,)``,
+    and the unit ``normal`` and ``tangent (n, 2)`` at each position."""
+    heading = np.cumsum(curv * step)
+    tangent = np.stack([np.cos(heading), np.sin(heading)], 1)
+    xy = np.cumsum(tangent * step, 0)
+    normal = np.stack([-np.sin(heading), np.cos(heading)], 1)
+    return xy, heading, normal, tangent
+
+
 def _road(length_m: float, rng: np.random.Generator, step: float = 0.5):
     n = int(length_m / step)
     curv = np.repeat(rng.uniform(-1 / 60, 1 / 60, n // 100 + 1), 100)[:n] * (rng.random(n // 100 + 1) < 0.5).repeat(100)[:n]
-    heading = np.cumsum(curv * step)
-    xy = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * step, 0)
-    return xy, heading
+    return _path(curv, step)
 
 
 def make_world(rng: np.random.Generator, length_m: float = 600.0, half_width_m: float = 4.0,
                spacing_m: float = 0.83) -> World:
     """One street with objects and a sensor path (seeded by ``rng``)."""
-    xy, heading = _road(length_m, rng)
     step = 0.5
-    normal = np.stack([-np.sin(heading), np.cos(heading)], 1)
-    tangent = np.stack([np.cos(heading), np.sin(heading)], 1)
+    xy, heading, normal, tangent = _road(length_m, rng, step)
     samples, owner, classes = [], [], []
 
     def at(s, lat):
@@ -249,9 +255,7 @@ def _road_kitti00(length_m: float, rng: np.random.Generator, step: float = 0.5):
     k = n // seg + 1
     lo, hi = (math.radians(v) for v in p["turn_rate_deg_per_m"])
     curv = np.repeat(rng.uniform(lo, hi, k) * rng.choice([-1.0, 1.0], k), seg)[:n]
-    heading = np.cumsum(curv * step)
-    xy = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * step, 0)
-    return xy, heading
+    return _path(curv, step)
 
 
 def make_world_kitti00(rng: np.random.Generator, length_m: float = 600.0, half_width_m: float = 4.0,
@@ -259,10 +263,8 @@ def make_world_kitti00(rng: np.random.Generator, length_m: float = 600.0, half_w
     """One street of ``profile: kitti00`` (:data:`KITTI00`): objects as vertical extents of
     samples (ground at z = 0), placed along both sides by a Poisson process per class."""
     p = KITTI00
-    xy, heading = _road_kitti00(length_m, rng)
     step = 0.5
-    normal = np.stack([-np.sin(heading), np.cos(heading)], 1)
-    tangent = np.stack([np.cos(heading), np.sin(heading)], 1)
+    xy, heading, normal, _ = _road_kitti00(length_m, rng, step)
     samples, owner, classes = [], [], []
     w = half_width_m
     dz = float(p["sample_dz_m"])

@@ -103,12 +103,6 @@ def markdown_table(t: dict[str, Any]) -> list[str]:
     return lines
 
 
-def wide(rows: list[dict[str, Any]], columns: Sequence[tuple[str, str]], lower_is_better: bool | Sequence[bool],
-         methods: Sequence[str], datasets: Sequence[str]) -> list[str]:
-    """Markdown lines of :func:`table`."""
-    return markdown_table(table(rows, columns, lower_is_better, methods, datasets))
-
-
 def paper_tables(rows: list[dict[str, Any]], method_order: Sequence[str], missing: str = "n/a") -> list[tuple[str, dict[str, Any]]]:
     """Every section that has data: ``[(title, table), ...]`` (see :func:`table`)."""
     datasets = sorted({r["dataset"] for r in rows}, key=_dataset_key)
@@ -128,14 +122,6 @@ def paper_tables(rows: list[dict[str, Any]], method_order: Sequence[str], missin
         if not ms or not any(_num(r.get(k)) is not None for r in rows if r["method"] in ms for k in keys):
             continue
         out.append((title, table(rows, columns, lower, ms, datasets, missing)))
-    return out
-
-
-def paper_sections(rows: list[dict[str, Any]], method_order: Sequence[str]) -> list[str]:
-    """Every section that has data, as Markdown lines."""
-    out: list[str] = []
-    for title, t in paper_tables(rows, method_order):
-        out += [f"### {title}", ""] + markdown_table(t) + [""]
     return out
 
 
