@@ -88,17 +88,13 @@ HYDRA_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "-
 def check_suite(cfg) -> dict:
     """Everything about a suite config that can be checked without building data or
     touching a store: types (:mod:`bench.schema`), method and dataset names, method configs."""
-    from . import registry
-    from .config import method_config
     from .data import registry as data_registry
-    from .runner.plan import check_method_config
+    from .runner.plan import method_spec
     from .schema import validate
 
     out = validate(cfg)
     for name in out["methods"]:
-        cls = registry.resolve(name)
-        check_method_config(name, cls, method_config(name, out["preset"]["name"],
-                                                     (out.get("method_overrides") or {}).get(name)))
+        method_spec(name, out["preset"]["name"], out.get("method_variants"), (out.get("method_overrides") or {}).get(name))
     for name in out["datasets"]:
         data_registry.resolve(name)
     return out
@@ -120,9 +116,19 @@ def cmd_run(args: list[str]) -> int:
     if not multirun:
         from .runner import run
 
-        result = run(compose(overrides))
+        cfg = compose(overrides)
+        if cfg.get("tables"):
+            from .runner.tables import run_tables
+
+            result = run_tables(cfg, overrides)
+            _print_result(result)
+            return 1 if all(t["status"] == "error" for t in result["tables"]) else 0
+        result = run(cfg)
         _print_result(result)
         return _exit_code(result)
+    if any(o.split("=", 1)[0].lstrip("+") == "tables" for o in overrides):
+        raise BenchError("bench run -m with tables=: a tables run (experiment=paper) sweeps its own tables; "
+                         "run it without -m")
     # validate first (the first value of every sweep), so a typo never launches jobs
     check_suite(compose([o for o in _first_of_sweeps(overrides) if not o.lstrip("+~").startswith("hydra")]))
     import uuid

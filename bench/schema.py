@@ -37,6 +37,21 @@ class SuiteSchema:
     progress: bool = True
     method_overrides: dict = field(default_factory=dict)
     data_overrides: dict = field(default_factory=dict)
+    #: methods that are another method with some settings changed (the ablation rows):
+    #: ``{name: {base: <registered method>, <key>: <value>, ...}}``, then ``name`` is usable in ``methods``
+    method_variants: dict = field(default_factory=dict)
+    #: a list of table experiments run one after another (``experiment=paper``): each entry an experiment
+    #: name, or ``{experiment: NAME, preset: quick|paper (only at that preset), overrides: [...], sweep: {key: [values]}}``
+    tables: Optional[list] = None
+    #: hydra overrides applied to every table of ``tables``, per preset: ``{quick: [...], paper: [...]}``
+    table_overrides: dict = field(default_factory=dict)
+    #: tables run at once (processes) by ``tables``; each gets cpu_count / jobs torch threads
+    jobs: int = 1
+    #: reuse a model another suite trained from the same config, data, seed and commit: auto (only from a
+    #: clean git tree) | always (also from a dirty one: the commit is then not the whole code) | never
+    share_models: str = "auto"
+    #: the ``tables`` run this suite is part of (tag ``bench.group``), set by the runner
+    group_id: Optional[str] = None
     preset: PresetSchema = field(default_factory=PresetSchema)
     #: a multirun sweep's id (tag ``bench.sweep``), set by ``bench run -m``
     sweep_id: Optional[str] = None
@@ -59,6 +74,10 @@ def _check(path: str, tp: Any, value: Any) -> Any:
     if origin is Union:  # Optional[X]
         inner = [a for a in get_args(tp) if a is not type(None)][0]
         return None if value is None else _check(path, inner, value)
+    if tp is list:  # a plain list (tables): its entries are checked where it is used
+        if not isinstance(value, (list, tuple)):
+            raise BenchError(f"config key {path!r}: expected a list, got {value!r}")
+        return list(value)
     if origin is list:
         names = _names(value)
         if names is None:
@@ -122,6 +141,10 @@ def validate(cfg: Mapping[str, Any]) -> dict[str, Any]:
         out["datasets"] = list(out["test_data"])
     if out["rr_protocol"] not in M.RR_PROTOCOLS:
         raise BenchError(f"config key 'rr_protocol': use one of {sorted(M.RR_PROTOCOLS)}, got {out['rr_protocol']!r}")
+    if out["share_models"] not in ("auto", "always", "never"):
+        raise BenchError(f"config key 'share_models': use auto, always or never, got {out['share_models']!r}")
+    if out["jobs"] < 1:
+        raise BenchError(f"config key 'jobs': at least 1, got {out['jobs']}")
     check_device(out["device"])
     return out
 

@@ -42,8 +42,19 @@ def test_every_dataset_has_a_config():
 
 @pytest.mark.parametrize("exp", sorted(p.stem for p in (conf_dir() / "experiment").glob("*.yaml")))
 def test_experiment_configs_compose(exp):
-    cfg = compose([f"experiment={exp}"])
-    for m in cfg.methods:
-        registry.resolve(m)
-    for d in cfg.datasets:
+    from bench.runner.plan import method_spec
+    from bench.runner.tables import table_jobs
+    from bench.schema import validate
+
+    cfg = validate(compose([f"experiment={exp}"]))
+    for m in cfg["methods"]:  # a registered method, or a variant of one, with a config that constructs
+        method_spec(m, "quick", cfg["method_variants"], cfg["method_overrides"].get(m))
+    for d in cfg["datasets"]:
         data_registry.resolve(d)
+    if cfg.get("tables"):  # experiment=paper: every table composes, at both presets
+        for preset in ("quick", "paper"):
+            over = [f"experiment={exp}", f"preset={preset}"]
+            for job in table_jobs(validate(compose(over)), over):
+                tcfg = validate(compose(job["overrides"]))
+                for m in tcfg["methods"]:
+                    method_spec(m, preset, tcfg["method_variants"], tcfg["method_overrides"].get(m))

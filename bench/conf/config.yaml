@@ -35,6 +35,17 @@ progress: true
 # per-method / per-dataset config overrides: +method_overrides.o3d_gicp.max_iterations=50
 method_overrides: {}
 data_overrides: {}
+# methods that are another method with some settings changed (ablation rows), usable in `methods`:
+# method_variants: {naricp_p2pv2_mpnn: {base: naricp_p2pv2, processor: mpnn}}
+method_variants: {}
+# a model trained once serves every suite that would train the same one (same config, data, seed and git commit):
+# auto (only from a clean git tree) | always (also from a dirty one) | never
+share_models: auto
+# experiment=paper: the table experiments run one after another (see bench/conf/experiment/paper.yaml), with
+# table_overrides.<preset> applied to each, `jobs` of them at once
+tables: null
+table_overrides: {}
+jobs: 1
 
 hydra:
   # hydra's own log lines go to stderr: stdout holds the JSON result lines only

@@ -16,7 +16,7 @@ from typing import Any
 from ..api import BenchError
 
 #: suite params that say nothing about what was measured (left out of a suite's identity)
-NOT_IDENTITY = ("seed", "sweep_id", "workdir", "tracking_uri", "progress", "resume")
+NOT_IDENTITY = ("seed", "sweep_id", "group_id", "jobs", "share_models", "workdir", "tracking_uri", "progress", "resume")
 
 
 def suites_of_experiment(tracker, name: str) -> list:

@@ -2,6 +2,7 @@
 methods) -> evaluate -> the teacher's output on the same pairs -> metrics -> MLflow."""
 from __future__ import annotations
 
+import contextlib
 import inspect
 import time
 import traceback
@@ -82,13 +83,15 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
     if learned and train_name != vname:
         params["train_dataset"] = train_name
     run_id = tracker.start_cell(suite.suite_id, key, f"{spec.name} on {vname}",
-                                {**suite.tags, "bench.method": spec.name, "bench.dataset": vname,
+                                {**suite.tags, "bench.method": spec.name, "bench.method_base": spec.base,
+                                 "bench.dataset": vname,
                                  "bench.method_kind": spec.cls.kind,
                                  "bench.train_dataset": train_name if learned else "",
                                  "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
                                 params)
     try:
-        method = registry.build(spec.name, spec.cfg)
+        method = registry.build(spec.base, spec.cfg)
+        method.name = spec.name
         tracker.set_tags(run_id, {"bench.prepares": method.prepares})
         _log_datasets(tracker, run_id, vname, splits, learned=False)
         if isinstance(method, Trainable):
@@ -109,6 +112,11 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
         tracker.log_table(run_id, pd.DataFrame(cols), "pairs.csv")
         if step_values is not None:
             tracker.log_text(run_id, "\n".join(f"{v:.9g}" for v in step_values), "step_mse.txt")
+        traj = trajectory(splits.test, ev, teacher, spec.name, teacher_name, vname)
+        if traj is not None:
+            import json
+
+            tracker.log_text(run_id, json.dumps(traj), "trajectory.json")
         tracker.log_text(run_id, _yaml({"method": spec.name, "method_cfg": spec.cfg, "dataset": vname,
                                         "data_meta": splits.test.meta, "suite_cfg": dict(cfg)}), "config.yaml")
         errors = ev.info.get("errors", [])
@@ -133,22 +141,43 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
 def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, method: Trainable, splits: Splits,
          seed: int) -> None:
     """Train on the cell's train split (checkpoints under the suite's id, so a resume continues
-    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``)."""
+    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``). A model
+    another suite already trained from the same config, data, seed and commit is loaded instead
+    (:mod:`bench.runner.models`; tag ``bench.model_reused_from`` names the run that trained it)."""
     from ..checkpoint import save_checkpoint
     from ..tracking import finite
+    from . import models
 
     tracker = suite.tracker
+    shared = models.model_key(spec.base, spec.cfg, splits.train, splits.val, seed, suite.device, suite.tags,
+                                str(suite.cfg.get("share_models", "auto")))
+    with (models.locked(suite.workdir, shared) if shared else contextlib.nullcontext()):
+        stored = models.load_shared(suite.workdir, shared) if shared else None
+        method.to(suite.device)
+        if stored is not None:
+            method.load_state_dict(stored["state"])
+            method.to(suite.device)
+            summary, fit_s = dict(stored.get("summary") or {}), float(stored.get("fit_s", float("nan")))
+            tracker.set_tags(run_id, {"bench.model_reused_from": str(stored.get("run_id", "")),
+                                      "bench.model_key": shared})
+            log(f"{key}: the model trained by run {stored.get('run_id', '?')} (same config, data, seed and commit)")
+        else:
+            ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
+            ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
+                             cache_dir=str(suite.workdir / ".bench" / "cache"),
+                             log=lambda m, step: tracker.log_metrics(
+                                 run_id, finite({f"train/{k}": v for k, v in m.items()}), step))
+            t0 = time.perf_counter()
+            summary = method.fit(splits.train, splits.val, ctx) or {}
+            fit_s = time.perf_counter() - t0
+            if shared:
+                models.store_shared(suite.workdir, shared, {"state": method.state_dict(), "summary": dict(summary),
+                                                            "fit_s": fit_s, "run_id": run_id,
+                                                            "suite_id": suite.suite_id})
+                tracker.set_tags(run_id, {"bench.model_key": shared})
+    tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()}, "time/fit_s": fit_s}))
     ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
-    ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
-                     cache_dir=str(suite.workdir / ".bench" / "cache"),
-                     log=lambda m, step: tracker.log_metrics(run_id, finite({f"train/{k}": v for k, v in m.items()}),
-                                                             step))
-    method.to(suite.device)
-    t0 = time.perf_counter()
-    summary = method.fit(splits.train, splits.val, ctx) or {}
-    tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()},
-                                        "time/fit_s": time.perf_counter() - t0}))
-    model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.name, "method_cfg": spec.cfg,
+    model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.base, "method_cfg": spec.cfg,
                                                      "state": method.state_dict()}, key=key)
     tracker.log_file(run_id, model_path)
     model_id = tracker.log_model(run_id, f"{spec.name}-{vname}".replace('@', '_at_').replace('.', '_'), model_path,
@@ -177,6 +206,28 @@ def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: boo
                                  "simulated": bool(meta.get("simulated", False))})
         except Exception as e:  # noqa: BLE001 - the Datasets panel is a convenience
             log(f"warning: could not log {vname}/{split} as an MLflow dataset ({type(e).__name__}: {e})")
+
+
+def trajectory(test: PairSet, ev: Registration, teacher: Registration | None, method: str,
+               teacher_name: str | None, vname: str, index: int = 0) -> dict[str, Any] | None:
+    """One test pair's step-by-step outputs (``trajectory.json``, the report's qualitative figure):
+    the pair's real points, its ground truth, the method's per-step moved source and the
+    teacher's on the same pair. None where the method records no steps."""
+    if ev.trace is None or len(test) <= index:
+        return None
+
+    def run(reg: Registration) -> dict[str, Any] | None:
+        if reg.trace is None:
+            return None
+        n = int(reg.trace_lengths()[index])
+        return {"trace": reg.trace[index, :n][:, src_keep].tolist(), "T": reg.T_tgt_src[index].tolist(), "steps": n}
+
+    src_keep = test.src_mask[index].bool()
+    return {"pair": test.ids[index] if test.ids else str(index), "index": index, "dataset": vname, "method": method,
+            "teacher": teacher_name or None, "direction": test.meta.get("direction", "tgt_to_src"),
+            "src": test.src[index][src_keep].tolist(), "tgt": test.tgt[index][test.tgt_mask[index].bool()].tolist(),
+            "T_gt": test.T_gt[index].tolist(), "model": run(ev),
+            "teacher_run": run(teacher) if teacher is not None else None}
 
 
 def cfg_for_log(splits: Splits) -> dict[str, Any]:

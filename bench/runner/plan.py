@@ -17,11 +17,43 @@ from ..data import registry as data_registry
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """A method of the suite: its registered name, class and complete config."""
+    """A method of the suite: its name in the suite, class and complete config. ``base`` is the
+    registered method it builds (the name itself, or a ``method_variants`` entry's ``base``)."""
 
     name: str
     cls: type[Method]
     cfg: dict[str, Any]
+    base: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.base:
+            object.__setattr__(self, "base", self.name)
+
+
+def method_spec(name: str, preset: str, variants: Mapping[str, Any] | None,
+                overrides: Mapping[str, Any] | None) -> MethodSpec:
+    """The suite's method ``name``: a registered method with its config file at ``preset``, or a
+    variant (``method_variants[name] = {base: <registered>, <key>: value, ...}``: the base's config
+    with those keys changed); ``method_overrides[name]`` goes on top of either."""
+    variants = variants or {}
+    if name in variants:
+        entry = dict(variants[name] or {})
+        base = entry.pop("base", None)
+        if not isinstance(base, str) or not base:
+            raise BenchError(f"method_variants.{name}: needs `base: <registered method>` (bench list), got {base!r}")
+        if name in registry.available():
+            raise BenchError(f"method_variants.{name}: {name!r} is already a registered method; give the variant "
+                             "another name")
+        if base in variants:
+            raise BenchError(f"method_variants.{name}: base {base!r} is itself a variant; name a registered method")
+        cls = registry.resolve(base)
+        mcfg = method_config(base, preset, {**entry, **dict(overrides or {})})
+        check_method_config(base, cls, mcfg, f"method_variants.{name}")
+        return MethodSpec(name, cls, mcfg, base)
+    cls = registry.resolve(name)
+    mcfg = method_config(name, preset, overrides)
+    check_method_config(name, cls, mcfg)
+    return MethodSpec(name, cls, mcfg)
 
 
 @dataclass
@@ -59,13 +91,13 @@ def as_dict(cfg: Any) -> dict[str, Any]:
     return dict(cfg)
 
 
-def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any]) -> None:
+def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any], where: str | None = None) -> None:
     """The config must bind to the constructor and construct (no model is built yet)."""
     try:
         inspect.signature(cls).bind(**kwargs)
         registry.build(name, kwargs)
     except (TypeError, BenchError) as e:
-        raise BenchError(f"method {name!r}: bad config in method/{name}.yaml or overrides: {e}") from None
+        raise BenchError(f"method {name!r}: bad config in {where or f'method/{name}.yaml'} or overrides: {e}") from None
 
 
 def plan(cfg: Mapping[str, Any]) -> Plan:
@@ -78,12 +110,7 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     names = list(cfg["methods"])
     if not names:
         raise BenchError("methods=[] is empty: name at least one method (bench list)")
-    methods = []
-    for name in names:
-        cls = registry.resolve(name)
-        mcfg = method_config(name, preset, method_over.get(name))
-        check_method_config(name, cls, mcfg)
-        methods.append(MethodSpec(name, cls, mcfg))
+    methods = [method_spec(name, preset, cfg.get("method_variants"), method_over.get(name)) for name in names]
     for t in {getattr(m.cls, "teacher", None) for m in methods} - {None}:
         registry.resolve(t)
     datasets = list(cfg["datasets"])

@@ -53,6 +53,9 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     from ..schema import validate
 
     cfg = validate(as_dict(cfg))
+    if cfg.get("tables"):
+        raise BenchError("this config lists tables (experiment=paper): run it with bench.runner.tables.run_tables "
+                         "(what `bench run experiment=paper` does), one suite per table")
     workdir = Path(cfg["workdir"])
     uri = resolve_uri(cfg.get("tracking_uri"), workdir)
     tracker = suite_id = None
@@ -70,6 +73,8 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     tags = provenance(seed)
     if cfg.get("sweep_id"):
         tags["bench.sweep"] = str(cfg["sweep_id"])
+    if cfg.get("group_id"):
+        tags["bench.group"] = str(cfg["group_id"])
     state = ResumeState()
     if suite_id is not None:
         state = ResumeState.of(tracker, suite_id)

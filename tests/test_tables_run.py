@@ -1,0 +1,114 @@
+"""``experiment=paper``'s machinery: method variants, a tables run (one suite per table), models
+trained once and shared across suites, and a second run that keeps what finished."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import mlflow
+import pytest
+
+from bench.api import BenchError
+from bench.cli import compose
+from bench.runner import run
+from bench.runner.plan import method_spec
+from bench.runner.tables import run_tables, table_jobs
+from bench.schema import validate
+from bench.tracking import default_uri
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import run_cli  # noqa: E402
+
+TINY = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 8, val: 4, test: 4}",
+        "+data_overrides.synthetic.num_points=12", "progress=false", "share_models=always"]
+VARIANT = ["+method_variants.nar_tf0={base: naricp_p2pv2, teacher_forcing: 0.0}",
+           "+method_overrides.nar_tf0={steps: 2, val_every: 2, checkpoint_every: 2}"]
+
+
+def test_a_variant_is_its_base_with_the_settings_changed():
+    base = method_spec("naricp_p2pv2", "quick", None, None)
+    var = method_spec("nar_tf0", "quick", {"nar_tf0": {"base": "naricp_p2pv2", "teacher_forcing": 0.0}}, {"hidden": 8})
+    assert var.base == "naricp_p2pv2" and var.cls is base.cls
+    assert var.cfg == {**base.cfg, "teacher_forcing": 0.0, "hidden": 8}
+
+
+@pytest.mark.parametrize("variants, words", [
+    ({"v": {"processor": "mpnn"}}, "needs `base"),
+    ({"v": {"base": "naricp_p2pv2", "no_such_key": 1}}, "method_variants.v"),
+    ({"p2p_icp": {"base": "naricp_p2pv2"}}, "already a registered method"),
+    ({"v": {"base": "w"}, "w": {"base": "p2p_icp"}}, "itself a variant"),
+])
+def test_a_bad_variant_is_named(variants, words):
+    with pytest.raises(BenchError, match=words):
+        method_spec("v" if "v" in variants else "p2p_icp", "quick", variants, None)
+
+
+def _cells(uri: str, suite_id: str) -> dict[str, mlflow.entities.Run]:
+    client = mlflow.MlflowClient(uri)
+    exp = client.get_experiment_by_name("bench")
+    runs = client.search_runs([exp.experiment_id], filter_string=f"tags.`mlflow.parentRunId` = '{suite_id}'")
+    return {r.data.tags["bench.method"]: r for r in runs}
+
+
+def test_tables_share_one_trained_model_and_a_rerun_keeps_them(tmp_path):
+    tables = ("tables=[{experiment: termination, overrides: ['methods=[identity,p2p_icp,nar_tf0]']},"
+              "{experiment: ablation_hints, overrides: ['methods=[p2p_icp,nar_tf0]']}]")
+    args = [f"workdir={tmp_path}", tables, *TINY, *VARIANT]
+    cfg = compose(args)
+    out = run_tables(validate(cfg), args)
+    assert [t["status"] for t in out["tables"]] == ["ran", "ran"]
+    uri = default_uri(tmp_path)
+    first, second = (_cells(uri, t["suite_run_id"]) for t in out["tables"])
+    trained, reused = first["nar_tf0"], second["nar_tf0"]
+    assert trained.data.tags["bench.method_base"] == "naricp_p2pv2"
+    assert "bench.model_reused_from" not in trained.data.tags
+    assert reused.data.tags["bench.model_reused_from"] == trained.info.run_id
+    assert reused.data.tags["bench.model_key"] == trained.data.tags["bench.model_key"]
+    # the same model on the same pairs: the same numbers
+    for k in ("gt/rte_m", "gt/rre_deg", "teacher/mse_x"):
+        assert reused.data.metrics[k] == pytest.approx(trained.data.metrics[k], rel=1e-9, abs=1e-12)
+    assert reused.data.metrics["time/fit_s"] == pytest.approx(trained.data.metrics["time/fit_s"])
+    # each suite is one table (its experiment's name), both of one group
+    client = mlflow.MlflowClient(uri)
+    suites = [client.get_run(t["suite_run_id"]) for t in out["tables"]]
+    assert [s.data.params["name"] for s in suites] == ["termination", "ablation_hints"]
+    assert {s.data.tags["bench.group"] for s in suites} == {out["group_id"]}
+    # a model's step-by-step outputs on one pair, for the qualitative figure
+    traj = json.loads(Path(client.download_artifacts(trained.info.run_id, "trajectory.json", str(tmp_path))).read_text())
+    assert traj["method"] == "nar_tf0" and traj["teacher"] == "p2p_icp"
+    assert len(traj["src"]) == 12 and traj["model"]["steps"] == len(traj["model"]["trace"])
+    assert all(len(step) == 12 for step in traj["model"]["trace"] + traj["teacher_run"]["trace"])
+    assert traj["teacher_run"]["steps"] >= 1
+
+    # run again (share_models=always stands in for a clean commit): nothing is trained twice
+    again = run_tables(validate(compose(args)), args)
+    assert [t["status"] for t in again["tables"]] in (["kept", "kept"], ["ran", "ran"])
+    if again["tables"][0]["status"] == "ran":  # a dirty tree: suites are not kept, models still shared
+        cells = _cells(uri, again["tables"][0]["suite_run_id"])
+        assert cells["nar_tf0"].data.tags["bench.model_reused_from"] == trained.info.run_id
+
+
+def test_table_entries_follow_the_preset_and_sweep():
+    cfg = validate(compose(["experiment=paper"]))
+    jobs = table_jobs(cfg, ["experiment=paper", "seed=3"])
+    labels = [j["label"] for j in jobs]
+    assert labels[:2] == ["algorithms", "ground_truth_step"]
+    assert "robustness [noise_std_m=0.0]" in labels and "robustness [noise_std_m=2.0]" in labels
+    assert labels.count("termination") == 1  # the quick entry only
+    for j in jobs:
+        assert "seed=3" in j["overrides"] and "experiment=paper" not in j["overrides"]
+        assert "++data_overrides.synthetic.num_points=32" in j["overrides"]
+    paper = table_jobs(validate(compose(["experiment=paper", "preset=paper"])), ["experiment=paper", "preset=paper"])
+    assert sum(j["label"].startswith("robustness") for j in paper) == 5
+    assert not any("num_points=32" in o for j in paper for o in j["overrides"])
+
+
+def test_a_bad_table_entry_is_refused_before_anything_runs(tmp_path):
+    with pytest.raises(BenchError, match=r"tables\[0\].*unknown key"):
+        table_jobs(validate(compose(["tables=[{experiment: algorithms, sweeps: {}}]"])), [])
+    with pytest.raises(BenchError, match="run_tables"):
+        run(compose([f"workdir={tmp_path}", "tables=[algorithms]"]))
+    r = run_cli("run", f"workdir={tmp_path}", "tables=[no_such_table]", cwd=tmp_path)
+    assert r.returncode == 2 and "no_such_table" in r.stderr, r.stderr
+    assert not (tmp_path / "mlflow.db").exists()
