@@ -19,7 +19,9 @@ h1 { font-size: 1.5em; } h2 { margin-top: 2em; border-bottom: 1px solid #ccc; } 
 table { border-collapse: collapse; margin: .5em 0; font-variant-numeric: tabular-nums; }
 th, td { border: 1px solid #d0d0d0; padding: .2em .5em; text-align: right; white-space: nowrap; }
 th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
-td.best { font-weight: bold; } td.missing { color: #999; text-align: center; }
+td.best { font-weight: bold; } td.second { text-decoration: underline; }
+td.missing { color: #999; text-align: center; }
+th.group { text-align: center; } tr.section td { border-top: 2px solid #777; }
 tr.failed td { color: #a00; }
 .scroll { overflow-x: auto; }
 .protocol { font-size: .85em; color: #444; margin: .2em 0 1.5em; }
@@ -56,17 +58,33 @@ def _id(text: str, seen: set[str]) -> str:
 
 
 def _table(t: dict[str, Any]) -> str:
+    """A table as HTML: column groups (``t["groups"]``, where there are any) as a first header row
+    with colspans, best values bold and second best underlined (their ``class``), and a rule above
+    each row that starts a section (``t["sections"]``)."""
+    from .tables import mark_of
+
     head = "".join(f"<th>{escape(h)}</th>" for h in t["header"])
+    groups = t.get("groups") or []
+    if groups:
+        top = "".join(f'<th class="group" colspan="{span}">{escape(label)}</th>' if i else
+                      f'<th colspan="{span}">{escape(label)}</th>' for i, (label, span) in enumerate(groups))
+        head = f"<tr>{top}</tr><tr>{head}</tr>"
+    else:
+        head = f"<tr>{head}</tr>"
+    sections = set(t.get("sections") or [])
     body = []
-    for parts in t["body"]:
-        cls = ' class="failed"' if any(s.startswith("FAILED") or s.startswith("KILLED") for s, _ in parts[1:2]) else ""
+    for i, parts in enumerate(t["body"]):
+        row_cls = ["failed"] if any(s.startswith("FAILED") or s.startswith("KILLED") for s, _ in parts[1:2]) else []
+        if i in sections:
+            row_cls.append("section")
         cells = []
-        for s, best in parts:
-            c = "best" if best else ("missing" if s in (MISSING, "n/a") else "")
+        for s, mark in parts:
+            c = mark_of(mark) or ("missing" if s in (MISSING, "n/a") else "")
             attr = f' class="{c}"' if c else ""
             cells.append(f"<td{attr}>{escape(s)}</td>")
+        cls = f' class="{" ".join(row_cls)}"' if row_cls else ""
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
-    return f'<div class="scroll"><table><thead><tr>{head}</tr></thead><tbody>{"".join(body)}</tbody></table></div>'
+    return f'<div class="scroll"><table><thead>{head}</thead><tbody>{"".join(body)}</tbody></table></div>'
 
 
 def _protocol(rows: Sequence[dict[str, Any]], stat: str) -> str:

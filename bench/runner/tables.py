@@ -123,6 +123,7 @@ def run_tables(cfg: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, An
 
     from ..schema import validate
 
+    cfg = validate(cfg)  # plain containers (a DictConfig's lists are not lists)
     jobs = table_jobs(cfg, overrides)
     group = str(cfg.get("group_id") or uuid.uuid4().hex[:12])
     for job in jobs:
