@@ -98,6 +98,18 @@ class Page:
             raise RuntimeError(r["exceptionDetails"])
         return r["result"].get("value")
 
+    def screenshot(self, path: Path) -> Path:
+        """The whole page (not only the viewport) as a PNG at ``path``."""
+        import base64
+
+        height = int(self.evaluate("Math.ceil(document.documentElement.scrollHeight)") or 800)
+        width = int(self.evaluate("Math.ceil(document.documentElement.scrollWidth)") or 1280)
+        shot = self.send("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True,
+                                                    "clip": {"x": 0, "y": 0, "width": width,
+                                                             "height": min(height, 16000), "scale": 1}})
+        Path(path).write_bytes(base64.b64decode(shot["data"]))
+        return Path(path)
+
     def console_errors(self) -> list[str]:
         out = []
         for m in self.events:

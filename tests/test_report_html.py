@@ -236,6 +236,8 @@ def test_page_renders_in_headless_chromium(store, tmp_path):
         assert len(imgs) == n_imgs and all(c and w > 100 and h > 100 for c, w, h in imgs)
         assert b.evaluate("document.querySelectorAll('dl.protocol').length") == n_tables + n_imgs
         assert b.console_errors() == []
+        shot = b.screenshot(tmp_path / "screenshot.png")  # the page as a browser draws it, for a person to look at
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
         # the check can fail: a page that fetches from outside logs an error
         bad = tmp_path / "bad.html"
         bad.write_text('<!DOCTYPE html><title>x</title><img src="http://bench.invalid/x.png">')

@@ -115,6 +115,9 @@ def _rows(tracker, suite_id: str) -> list[dict[str, Any]]:
         tags, params = chosen.data.tags, chosen.data.params
         rows.append({
             "method": tags.get("bench.method", key.split("|")[0]),
+            "method_base": tags.get("bench.method_base", tags.get("bench.method", key.split("|")[0])),
+            "method_cfg": {k[len("method_cfg."):]: v for k, v in params.items() if k.startswith("method_cfg.")},
+            "table": params.get("name", ""),
             "dataset": tags.get("bench.dataset", key.split("|")[-1]),
             "kind": tags.get("bench.method_kind", ""),
             "simulated": tags.get("bench.simulated") == "true",
@@ -373,6 +376,10 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     from . import robustness
 
     uri = resolve_uri(uri)
+    if name is not None and lists_tables(name):
+        from .paper_page import render_paper
+
+        return render_paper(uri, out_dir, experiment, name)
     tracker, runs, rows = load_suites(uri, suite, experiment, name)
     run = runs[0]
     if not rows:
@@ -382,7 +389,7 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
         raise BenchError(f"bench report --out {out}: that is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     paths = [atomic_write_text(out / "suite.md", markdown(runs, rows, uri))]
-    csv = pd.DataFrame([{k: v for k, v in r.items() if k != "data_setting"} for r in rows]).to_csv(index=False)
+    csv = pd.DataFrame([{k: v for k, v in r.items() if k not in ("data_setting", "method_cfg")} for r in rows]).to_csv(index=False)
     paths.append(atomic_write_text(out / "suite.csv", csv))
     paths.append(atomic_write_text(out / "suite.tex", latex(rows)))
     figures: list[dict[str, Any]] = []
@@ -406,6 +413,18 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
         print(f"bench: warning: could not attach the report to suite {run.info.run_id}: {e}", file=sys.stderr)
     return paths
+
+
+def lists_tables(name: str) -> bool:
+    """Whether experiment ``name`` is a tables run (``experiment=paper``: one suite per table)."""
+    from ..config import conf_dir
+
+    path = conf_dir() / "experiment" / f"{name}.yaml"
+    if not path.exists():
+        return False
+    from omegaconf import OmegaConf
+
+    return bool(OmegaConf.load(path).get("tables"))
 
 
 def html_page(runs, rows: list[dict[str, Any]], uri: str, figures: list[dict[str, Any]]) -> str:

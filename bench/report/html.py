@@ -28,7 +28,7 @@ tr.failed td { color: #a00; }
 .protocol dt { display: inline; font-weight: 600; } .protocol dd { display: inline; margin: 0 .8em 0 .2em; }
 .protocol dd.runs { font-family: ui-monospace, monospace; font-size: .9em; word-break: break-all; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; border: 1px solid #eee; }
-figcaption { font-size: .9em; }
+figcaption, p.caption { font-size: .9em; } p.caption { max-width: 1100px; }
 nav ol { columns: 2; font-size: .9em; }
 """
 
@@ -117,7 +117,8 @@ def page(title: str, intro: Sequence[str], blocks: Sequence[Block]) -> str:
         toc.append(f'<li><a href="#{anchor}">{escape(b.title)}</a></li>')
         if b.kind == "table":
             assert b.table is not None
-            body.append(f'<section id="{anchor}"><h3>{escape(b.title)}</h3>{_table(b.table)}'
+            caption = f'<p class="caption">{escape(b.caption)}</p>' if b.caption else ""
+            body.append(f'<section id="{anchor}"><h3>{escape(b.title)}</h3>{caption}{_table(b.table)}'
                         f"{_protocol(b.rows, b.stat)}</section>")
         else:
             assert b.image is not None

@@ -1,0 +1,236 @@
+"""``bench report --experiment paper``: every table and figure of the paper, from the suites of a
+tables run (``bench run experiment=paper``, :mod:`bench.runner.tables`), on one page.
+
+Which suites: those of the newest tables run (tag ``bench.group``) that ran each table experiment;
+a table experiment that run lacks is taken from the newest suites that ran it alone
+(``bench run experiment=algorithms``). Several seeds of one cell are averaged. What is written
+under ``out``: ``paper.md`` (every table with its caption and protocol), ``paper.tex`` (the LaTeX
+tables), ``paper.csv`` (every shown cell), the figures (PNG) and ``index.html``, the page.
+"""
+from __future__ import annotations
+
+import io
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..api import BenchError
+
+#: a figure's caption for the per-step box plots (the paper's Fig. "intermediate box plots")
+STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source against its teacher's, over every "
+                "step of every test pair, per model and dataset (the paper's box plots of intermediate steps): box = "
+                "IQR, line = median, whiskers = 1.5 IQR; outliers above the axis are drawn at its top as triangles with "
+                "their count.")
+
+
+def table_names(name: str) -> list[str]:
+    """The table experiments of the tables experiment ``name`` (``bench/conf/experiment/<name>.yaml``)."""
+    from ..cli import compose
+    from ..schema import validate
+
+    cfg = validate(compose([f"experiment={name}"]))
+    if not cfg.get("tables"):
+        raise BenchError(f"experiment {name} lists no tables")
+    out: list[str] = []
+    for entry in cfg["tables"]:
+        t = entry if isinstance(entry, str) else entry.get("experiment")
+        if t and t not in out:
+            out.append(t)
+    return out
+
+
+def group_suites(tracker, name: str, tables: list[str]) -> tuple[dict[str, list], str | None]:
+    """``{table: [suite runs]}`` and the tables run's group id they come from (None: none)."""
+    from ..tracking import SUITE_TAG
+    from .select import suites_of_experiment
+
+    found = tracker.client.search_runs([tracker.experiment_id], order_by=["attributes.start_time DESC"],
+                                       filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.group` != ''",
+                                       max_results=10000)
+    groups = [r.data.tags.get("bench.group") for r in found if r.data.params.get("name") in tables]
+    group = groups[0] if groups else None
+    out: dict[str, list] = {}
+    for t in tables:
+        runs = [r for r in found if r.data.tags.get("bench.group") == group and r.data.params.get("name") == t
+                and r.info.status == "FINISHED"]
+        if not runs:
+            try:
+                runs = suites_of_experiment(tracker, t)
+            except BenchError:
+                runs = []
+        if runs:
+            out[t] = sorted(runs, key=lambda r: r.info.start_time)
+    return out, group
+
+
+def table_rows(tracker, runs: list) -> list[dict[str, Any]]:
+    from . import _rows
+    from .select import label_datasets, merge_seeds
+
+    rows: list[dict[str, Any]] = []
+    for r_ in runs:
+        rows += [{**row, "suite": r_.info.run_id} for row in _rows(tracker, r_.info.run_id)]
+    label_datasets(runs, rows)
+    return merge_seeds(rows, explicit=False)
+
+
+def _load_json(tracker, run_id: str, path: str) -> dict[str, Any] | None:
+    text = tracker.load_text(run_id, path)
+    if not text:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
+def _step_values(tracker, row: dict[str, Any]):
+    import numpy as np
+
+    parts = []
+    for rid in row.get("run_ids", [row["run_id"]]):
+        text = tracker.load_text(rid, "step_mse.txt")
+        if text and text.strip():
+            parts.append(np.loadtxt(io.StringIO(text), ndmin=1))
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> list[dict[str, Any]]:
+    """Every figure the logged runs support: ``[{"path", "title", "caption", "rows", "stat"}]``."""
+    from . import plot_step_mse
+    from . import robustness
+    from .figures import plot_box_groups, plot_trajectory, trajectory_caption
+    from .paper import label, setting
+
+    made: list[dict[str, Any]] = []
+    algo = [r for r in by_table.get("algorithms", []) if r["status"] == "FINISHED"]
+    nar = [r for r in algo if r.get("teacher")]
+    if nar:
+        p, drawn = plot_step_mse(tracker, nar, out / "paper_step_mse.png")
+        if p is not None:
+            made.append({"path": p, "title": "Fig. intermediate_box_plots: per-step MSE^t of every NAR model",
+                         "caption": STEP_CAPTION, "rows": drawn, "stat": "every model step of every test pair"})
+    # the qualitative figure: the teacher beside its NAR model, step by step, on one pair per dataset
+    for ds in dict.fromkeys(r["dataset"] for r in nar):
+        row = next((r for r in nar if r["dataset"] == ds and r["method"] == "naricp_p2pv2"),
+                   next((r for r in nar if r["dataset"] == ds), None))
+        traj = _load_json(tracker, row["run_id"], "trajectory.json") if row else None
+        if traj is None:
+            continue
+        slug = ds.replace("@", "_at_").replace(".", "_")
+        try:
+            p = plot_trajectory(traj, out / f"paper_steps_{slug}.png")
+        except ValueError as e:
+            print(f"bench: warning: trajectory of {row['method']} on {ds} not drawn: {e}", file=sys.stderr)
+            continue
+        made.append({"path": p, "title": f"Fig. intermediate: {row['teacher']} and {row['method']} step by step on {ds}",
+                     "caption": trajectory_caption(traj), "rows": [row], "stat": "one test pair"})
+    # ablation box plots (the paper's processor and teacher-forcing figures; hints too)
+    for table, key, title in (("ablation_processors", "processor", "Fig. ablation_model: MSE^t per processor"),
+                              ("ablation_teacher_forcing", "teacher_forcing",
+                               "Fig. ablation_teacher: MSE^t per teacher-forcing probability"),
+                              ("ablation_hints", "hints", "MSE^t per hint configuration")):
+        rows = [r for r in by_table.get(table, []) if r["status"] == "FINISHED" and r.get("teacher")
+                and setting(r, "plus") != "True"]
+        for ds in dict.fromkeys(r["dataset"] for r in rows):
+            series, drawn = [], []
+            for r in rows:
+                if r["dataset"] != ds:
+                    continue
+                vals = _step_values(tracker, r)
+                if vals.size:
+                    name = {"processor": lambda: label(r), "teacher_forcing": lambda: f"P_T = {setting(r, key)}",
+                            "hints": lambda: setting(r, key)}[key]()
+                    series.append((name, vals))
+                    drawn.append(r)
+            if not series:
+                continue
+            p = plot_box_groups(series, out / f"paper_{table}_{ds.replace('@', '_at_').replace('.', '_')}.png",
+                                f"{title} ({ds}; the models without the ground-truth step)")
+            made.append({"path": p, "title": f"{title} ({ds})", "rows": drawn,
+                         "stat": "every model step of every test pair",
+                         "caption": "Per-step MSE^t (m^2) against the teacher of each model's steps on every test pair; "
+                                    "median and IQR under each box; outliers above the axis as triangles with their "
+                                    "count."})
+    rob = by_table.get("robustness", [])
+    if rob:
+        for f in robustness.figures(tracker, rob, out, None):
+            made.append({**f, "path": f["path"]})
+    return made
+
+
+def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name: str = "paper") -> list[Path]:
+    """Render the tables experiment ``name``; returns the paths written (``index.html`` last)."""
+    import pandas as pd
+
+    from ..cache import atomic_write_text
+    from ..tracking import Tracker
+    from . import require_store
+    from .html import MISSING, Block, page
+    from .paper import paper_tables
+    from .protocol import line
+    from .tables import csv_rows, latex_table, markdown_table
+
+    require_store(uri)
+    tracker = Tracker(uri, experiment, fallback=False)
+    names = table_names(name)
+    suites, group = group_suites(tracker, name, names)
+    if not suites:
+        raise BenchError(f"bench report --experiment {name}: no finished suite of its tables ({', '.join(names)}) in "
+                         f"the store {uri} (run `bench run experiment={name}` first)")
+    by_table = {t: table_rows(tracker, runs) for t, runs in suites.items()}
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BenchError(f"bench report --out {out}: that is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    tables = paper_tables(by_table, missing=MISSING)
+    figs = figures(tracker, by_table, out)
+    all_runs = [r for runs in suites.values() for r in runs]
+    commits = sorted({r.data.tags.get("bench.git_commit", "?")[:12] for r in all_runs})
+    presets = sorted({r.data.params.get("preset.name", "?") for r in all_runs})
+    intro = [f"tables experiment `{name}`" + (f", tables run {group}" if group else "") + f"; store: `{uri}`",
+             f"preset {', '.join(presets)}; commit {', '.join(commits)}",
+             "suites: " + "; ".join(f"{t}: {', '.join(r.info.run_id for r in runs)}" for t, runs in suites.items()),
+             "not run: " + (", ".join(t for t in names if t not in suites) or "none of its tables"),
+             "Titles number the tables as the paper's source does; every cell is read from a logged run, a cell with no "
+             f"run shows {MISSING}, a run that did not log the metric n/a. Best in bold, second underlined where the "
+             "paper marks both.",
+             "Not here: the contrastive-features tables (no contrastive-features method exists in this harness yet)."]
+    md = [f"# The paper's tables and figures ({name})", ""] + [f"- {s}" for s in intro] + [""]
+    tex = [f"% bench report --experiment {name}: every table, from the logged runs (commit {', '.join(commits)})"]
+    csv: list[dict[str, Any]] = []
+    blocks = [Block("heading", "Tables")]
+    for t in tables:
+        proto = line(t["rows"], t["stat"])
+        md += [f"## {t['title']}", "", f"{t['caption']} (paper label `{t['id']}`)", ""] + markdown_table(t["table"]) + ["", proto, ""]
+        tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{_tex(t['caption'])}}}",
+                latex_table(t["table"]), f"\\label{{{t['id']}}}", "\\end{table}"]
+        csv += [{"table": t["id"], **r} for r in csv_rows(t["table"])]
+        blocks.append(Block("table", t["title"], t["rows"], t["stat"], table=t["table"], caption=t["caption"]))
+    if figs:
+        blocks.append(Block("heading", "Figures"))
+        md += ["## Figures", ""]
+        for f in figs:
+            blocks.append(Block("figure", f["title"], f["rows"], f["stat"], image=f["path"], caption=f["caption"]))
+            md += [f"### {f['title']}", "", f"![{f['title']}]({Path(f['path']).name})", "", f["caption"], "",
+                   line(f["rows"], f["stat"]), ""]
+    paths = [atomic_write_text(out / "paper.md", "\n".join(md)),
+             atomic_write_text(out / "paper.tex", "\n".join(tex) + "\n"),
+             atomic_write_text(out / "paper.csv", pd.DataFrame(csv).to_csv(index=False))]
+    paths += [Path(f["path"]) for f in figs]
+    paths.append(atomic_write_text(out / "index.html",
+                                   page(f"bench report: the paper's tables ({name})", intro, blocks)))
+    try:  # the rendered report beside the suites' runs (report/)
+        for r_ in all_runs:
+            for p in paths:
+                tracker.log_file(r_.info.run_id, p, "report")
+    except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
+        print(f"bench: warning: could not attach the report to the suites: {e}", file=sys.stderr)
+    return paths
+
+
+def _tex(s: str) -> str:
+    from .tables import tex
+
+    return tex(s)

@@ -1,0 +1,136 @@
+"""`bench report --experiment paper`: every table and figure from a small real tables run (three
+table experiments on a tiny synthetic set, NAR models trained for 2 steps), in a temporary store."""
+from __future__ import annotations
+
+import re
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import mlflow
+import pandas as pd
+import pytest
+
+from bench.cli import compose
+from bench.report import render
+from bench.report.tables import _fmt
+from bench.runner.tables import run_tables
+from bench.schema import validate
+from bench.tracking import default_uri
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _browser import Page, find_browser  # noqa: E402
+
+FAST = "{steps: 2, val_every: 2, checkpoint_every: 2, hidden: 8}"
+NARS = ["naricp_p2pv2", "naricp_p2pv2_plus", "naricp_p2pv2_mpnn", "naricp_p2pv2_plus_mpnn", "naricp_p2pv2_tf0"]
+TABLES = ("tables=[{experiment: algorithms, overrides: ['methods=[identity,p2p_icp,naricp_p2pv2]']},"
+          "{experiment: ablation_processors, overrides: ['methods=[p2p_icp,naricp_p2pv2,naricp_p2pv2_mpnn,"
+          "naricp_p2pv2_plus,naricp_p2pv2_plus_mpnn]']},"
+          "{experiment: ablation_teacher_forcing, overrides: ['methods=[p2p_icp,naricp_p2pv2,naricp_p2pv2_tf0]']}]")
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    wd = tmp_path_factory.mktemp("paper_store")
+    args = [f"workdir={wd}", TABLES, "datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 8, val: 4, test: 6}",
+            "+data_overrides.synthetic.num_points=12", "progress=false", "share_models=always",
+            *[f"+method_overrides.{m}={FAST}" for m in NARS]]
+    result = run_tables(validate(compose(args)), args)
+    assert all(t["status"] == "ran" for t in result["tables"]), result
+    out = wd / "reports"
+    paths = render(uri=default_uri(wd), out_dir=out, name="paper")
+    return wd, out, paths, result
+
+
+def _metric(wd: Path, suite_id: str, method: str, key: str) -> float:
+    client = mlflow.MlflowClient(default_uri(wd))
+    exp = client.get_experiment_by_name("bench")
+    runs = client.search_runs([exp.experiment_id], filter_string=f"tags.`mlflow.parentRunId` = '{suite_id}' and "
+                                                                 f"tags.`bench.method` = '{method}'")
+    return runs[0].data.metrics[key]
+
+
+def test_every_table_of_the_run_is_rendered_and_the_rest_are_not(store):
+    wd, out, paths, _ = store
+    md = (out / "paper.md").read_text()
+    for tab in ("tab:y_good", "tab:y_icp_rte_rre", "tab:mse_pred", "tab:class_pred", "tab:ablation_model",
+                "fig:ablation_teacher"):
+        assert tab in md, tab
+    for absent in ("tab:benchmarks", "tab:terminations", "tab:y_gt_rte_rre", "tab:ablation_hints"):
+        assert absent not in md, absent  # their experiments did not run: no table, never invented numbers
+    assert re.search(r"not run: .*ground_truth_step.*benchmarks", md)
+    tex = (out / "paper.tex").read_text()
+    assert tex.count("\\begin{tabular}") == md.count("(paper label `")
+    assert (out / "index.html") == paths[-1]
+
+
+def test_the_numbers_shown_are_the_logged_ones(store):
+    wd, out, _, result = store
+    algorithms = result["tables"][0]["suite_run_id"]
+    csv = pd.read_csv(out / "paper.csv", dtype=str).fillna("")
+    good = csv[csv["table"] == "tab:y_good"]
+    p2p = good[good.iloc[:, 1].str.contains("P2P-ICP")]
+    assert len(p2p) == 1
+    values = set(p2p.iloc[0].tolist())
+    for key in ("gt/rte_m", "gt/rre_deg"):
+        assert _fmt(_metric(wd, algorithms, "p2p_icp", key)) in values, (key, values)
+    # MSE^T is shown x100 (the paper's x10^-2)
+    mse = csv[csv["table"] == "tab:mse_pred"]
+    shown = set(mse.iloc[0].tolist())
+    assert _fmt(100 * _metric(wd, algorithms, "naricp_p2pv2", "teacher/mse_x")) in shown
+
+
+def test_figures_come_from_the_runs(store):
+    _, out, paths, _ = store
+    names = {p.name for p in paths}
+    assert "paper_step_mse.png" in names
+    assert "paper_steps_synthetic.png" in names  # the teacher beside its NAR model, step by step
+    assert any(n.startswith("paper_ablation_processors") for n in names)
+    assert any(n.startswith("paper_ablation_teacher_forcing") for n in names)
+    for n in names:
+        if n.endswith(".png"):
+            assert (out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+class _Count(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tables = self.images = self.protocols = 0
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tables += tag == "table"
+        self.images += tag == "img" and a.get("src", "").startswith("data:image/png;base64,")
+        self.protocols += tag == "dl" and a.get("class") == "protocol"
+
+
+def test_the_page_holds_every_table_and_figure_with_its_protocol(store):
+    _, out, paths, _ = store
+    c = _Count()
+    c.feed((out / "index.html").read_text())
+    md = (out / "paper.md").read_text()
+    n_tables = md.count("(paper label `")
+    n_figs = sum(p.suffix == ".png" for p in paths)
+    assert c.tables == n_tables and c.images == n_figs and c.protocols == n_tables + n_figs
+
+
+BROWSER = find_browser()
+
+
+@pytest.mark.skipif(BROWSER is None, reason="no Chromium here (apt-get install -y chromium)")
+def test_the_page_renders_in_headless_chromium(store, tmp_path):
+    _, out, _, _ = store
+    page = out / "index.html"
+    text = page.read_text()
+    b = Page(BROWSER)
+    try:
+        b.open(page)
+        assert b.evaluate("document.querySelectorAll('table').length") == text.count("<table>")
+        imgs = b.evaluate("Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight])")
+        assert len(imgs) == text.count("<img ") and all(c and w > 100 and h > 100 for c, w, h in imgs)
+        assert b.evaluate("document.querySelectorAll('td.best').length") > 0
+        assert b.console_errors() == []
+        shot = b.screenshot(out / "index_screenshot.png")
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
+    finally:
+        b.close()
