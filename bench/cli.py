@@ -298,6 +298,11 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise BenchError(f"bench report: pass --experiment {args.experiment} or --suite/--runs {args.suite}, not both")
     if args.experiment is not None and not args.experiment.strip():
         raise BenchError("bench report --experiment: expected an experiment name (bench/conf/experiment/<name>.yaml)")
+    if args.index is not None:
+        from .report.index import update_readme
+
+        print(update_readme(args.index))
+        return 0
     uri = resolve_uri(args.tracking_uri, args.workdir)
     out = args.out or str(Path(args.workdir) / "reports")
     for p in render(uri=uri, suite=args.suite or "last", out_dir=out, experiment=args.mlflow_experiment,
@@ -337,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workdir", default=".", help="the suite's workdir (holds mlflow.db); default: here")
     rep.add_argument("--out", default=None, help="output folder (default: <workdir>/reports); index.html is the page")
     rep.add_argument("--tracking-uri", default=None, help="default: $MLFLOW_TRACKING_URI, else <workdir>/mlflow.db")
+    rep.add_argument("--index", default=None, metavar="DIR",
+                     help="rebuild the index section of DIR/README.md from the report.json of every report under DIR "
+                          "(what, preset, commit), then stop")
     rep.add_argument("--mlflow-experiment", default="bench", help="the MLflow experiment holding the suites (default: bench)")
     for module in _HOOKS.values():
         try:

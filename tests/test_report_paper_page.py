@@ -134,3 +134,21 @@ def test_the_page_renders_in_headless_chromium(store, tmp_path):
         assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
     finally:
         b.close()
+
+
+def test_the_reports_index_names_each_render_with_its_commit_and_preset(store, tmp_path):
+    import json
+    import shutil
+
+    from bench.report.index import END, START, update_readme
+
+    _, out, _, _ = store
+    manifest = json.loads((out / "report.json").read_text())
+    assert manifest["presets"] == ["quick"] and manifest["commits"] and "index.html" in manifest["files"]
+    root = tmp_path / "reports"
+    shutil.copytree(out, root / "paper")
+    (root / "README.md").write_text("# reports/\n\nHand-written notes stay.\n")
+    text = update_readme(root).read_text()
+    assert "Hand-written notes stay." in text and START in text and END in text
+    assert f"| `paper/` | {manifest['title']} | quick | {manifest['commits'][0]}" in text
+    assert update_readme(root).read_text() == text  # rebuilt in place, never appended twice

@@ -406,6 +406,10 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     figures += robustness.figures(tracker, rows, out, method_order(runs))
     paths += [f["path"] for f in figures]
     paths.append(atomic_write_text(out / "index.html", html_page(runs, rows, uri, figures)))
+    from .index import manifest
+
+    paths.insert(-1, manifest(out, title_of(runs), runs, paths,
+                              "bench report " + (f"--experiment {name}" if name else f"--runs {','.join(r.info.run_id for r in runs)}")))
     try:  # the rendered report beside the suite's runs, as the parent runs' artifacts (report/)
         for r_ in runs:
             for p in paths:

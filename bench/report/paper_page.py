@@ -221,6 +221,10 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     paths += [Path(f["path"]) for f in figs]
     paths.append(atomic_write_text(out / "index.html",
                                    page(f"bench report: the paper's tables ({name})", intro, blocks)))
+    from .index import manifest
+
+    paths.insert(-1, manifest(out, f"the paper's tables and figures (experiment={name})", all_runs, paths,
+                              f"bench report --experiment {name}"))
     try:  # the rendered report beside the suites' runs (report/)
         for r_ in all_runs:
             for p in paths:
