@@ -410,13 +410,18 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
 
     paths.insert(-1, manifest(out, title_of(runs), runs, paths,
                               "bench report " + (f"--experiment {name}" if name else f"--runs {','.join(r.info.run_id for r in runs)}")))
-    try:  # the rendered report beside the suite's runs, as the parent runs' artifacts (report/)
+    attach(tracker, runs, paths)
+    return paths
+
+
+def attach(tracker, runs, paths: list[Path]) -> None:
+    """The rendered report beside the suites' runs, as their artifacts (``report/``)."""
+    try:
         for r_ in runs:
             for p in paths:
                 tracker.log_file(r_.info.run_id, p, "report")
     except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
-        print(f"bench: warning: could not attach the report to suite {run.info.run_id}: {e}", file=sys.stderr)
-    return paths
+        print(f"bench: warning: could not attach the report to the suites' runs: {e}", file=sys.stderr)
 
 
 def lists_tables(name: str) -> bool:

@@ -166,7 +166,7 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
 
     from ..cache import atomic_write_text
     from ..tracking import Tracker
-    from . import require_store
+    from . import attach, require_store
     from .html import MISSING, Block, page
     from .paper import paper_tables
     from .protocol import line
@@ -225,12 +225,7 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
 
     paths.insert(-1, manifest(out, f"the paper's tables and figures (experiment={name})", all_runs, paths,
                               f"bench report --experiment {name}"))
-    try:  # the rendered report beside the suites' runs (report/)
-        for r_ in all_runs:
-            for p in paths:
-                tracker.log_file(r_.info.run_id, p, "report")
-    except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
-        print(f"bench: warning: could not attach the report to the suites: {e}", file=sys.stderr)
+    attach(tracker, all_runs, paths)
     return paths
 
 

@@ -51,7 +51,10 @@ def facts(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
     commits = [f"{r.get('commit', '')[:12]}{' (dirty)' if r.get('dirty') == 'true' else ''}" for r in rows
                if r.get("commit")]
     run_ids = [rid for r in rows for rid in r.get("run_ids", [r.get("run_id")]) if rid]
-    return [
+    elsewhere = [f"{r['method']} on {r['train_dataset']}" for r in rows
+                 if r.get("train_dataset") and r["train_dataset"] != r.get("dataset_name", r["dataset"])]
+    trained = [("trained elsewhere", "; ".join(dict.fromkeys(elsewhere)))] if elsewhere else []
+    return [*trained,
         ("dataset", datasets),
         ("preset", _join(r.get("preset") for r in rows)),
         ("RR", thresholds(r.get("rr_protocol", "") for r in rows)),
