@@ -112,3 +112,22 @@ def test_a_bad_table_entry_is_refused_before_anything_runs(tmp_path):
     r = run_cli("run", f"workdir={tmp_path}", "tables=[no_such_table]", cwd=tmp_path)
     assert r.returncode == 2 and "no_such_table" in r.stderr, r.stderr
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_one_cell_trains_on_another_dataset_and_the_report_says_so(tmp_path):
+    from bench.report import render
+
+    args = [f"workdir={tmp_path}", "methods=[identity,constant_motion,cm_street]",
+            "+method_variants.cm_street={base: constant_motion, train_data: street_sim}",
+            "+data_overrides.street_sim.sizes={train: 6, val: 2, test: 2}",
+            *TINY]
+    sid = run(compose(args))["suite_run_id"]
+    cells = _cells(default_uri(tmp_path), sid)
+    trained_on = cells["cm_street"].data.tags["bench.train_dataset"]
+    assert trained_on.startswith("street_sim@")  # a test set without bands trains on the first band
+    assert cells["constant_motion"].data.tags["bench.train_dataset"] == "synthetic"
+    assert cells["cm_street"].data.metrics["gt/rte_m"] != cells["constant_motion"].data.metrics["gt/rte_m"]
+    md = (Path(render(default_uri(tmp_path), sid, tmp_path / "rep")[0])).read_text()
+    assert f"trained elsewhere: cm_street on {trained_on}" in md
+    with pytest.raises(BenchError, match="train_data: a dataset name, for a method that trains"):
+        method_spec("v", "quick", {"v": {"base": "p2p_icp", "train_data": "street_sim"}}, None)

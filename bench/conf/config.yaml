@@ -36,7 +36,8 @@ progress: true
 method_overrides: {}
 data_overrides: {}
 # methods that are another method with some settings changed (ablation rows), usable in `methods`:
-# method_variants: {naricp_p2pv2_mpnn: {base: naricp_p2pv2, processor: mpnn}}
+# method_variants: {naricp_p2pv2_mpnn: {base: naricp_p2pv2, processor: mpnn}}; a variant's `train_data: <dataset>`
+# trains that one method on another dataset than it is tested on (per cell; the suite-wide key is train_data)
 method_variants: {}
 # a model trained once serves every suite that would train the same one (same config, data, seed and git commit):
 # auto (only from a clean git tree) | always (also from a dirty one) | never

@@ -4,7 +4,7 @@ store is touched."""
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -24,6 +24,8 @@ class MethodSpec:
     cls: type[Method]
     cfg: dict[str, Any]
     base: str = ""
+    #: the dataset this method trains on when it is not the suite's (a variant's ``train_data``)
+    train_data: str | None = None
 
     def __post_init__(self) -> None:
         if not self.base:
@@ -39,6 +41,7 @@ def method_spec(name: str, preset: str, variants: Mapping[str, Any] | None,
     if name in variants:
         entry = dict(variants[name] or {})
         base = entry.pop("base", None)
+        train_data = entry.pop("train_data", None)
         if not isinstance(base, str) or not base:
             raise BenchError(f"method_variants.{name}: needs `base: <registered method>` (bench list), got {base!r}")
         if name in registry.available():
@@ -49,7 +52,10 @@ def method_spec(name: str, preset: str, variants: Mapping[str, Any] | None,
         cls = registry.resolve(base)
         mcfg = method_config(base, preset, {**entry, **dict(overrides or {})})
         check_method_config(base, cls, mcfg, f"method_variants.{name}")
-        return MethodSpec(name, cls, mcfg, base)
+        if train_data is not None and (not isinstance(train_data, str) or not issubclass(cls, Trainable)):
+            raise BenchError(f"method_variants.{name}.train_data: a dataset name, for a method that trains "
+                             f"({base} {'trains' if issubclass(cls, Trainable) else 'does not train'}), got {train_data!r}")
+        return MethodSpec(name, cls, mcfg, base, train_data)
     cls = registry.resolve(name)
     mcfg = method_config(name, preset, overrides)
     check_method_config(name, cls, mcfg)
@@ -66,18 +72,22 @@ class Plan:
     variants: dict[str, Splits]
     data_cfgs: dict[str, dict[str, Any]]
     train_variants: dict[str, Splits] | None = None
+    #: per dataset named by a method variant's ``train_data``: its variants
+    train_sets: dict[str, dict[str, Splits]] = field(default_factory=dict)
 
-    def training_for(self, vname: str) -> tuple[str, Splits]:
+    def training_for(self, vname: str, spec: MethodSpec | None = None) -> tuple[str, Splits]:
         """The variant a learned method trains on before it is tested on ``vname``: the test
-        variant itself, or the ``train_data`` variant of the same band (``@11.3``), else its first."""
-        if self.train_variants is None:
+        variant itself, or the ``train_data`` variant of the same band (``@11.3``), else its first.
+        ``train_data`` is the method's own (a variant's) where it has one, else the suite's."""
+        pool = self.train_sets[spec.train_data] if spec is not None and spec.train_data else self.train_variants
+        if pool is None:
             return vname, self.variants[vname]
         band = vname.partition("@")[2]
-        for name, splits in self.train_variants.items():
+        for name, splits in pool.items():
             if band and name.partition("@")[2] == band:
                 return name, splits
-        name = next(iter(self.train_variants))
-        return name, self.train_variants[name]
+        name = next(iter(pool))
+        return name, pool[name]
 
 
 def as_dict(cfg: Any) -> dict[str, Any]:
@@ -135,11 +145,17 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     train_variants = None
     if cfg.get("train_data"):
         train_variants = {v: sp for v, (sp, _) in build(str(cfg["train_data"])).items()}
-    the_plan = Plan(methods, variants, data_cfgs, train_variants)
-    learned = [m.name for m in methods if issubclass(m.cls, Trainable)]
+    train_sets = {}
+    for d in dict.fromkeys(m.train_data for m in methods if m.train_data):
+        train_sets[d] = {v: sp for v, (sp, _) in build(d).items()}
+    the_plan = Plan(methods, variants, data_cfgs, train_variants, train_sets)
     for vname in variants:
-        tname, tsplits = the_plan.training_for(vname)
-        if learned and len(tsplits.train) == 0:
-            raise BenchError(f"dataset {tname} has no training pairs (split: all?), and {', '.join(learned)} must "
-                             "train: pass train_data=<dataset> to train on another dataset and test on this one")
+        for m in methods:
+            if not issubclass(m.cls, Trainable):
+                continue
+            tname, tsplits = the_plan.training_for(vname, m)
+            if len(tsplits.train) == 0:
+                raise BenchError(f"dataset {tname} has no training pairs (split: all?), and {m.name} must train: pass "
+                                 "train_data=<dataset> (or a variant's train_data) to train on another dataset and "
+                                 "test on this one")
     return the_plan

@@ -97,7 +97,7 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
                     results.setdefault(spec.name, {})[vname] = state.done[key]
                     continue
                 state.supersede(tracker, key)
-                _, row = run_cell(suite, spec, vname, splits, the_plan.training_for(vname))
+                _, row = run_cell(suite, spec, vname, splits, the_plan.training_for(vname, spec))
                 results.setdefault(spec.name, {})[vname] = row
     except KeyboardInterrupt:
         status = "KILLED"
