@@ -15,7 +15,11 @@ adj_decoder: pointer      # pointer (softmax over sources per target) | mask (si
 residual_positions: true
 descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
 descriptor_edges: false   # with descriptor_k > 0: their per-edge differences |d_i - d_j| as a static edge probe (not in the paper)
-out_positions: offset     # offset (regressed, the paper) | pointer (final moved source read off the final correspondences; not in the paper)
+# out_positions: pointer (the final moved source read off the final correspondences, then the SVD; not in the paper) |
+# offset (regressed, the paper's output probe). Pointer for every variant since 2026-12-17: with the regressed output
+# a quick model ends worse than the identity, + models (issue 11 item 5) and the others alike: NAR-P2Pv2 on the 32-point
+# synthetic set 12.41 m / 23.54 deg with offset, 4.12 / 14.17 with pointer, identity 7.50 / 23.52 (reports/paper.md)
+out_positions: pointer
 alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
 teacher_forcing: 0.1       # P_T
 lr: 1.0e-3
