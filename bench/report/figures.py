@@ -170,12 +170,14 @@ def panel_title(step: int, mse: float) -> str:
 
 
 def _limits(t: Trajectory) -> tuple[float, float, float, float]:
-    """Square (x, y) limits holding the target, the initial and the ground-truth-moved source."""
+    """(x, y) limits holding the target, the initial and the ground-truth-moved source: each axis
+    its own extent (a street is long and narrow), the shorter at least 35% of the longer."""
     xy = np.concatenate([t.tgt, t.src, t.gt_moved])[:, :2]
     lo, hi = xy.min(0), xy.max(0)
-    half = 0.55 * max(float((hi - lo).max()), 1e-6)
+    span = np.maximum(hi - lo, 1e-6)
+    half = 0.55 * np.maximum(span, 0.35 * float(span.max()))
     c = (lo + hi) / 2
-    return c[0] - half, c[0] + half, c[1] - half, c[1] + half
+    return c[0] - half[0], c[0] + half[0], c[1] - half[1], c[1] + half[1]
 
 
 def _size(n: int) -> float:
@@ -195,8 +197,9 @@ def trajectory_figure(traj: dict[str, Any], max_panels: int = 6):
     t = check_trajectory(traj)
     shown = [panel_steps(r.steps, max_panels) for r in t.rows]
     cols = max(len(s) for s in shown)
-    fig, axes = plt.subplots(len(t.rows), cols, figsize=(2.7 * cols, 2.9 * len(t.rows) + 1.1), squeeze=False)
     x0, x1, y0, y1 = _limits(t)
+    panel_h = float(np.clip(2.7 * (y1 - y0) / (x1 - x0), 1.2, 2.7)) + 0.2
+    fig, axes = plt.subplots(len(t.rows), cols, figsize=(2.7 * cols, panel_h * len(t.rows) + 1.1), squeeze=False)
     clipped_any = False
     for r_i, (row, steps) in enumerate(zip(t.rows, shown)):
         for c_i in range(cols):
