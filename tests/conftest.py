@@ -11,6 +11,10 @@ from pathlib import Path
 
 import pytest
 
+# Suites in tests train their own models: whether a checkout is a clean commit (CI) or not (a working tree)
+# must not change what a test sees. Sharing is tested where it is asked for (share_models=always).
+os.environ.setdefault("BENCH_SHARE_MODELS", "never")
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 BIN = Path(sys.executable).parent

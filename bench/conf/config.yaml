@@ -40,8 +40,8 @@ data_overrides: {}
 # trains that one method on another dataset than it is tested on (per cell; the suite-wide key is train_data)
 method_variants: {}
 # a model trained once serves every suite that would train the same one (same config, data, seed and git commit):
-# auto (only from a clean git tree) | always (also from a dirty one) | never
-share_models: auto
+# auto (only from a clean git tree) | always (also from a dirty one) | never; $BENCH_SHARE_MODELS sets the default
+share_models: ${oc.env:BENCH_SHARE_MODELS,auto}
 # experiment=paper: the table experiments run one after another (see bench/conf/experiment/paper.yaml), with
 # table_overrides.<preset> applied to each, `jobs` of them at once
 tables: null
