@@ -149,6 +149,7 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     from . import models
 
     tracker = suite.tracker
+    ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
     shared = models.model_key(spec.base, spec.cfg, splits.train, splits.val, seed, suite.device, suite.tags,
                                 str(suite.cfg.get("share_models", "auto")))
     with (models.locked(suite.workdir, shared) if shared else contextlib.nullcontext()):
@@ -162,7 +163,6 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
                                       "bench.model_key": shared})
             log(f"{key}: the model trained by run {stored.get('run_id', '?')} (same config, data, seed and commit)")
         else:
-            ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
             ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
                              cache_dir=str(suite.workdir / ".bench" / "cache"),
                              log=lambda m, step: tracker.log_metrics(
@@ -176,7 +176,6 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
                                                             "suite_id": suite.suite_id})
                 tracker.set_tags(run_id, {"bench.model_key": shared})
     tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()}, "time/fit_s": fit_s}))
-    ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
     model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.base, "method_cfg": spec.cfg,
                                                      "state": method.state_dict()}, key=key)
     tracker.log_file(run_id, model_path)
