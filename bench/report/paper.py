@@ -581,28 +581,29 @@ def _ablation(rows: Sequence[Row], key: str, names: dict[str, str],
     return lines, blocks, datasets
 
 
-def _ablation_model(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
-    lines, blocks, datasets = _ablation(rows, "processor", PROCESSORS, ("NAR-P2Pv2+", "NAR-P2Pv2"))
+def _ablation_table(rows: Sequence[Row], missing: str, experiment: str, key: str, order: Sequence[str],
+                    groups: tuple[str, str], tab_id: str, title: str, what: str, second: bool) -> list[dict[str, Any]]:
+    """Tables XIII and XIV: one line per setting of ``key``, the + model's and the plain model's scores."""
+    lines, blocks, datasets = _ablation(rows, key, order, groups)
     if not lines:
         return []
-    return [_entry("tab:ablation_model", "Table XIII (tab:ablation_model): processors",
-                   "Per processor: the + model's mean MSE^GT (m^2, mean of x/y/z), F1^GT and balanced accuracy A^GT, "
-                   "and the model's (no ground-truth step) mean MSE^T, F1^T and A^T; best in bold"
+    marks_text = "best in bold" + (", second underlined" if second else "")
+    return [_entry(tab_id, title,
+                   f"Per {what}: the + model's mean MSE^GT (m^2, mean of x/y/z), F1^GT and balanced accuracy A^GT, and "
+                   f"the model's (no ground-truth step) mean MSE^T, F1^T and A^T; {marks_text}"
                    f"{' within each dataset' if len(datasets) > 1 else ''}. " + standins(datasets, rows),
-                   grid(lines, blocks, "group", False, missing, corner="Processor"), lines,
+                   grid(lines, blocks, "group", second, missing, corner=what.split()[0].capitalize()), lines,
                    MEANS + " (MSE: mean of the three axes' means)", experiment)]
+
+
+def _ablation_model(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
+    return _ablation_table(rows, missing, experiment, "processor", PROCESSORS, ("NAR-P2Pv2+", "NAR-P2Pv2"),
+                           "tab:ablation_model", "Table XIII (tab:ablation_model): processors", "processor", False)
 
 
 def _ablation_hints(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
-    lines, blocks, datasets = _ablation(rows, "hints", HINTS, ("NAR-P2P+", "NAR-P2P"))
-    if not lines:
-        return []
-    return [_entry("tab:ablation_hints", "Table XIV (tab:ablation_hints): hint configurations",
-                   "Per hint configuration: the + model's mean MSE^GT (m^2, mean of x/y/z), F1^GT and balanced accuracy "
-                   "A^GT, and the model's (no ground-truth step) mean MSE^T, F1^T and A^T; best in bold, second "
-                   f"underlined{' within each dataset' if len(datasets) > 1 else ''}. " + standins(datasets, rows),
-                   grid(lines, blocks, "group", True, missing, corner="Hints"), lines,
-                   MEANS + " (MSE: mean of the three axes' means)", experiment)]
+    return _ablation_table(rows, missing, experiment, "hints", HINTS, ("NAR-P2P+", "NAR-P2P"), "tab:ablation_hints",
+                           "Table XIV (tab:ablation_hints): hint configurations", "hints configuration", True)
 
 
 def _teacher_forcing(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
