@@ -101,7 +101,7 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
     from . import plot_step_mse
     from . import robustness
     from .figures import plot_box_groups, plot_trajectory, trajectory_caption
-    from .paper import label, setting
+    from .paper import PROCESSORS, is_plus, setting
 
     made: list[dict[str, Any]] = []
     algo = [r for r in by_table.get("algorithms", []) if r["status"] == "FINISHED"]
@@ -132,16 +132,28 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
                                "Fig. ablation_teacher: MSE^t per teacher-forcing probability"),
                               ("ablation_hints", "hints", "MSE^t per hint configuration")):
         rows = [r for r in by_table.get(table, []) if r["status"] == "FINISHED" and r.get("teacher")
-                and setting(r, "plus") != "True"]
+                and not is_plus(r)]
+        order = {"processor": list(PROCESSORS), "hints": ["P2", "P12", "P1I", "P1I2"]}.get(key)
+
+        def rank(r: dict[str, Any]) -> tuple:
+            value = setting(r, key)
+            if order is not None:
+                return (order.index(value) if value in order else len(order), value)
+            try:
+                return (float(value), value)
+            except ValueError:
+                return (float("inf"), value)
+
         for ds in dict.fromkeys(r["dataset"] for r in rows):
             series, drawn = [], []
-            for r in rows:
+            for r in sorted(rows, key=rank):
                 if r["dataset"] != ds:
                     continue
                 vals = _step_values(tracker, r)
                 if vals.size:
-                    name = {"processor": lambda: label(r), "teacher_forcing": lambda: f"P_T = {setting(r, key)}",
-                            "hints": lambda: setting(r, key)}[key]()
+                    value = setting(r, key)
+                    name = {"processor": PROCESSORS.get(value, value), "teacher_forcing": f"P_T = {value}",
+                            "hints": value}[key]
                     series.append((name, vals))
                     drawn.append(r)
             if not series:
