@@ -167,8 +167,7 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
                                     "count."})
     rob = by_table.get("robustness", [])
     if rob:
-        for f in robustness.figures(tracker, rob, out, None):
-            made.append({**f, "path": f["path"]})
+        made += robustness.figures(tracker, rob, out, None)
     return made
 
 
@@ -183,6 +182,7 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     from .paper import paper_tables
     from .protocol import line
     from .tables import csv_rows, latex_table, markdown_table
+    from .tables import tex as tex_escape
 
     require_store(uri)
     tracker = Tracker(uri, experiment, fallback=False)
@@ -216,7 +216,7 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     for t in tables:
         proto = line(t["rows"], t["stat"])
         md += [f"## {t['title']}", "", f"{t['caption']} (paper label `{t['id']}`)", ""] + markdown_table(t["table"]) + ["", proto, ""]
-        tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{_tex(t['caption'])}}}",
+        tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{tex_escape(t['caption'])}}}",
                 latex_table(t["table"]), f"\\label{{{t['id']}}}", "\\end{table}"]
         csv += [{"table": t["id"], **r} for r in csv_rows(t["table"])]
         blocks.append(Block("table", t["title"], t["rows"], t["stat"], table=t["table"], caption=t["caption"]))
@@ -240,8 +240,3 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     attach(tracker, all_runs, paths)
     return paths
 
-
-def _tex(s: str) -> str:
-    from .tables import tex
-
-    return tex(s)
