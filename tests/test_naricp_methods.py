@@ -219,3 +219,21 @@ def test_plus_model_with_the_papers_inputs_beats_the_identity():
     rte0, rre0 = float(M.rte_m(eye, b.T_gt).mean()), float(M.rre_deg(eye, b.T_gt).mean())
     assert errs["pointer"][0] < 0.7 * rte0 and errs["pointer"][1] < 0.7 * rre0, (errs, rte0, rre0)
     assert errs["pointer"][0] < errs["offset"][0] and errs["pointer"][1] < errs["offset"][1], errs
+
+
+def test_the_teachers_cut_off_and_gicp_epsilon_reach_the_hints_and_the_teacher_row():
+    """The paper regime's teacher settings (reports/calibration.md): set on a NAR model they go
+    into its TeacherConfig (so its hints are the cut-off teacher's) and into ``teacher_cfg``,
+    which the runner hands to the teacher row; unset, the teacher config is the one before."""
+    import inspect
+
+    from bench.registry import resolve
+
+    plain = create("naricp_p2pv2_plus", "quick")
+    assert "max_correspondence_distance" not in plain.teacher_cfg and "gicp_epsilon" not in plain.teacher_cfg
+    assert plain.teacher_config().max_correspondence_distance is None
+    cut = create("naricp_gicp_plus", "quick", max_correspondence_distance=6.0, gicp_epsilon=0.1)
+    tc = cut.teacher_config()
+    assert (tc.algorithm, tc.max_correspondence_distance, tc.gicp_epsilon) == ("g_icp", 6.0, 0.1)
+    params = inspect.signature(resolve("g_icp")).parameters
+    assert {"max_correspondence_distance", "gicp_epsilon"} <= set(params)  # the runner passes both on

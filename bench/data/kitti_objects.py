@@ -201,7 +201,11 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
                          + ("" if geometry_only else " with labels (try geometry_only: true)"))
 
     if proto == "paper":
-        bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()}
+        # a band set to null is dropped (a config merge cannot delete a key), as street_sim does
+        bands = {str(k): v for k, v in cfg.get("bands", {"1.6": [1.0, 2.2], "11.3": [9.0, 13.6], "24": [21.0, 27.0]}).items()
+                 if v is not None}
+        if not bands:
+            raise BenchError(f"data {NAME}.bands: every band is null; keep at least one")
         rule = lambda pos, lo, hi, c: band_pairs(pos, lo, hi, c, int(cfg.get("window", 200)), int(cfg.get("stride", 1)))
         variants = {b: (lo, hi, float(b)) for b, (lo, hi) in bands.items()}
     else:

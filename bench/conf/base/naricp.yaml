@@ -3,6 +3,8 @@
 max_iterations: 15
 tolerance: 1.0e-10
 direction: tgt_to_src
+max_correspondence_distance: null   # the teacher's cut-off (metres; null: none, the paper's); the calibrated paper regime uses 6 (reports/calibration.md)
+gicp_epsilon: null        # G-ICP teacher's covariance regulariser (null: TeacherConfig's 1e-3, Open3D's); the paper regime uses 0.1 on centroids
 hidden: 64
 processor: triplet_mpnn   # triplet_mpnn | mpnn | pgn | gat | gatv2 (the paper's ablation)
 triplet_fts: 8

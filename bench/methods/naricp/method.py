@@ -43,7 +43,9 @@ class NARICP(LearnedMethod):
 
     teacher: ``algorithm``, ``hints``, ``max_iterations``, ``tolerance``, ``direction``,
     ``k_normals``, ``p2l_stability`` (point-to-plane's point-to-point fallback on unstable
-    clouds, :class:`bench.icp.TeacherConfig`); model: ``hidden``, ``processor``, ``triplet_fts``, ``heads``,
+    clouds), ``max_correspondence_distance`` (the teacher's cut-off), ``gicp_epsilon``
+    (:class:`bench.icp.TeacherConfig`; the last three enter the teacher's config only when
+    set, so the hints and their cache keys stay as they were without them); model: ``hidden``, ``processor``, ``triplet_fts``, ``heads``,
     ``use_ln``, ``aggregation``, ``graph``, ``use_pos``, ``adj_decoder``, ``residual_positions``, ``alpha``,
     ``stop_loss``, ``descriptor_k``, ``descriptor_edges``, ``out_positions``, ``grad_checkpoint``,
     ``output_weight``; ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
@@ -59,6 +61,7 @@ class NARICP(LearnedMethod):
     def __init__(self, algorithm: str = "p2p_icp", hints: str = "P12", max_iterations: int = 15,
                  tolerance: float = 1e-10, direction: str = "tgt_to_src", k_normals: int = 20,
                  plus: bool = False, termination: bool = True, p2l_stability: float | None = None,
+                 max_correspondence_distance: float | None = None, gicp_epsilon: float | None = None,
                  max_steps: int | None = None,
                  use_features: bool = False, teacher_forcing: float = 0.1, traj_batch_size: int = 256, **kw: Any):
         train = {k: kw.pop(k) for k in list(kw) if k in TRAIN_KEYS}
@@ -71,6 +74,10 @@ class NARICP(LearnedMethod):
                                 tolerance=float(tolerance), direction=direction, k_normals=int(k_normals))
         if p2l_stability is not None:  # only then: the teacher's config (and trajectory cache key) as before
             self.teacher_cfg["p2l_stability"] = float(p2l_stability)
+        if max_correspondence_distance is not None:
+            self.teacher_cfg["max_correspondence_distance"] = float(max_correspondence_distance)
+        if gicp_epsilon is not None:
+            self.teacher_cfg["gicp_epsilon"] = float(gicp_epsilon)
         self.plus, self.termination = bool(plus), bool(termination)
         self.max_steps = int(max_steps) if max_steps else STEPS_PER_ITERATION.get(hints, 2) * int(max_iterations) + 1
         self.teacher_forcing = float(teacher_forcing)

@@ -1,0 +1,17 @@
+# @package _global_
+# Issue 12: the `+` claim under the realistic protocol (each scan in its own sensor frame, ICP from the identity),
+# the twin of naricp_claim_protocols_paper (the calibrated paper protocol and teacher settings). The calibrated
+# simulator (street_sim profile kitti00, reports/calibration.md section 4) at 11.3 m, 32 nodes per scan (a random
+# subset of the ~62 objects, as naricp_claim), naricp_p2pv2_plus with the paper's inputs (xyz and the semantic
+# one-hot class) against its teacher p2p_icp (same 10 iterations, same test pairs), the identity and the
+# constant-motion prior. Run at seeds 0-2 (seed=S); reports/naricp_claim.md, "The claim under both protocols".
+name: naricp_claim_protocols
+methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus]
+datasets: [street_sim]
+data_overrides:
+  street_sim:
+    profile: kitti00
+    bands: {"1.6": null, "24": null}
+    fixed_nodes: {n: 32, mode: repeat}
+method_overrides:
+  naricp_p2pv2_plus: {use_features: true}

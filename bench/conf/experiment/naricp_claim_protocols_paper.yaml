@@ -1,0 +1,17 @@
+# @package _global_
+# Issue 12: the `+` claim under the calibrated paper protocol (reports/calibration.md): both scans in the target's
+# frame, the source perturbed by at most 5 deg and 1 m (frame_protocol: paper; variant street_sim-kitti00-paper@11.3),
+# and the paper regime's teacher settings, a 6 m correspondence cut-off, for the teacher row and the model's hints
+# alike. Otherwise naricp_claim_protocols (its realistic twin): run both at seeds 0-2.
+name: naricp_claim_protocols_paper
+methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus]
+datasets: [street_sim]
+data_overrides:
+  street_sim:
+    profile: kitti00
+    frame_protocol: paper
+    bands: {"1.6": null, "24": null}
+    fixed_nodes: {n: 32, mode: repeat}
+method_overrides:
+  p2p_icp: {max_correspondence_distance: 6.0}
+  naricp_p2pv2_plus: {use_features: true, max_correspondence_distance: 6.0}
