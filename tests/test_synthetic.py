@@ -53,3 +53,20 @@ def test_cache_is_reused_and_rebuilt_when_truncated(tmp_path):
     files[0].write_bytes(files[0].read_bytes()[:100])
     again = synthetic.build(_cfg(), 0, tmp_path, progress=False)["synthetic"]
     assert len(again.test) == 3
+
+
+def test_the_paper_protocol_is_its_keys_written_out_and_named(tmp_path):
+    import pytest
+
+    from bench.api import BenchError
+
+    named = synthetic.build(_cfg(protocol="paper"), 0, tmp_path, progress=False)
+    assert list(named) == ["synthetic-paper"]
+    spelled = synthetic.build(_cfg(**synthetic.PROTOCOLS["paper"]), 0, tmp_path, progress=False)["synthetic"]
+    p = named["synthetic-paper"].test
+    assert p.meta["protocol"] == "paper" and "35 deg" in p.meta["description"]
+    assert p.meta["hash"] == spelled.test.meta["hash"] and torch.equal(p.src, spelled.test.src)
+    with pytest.raises(BenchError, match="protocol: paper sets rotation_max_deg itself"):
+        synthetic.build(_cfg(protocol="paper", rotation_max_deg=90.0), 0, tmp_path, progress=False)
+    with pytest.raises(BenchError, match="protocol must be one of paper or null, got 'x'"):
+        synthetic.build(_cfg(protocol="x"), 0, tmp_path, progress=False)

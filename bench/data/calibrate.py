@@ -33,6 +33,12 @@ PAPER: dict[str, dict[str, tuple[float, float]]] = {
 TEACHERS = ("p2p_icp", "p2l_icp", "g_icp")
 #: the stability limit the calibrated point-to-plane teacher uses
 P2L_STABILITY = 100.0
+#: the teacher settings of the calibrated paper regime on object centroids (reports/calibration.md): a 6 m
+#: correspondence cut-off for the three teachers and, for G-ICP, a covariance regulariser of 0.1 instead of
+#: Open3D's 1e-3 (centroids do not sample a surface; with 1e-3 every covariance is a flat disc along the road
+#: and G-ICP fits the objects' heights instead of their layout)
+PAPER_TEACHERS: dict[str, Any] = {"max_correspondence_distance": 6.0, "gicp_epsilon": 0.1}
+PAPER_TEACHERS_LABEL = "teachers cut-off 6 m, G-ICP epsilon 0.1"
 
 
 def teachers(p2l_stability: float | None = P2L_STABILITY, preset: str = "paper",
@@ -150,7 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     only = set(args.only or ["kitti", "street_sim", "synthetic"])
     t0 = time.perf_counter()
-    cut_methods = {c: teachers(over={"max_correspondence_distance": c}) for c in (2.0, 4.0)}
+    # the teachers with a correspondence cut-off (a teacher knob, not the data's); at 6 m also with the G-ICP
+    # covariance regulariser the paper regime uses on centroids (PAPER_TEACHERS)
+    cut_methods = {f"teachers cut-off {c:g} m": teachers(over={"max_correspondence_distance": c}) for c in (2.0, 4.0, 6.0)}
+    cut_methods[PAPER_TEACHERS_LABEL] = teachers(over=PAPER_TEACHERS)
     if "kitti" in only:
         for name, over in kitti_candidates(args.kitti_root):
             rows = centroid_rows("kitti_objects", over, seeds, methods, cache)
@@ -159,9 +168,9 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"dataset": "kitti_objects", "candidate": name, "distance": results[-1]["distance"],
                               "s": round(time.perf_counter() - t0, 1)}), file=sys.stderr, flush=True)
             if "aligned +" in name:  # the teachers with a correspondence cut-off (a teacher knob, not the data's)
-                for c, ms in cut_methods.items():
+                for label, ms in cut_methods.items():
                     rows = centroid_rows("kitti_objects", over, seeds, ms, cache)
-                    results.append({"dataset": "kitti_objects", "candidate": f"{name}; teachers cut-off {c:g} m",
+                    results.append({"dataset": "kitti_objects", "candidate": f"{name}; {label}",
                                      "over": over, "rows": rows, "distance": distance(rows, ("1.6", "11.3", "24"))})
     if "street_sim" in only:
         for name, over in sim_candidates():
@@ -171,15 +180,14 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"dataset": "street_sim", "candidate": name, "distance": results[-1]["distance"]}),
                   file=sys.stderr, flush=True)
             if "aligned +" in name:
-                for c, ms in cut_methods.items():
+                for label, ms in cut_methods.items():
                     rows = centroid_rows("street_sim", over, seeds, ms, cache)
-                    results.append({"dataset": "street_sim", "candidate": f"{name}; teachers cut-off {c:g} m",
+                    results.append({"dataset": "street_sim", "candidate": f"{name}; {label}",
                                     "over": over, "rows": rows, "distance": distance(rows, ("1.6", "11.3", "24"))})
     if "synthetic" in only:
-        for rot, tr, noise in itertools.product((30.0, 45.0, 60.0, 90.0), (1.0, 10.0), (0.0, 0.5, 1.0)):
-            over = {"rotation_max_deg": rot, "translation_max_m": tr, "noise_std_m": noise}
+        for over in synthetic_candidates():
             rows = synthetic_rows(over, seeds, methods, cache)
-            results.append({"dataset": "synthetic", "candidate": f"rotation <= {rot:g} deg, translation <= {tr:g} m, noise {noise:g} m",
+            results.append({"dataset": "synthetic", "candidate": synthetic_label(over),
                             "over": over, "rows": rows, "distance": distance(rows, ("synthetic",))})
             print(json.dumps({"dataset": "synthetic", "candidate": results[-1]["candidate"],
                               "distance": results[-1]["distance"]}), file=sys.stderr, flush=True)
@@ -188,6 +196,26 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         print(format_candidate(r))
     return 0
+
+
+def synthetic_candidates() -> list[dict[str, float]]:
+    """Rotation x translation x target noise, then partial overlap (random plane crops) at
+    the rotations near the paper's row."""
+    out = [{"rotation_max_deg": r, "translation_max_m": t, "noise_std_m": n}
+           for r, t, n in itertools.product((30.0, 45.0, 60.0, 90.0), (1.0, 10.0), (0.0, 0.5, 1.0))]
+    out += [{"rotation_max_deg": r, "translation_max_m": 10.0, "overlap": o}
+            for r, o in itertools.product((30.0, 35.0, 40.0, 45.0), (0.95, 0.9, 0.85))]
+    out += [{"rotation_max_deg": 35.0, "translation_max_m": 10.0, "overlap": 0.9, "noise_std_m": 0.5}]
+    return out
+
+
+def synthetic_label(over: Mapping[str, float]) -> str:
+    out = f"rotation <= {over['rotation_max_deg']:g} deg, translation <= {over['translation_max_m']:g} m"
+    if "overlap" in over:
+        out += f", overlap {over['overlap']:g}"
+    if "noise_std_m" in over:
+        out += f", noise {over['noise_std_m']:g} m"
+    return out
 
 
 def sim_candidates() -> list[tuple[str, dict[str, Any]]]:

@@ -39,6 +39,11 @@ DEFAULTS: dict[str, Any] = {
 
 _SPLIT_SEED_OFFSET = {"train": 0, "val": 1_000_003, "test": 2_000_029}
 
+#: named protocols (``protocol: <name>``): ``paper`` is the range closest to the paper's synthetic
+#: teacher rows found by ``python -m bench.data.calibrate`` (reports/calibration.md): rotations up to
+#: 35 deg and 90 % overlap (a random plane crop of each cloud); null keeps the keys as written
+PROTOCOLS: dict[str, dict[str, float]] = {"paper": {"rotation_max_deg": 35.0, "overlap": 0.9}}
+
 
 def _check(cfg: dict[str, Any]) -> None:
     n = cfg["num_points"]
@@ -136,9 +141,18 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     full = {**DEFAULTS, **{k: v for k, v in cfg.items() if k in DEFAULTS}}
     full["fixed_nodes"] = {**DEFAULTS["fixed_nodes"], **(cfg.get("fixed_nodes") or {})}
     full["sizes"] = {**DEFAULTS["sizes"], **(cfg.get("sizes") or {})}
-    unknown = set(cfg) - set(DEFAULTS) - {"name"}
+    unknown = set(cfg) - set(DEFAULTS) - {"name", "protocol"}
     if unknown:
-        raise BenchError(f"data synthetic: unknown config key(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}")
+        raise BenchError(f"data synthetic: unknown config key(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}, protocol")
+    proto = cfg.get("protocol")
+    if proto is not None:  # applied to the keys, so the cache key is that of the same keys written out
+        if proto not in PROTOCOLS:
+            raise BenchError(f"data synthetic: protocol must be one of {', '.join(PROTOCOLS)} or null, got {proto!r}")
+        for k, v in PROTOCOLS[proto].items():
+            if full[k] != DEFAULTS[k]:
+                raise BenchError(f"data synthetic: protocol: {proto} sets {k} itself ({v:g}); leave {k} at its "
+                                 f"default ({DEFAULTS[k]:g}) or set protocol: null")
+            full[k] = v
     _check(full)
     key = config_hash({"cfg": full, "seed": int(seed), "v": 2})
     path = Path(cache_dir) / "synthetic" / f"{key}.pt"
@@ -155,4 +169,7 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     splits = {k: PairSet.from_dict(v) for k, v in payload.items()}
     for ps in splits.values():
         ps.meta.update({"hash": key, "cache_path": str(path)})
-    return {"synthetic": Splits(**splits)}
+        if proto is not None:
+            ps.meta.update({"protocol": proto, "description": f"synthetic, protocol {proto}: rotations <= "
+                            f"{full['rotation_max_deg']:g} deg, overlap {full['overlap']:g}"})
+    return {"synthetic" if proto is None else f"synthetic-{proto}": Splits(**splits)}

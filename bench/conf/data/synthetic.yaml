@@ -6,6 +6,7 @@ translation_max_m: 10.0
 noise_std_m: 0.0
 outlier_fraction: 0.0
 overlap: 1.0                 # fraction of shared points (partial overlap by random plane crops)
+protocol: null               # paper: rotations <= 35 deg, overlap 0.9 (the range closest to the paper's teacher rows, reports/calibration.md; variant synthetic-paper) | null: the keys as written
 shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
 fixed_nodes: {mode: repeat}  # repeat (random repetition) | mask (padding masked out)
 direction: tgt_to_src        # ground-truth correspondences: each target point to its nearest moved source point

@@ -1,14 +1,24 @@
 # @package _global_
-# Issue 12: the teachers' rows in the calibrated "paper" frame protocol beside the realistic one.
-# The sweep over candidate protocols (frame, perturbation, object mode, node cap, synthetic ranges) that chose
-# it, with each candidate's distance to the paper's Table I rows, is `python -m bench.data.calibrate`
-# (reports/calibration.md). This suite reruns the chosen protocol through the runner:
-#   bench run experiment=calibrate_teachers                                  # simulator + synthetic
+# Issue 12: the teachers' rows in the calibrated paper regime (reports/calibration.md) through the runner.
+# The sweep over candidate protocols (frame, perturbation, object mode, node cap, synthetic ranges, teacher
+# cut-off and G-ICP regulariser) that chose it, with each candidate's distance to the paper's Table I rows, is
+# `python -m bench.data.calibrate`. The paper regime is two parts:
+#  * the data's protocol: synthetic `protocol: paper` (rotations <= 35 deg, overlap 0.9; variant synthetic-paper);
+#    street_sim / kitti_objects `frame_protocol: paper` (aligned frame, source perturbed <= 5 deg, <= 1 m;
+#    variants street_sim-paper@1.6 etc.);
+#  * the teachers' settings on object centroids: a 6 m correspondence cut-off, and G-ICP's covariance regulariser
+#    0.1 (the *_paper rows; the plain rows are the teachers as every other table runs them). On the synthetic
+#    set the paper's rows are the plain teachers (no cut-off).
+#   bench run experiment=calibrate_teachers                                  # synthetic + simulator
 #   bench run experiment=calibrate_teachers 'datasets=[kitti_objects]' kitti_root=PATH \
 #       '+data_overrides.kitti_objects={frame_protocol: paper, geometry_only: true, split: all}'
-# Tables name the protocol: the variants are street_sim-paper@1.6 etc. (the realistic ones keep their names).
 name: calibrate_teachers
-methods: [identity, p2p_icp, p2l_icp, g_icp]
+methods: [identity, p2p_icp, p2l_icp, g_icp, p2p_icp_paper, p2l_icp_paper, g_icp_paper]
 datasets: [synthetic, street_sim]
 data_overrides:
+  synthetic: {protocol: paper}
   street_sim: {frame_protocol: paper}
+method_variants:
+  p2p_icp_paper: {base: p2p_icp, max_correspondence_distance: 6.0}
+  p2l_icp_paper: {base: p2l_icp, max_correspondence_distance: 6.0}
+  g_icp_paper: {base: g_icp, max_correspondence_distance: 6.0, gicp_epsilon: 0.1}
