@@ -9,15 +9,18 @@
 #  * the teachers' settings on object centroids: a 6 m correspondence cut-off, and G-ICP's covariance regulariser
 #    0.1 (the *_paper rows; the plain rows are the teachers as every other table runs them). On the synthetic
 #    set the paper's rows are the plain teachers (no cut-off).
-#   bench run experiment=calibrate_teachers                                  # synthetic + simulator
-#   bench run experiment=calibrate_teachers 'datasets=[kitti_objects]' kitti_root=PATH \
+#   bench run experiment=calibrate_teachers preset=paper                     # synthetic + simulator (30 iterations)
+#   bench run experiment=calibrate_teachers preset=paper 'datasets=[kitti_objects]' kitti_root=PATH \
 #       '+data_overrides.kitti_objects={frame_protocol: paper, geometry_only: true, split: all}'
 name: calibrate_teachers
 methods: [identity, p2p_icp, p2l_icp, g_icp, p2p_icp_paper, p2l_icp_paper, g_icp_paper]
 datasets: [synthetic, street_sim]
 data_overrides:
   synthetic: {protocol: paper}
-  street_sim: {frame_protocol: paper}
+  street_sim:
+    frame_protocol: paper
+    profile: kitti00                          # the simulator calibrated on sequence 00 (section 4)
+    sizes: {train: 1, val: 1, test: 128}      # teachers only: only test pairs are scored
 method_variants:
   p2p_icp_paper: {base: p2p_icp, max_correspondence_distance: 6.0}
   p2l_icp_paper: {base: p2l_icp, max_correspondence_distance: 6.0}
