@@ -100,6 +100,11 @@ def test_geometry_only_31_frames_gives_aligned_pairs_in_every_band(tmp_path):
         pooled += res
     # the issue's figure: over all the 31 frames' pairs, the median residual is under 0.3 m
     assert np.median(pooled) < 0.3, np.median(pooled)
+    # a band set to null is dropped (a config merge cannot delete a key), as street_sim does; all null: an error
+    one = ko.build({**cfg, "split": "all", "bands": {"1.6": [1.0, 2.2], "11.3": None, "24": None}}, seed=0, cache_dir=tmp_path, progress=False)
+    assert set(one) == {"kitti_objects@1.6"}
+    with pytest.raises(BenchError, match="bands: every band is null"):
+        ko.build({**cfg, "bands": {"1.6": None, "11.3": None, "24": None}}, seed=0, cache_dir=tmp_path, progress=False)
 
 
 @needs_data
