@@ -40,6 +40,22 @@ def test_stats_on_a_hand_built_dataset():
     assert scan_stats([A.centroids])["nn_spacing_m"] == pytest.approx(3.0)
 
 
+def test_correspondence_floor_is_zero_for_shared_objects_and_not_for_subsets():
+    """Known answers: a scan and its moved copy give a zero floor; keeping different objects in
+    source and target leaves one that the identity can undercut."""
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-20, 20, (12, 3))
+    T = np.eye(4)
+    T[:3, 3] = [0.5, 0.2, 0.0]  # a small motion: the identity errs by 0.54 m
+    moved = pts @ T[:3, :3].T + T[:3, 3]
+    same = pairset_stats(make_pairset([CentroidPair(_objects(pts), _objects(moved), T, "p")], ["object"], n=16,
+                                      mode="mask", seed=0))
+    assert same["floor_m"] < 1e-5 and same["floor_deg"] < 1e-4  # float32 storage
+    part = pairset_stats(make_pairset([CentroidPair(_objects(pts[:8]), _objects(moved[4:]), T, "p")], ["object"],
+                                      n=16, mode="mask", seed=0))
+    assert part["floor_m"] > 0.54  # half of the source has no counterpart: worse than not moving
+
+
 def test_compare_within_tolerance():
     c = compare({"objects_per_scan": 55, "nn_spacing_m": 3.6, "height_m": -0.2, "motion_deg": 4.0},
                 {"objects_per_scan": 62, "nn_spacing_m": 2.92, "height_m": -0.28, "motion_deg": 4.3})

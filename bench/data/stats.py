@@ -9,7 +9,12 @@ ground truth:
 * ``nn_spacing_m``: median distance from a centroid to the nearest other centroid of its scan;
 * ``height_m``: median centroid height (z) in the sensor frame;
 * ``motion_m`` / ``motion_deg``: median relative translation and rotation of the pairs
-  (= the identity's RTE / RRE), and the pairs' count.
+  (= the identity's RTE / RRE), and the pairs' count;
+* ``floor_m`` / ``floor_deg``: mean RTE / RRE of the best transform a method can read off
+  point correspondences on these nodes: each real source node moved by the ground truth,
+  paired with its nearest real target node (the ground-truth step's correspondences), one
+  Procrustes fit. Where scans do not share their objects (node subsets, occlusion) it is not
+  zero; a pointer read-out (``out_positions: pointer``) cannot do better, the identity can.
 
 Count statistics need every object as a node: build the dataset with
 ``fixed_nodes: {n: <large>, mode: mask}`` (the CLI does); under ``mode: repeat``
@@ -26,7 +31,8 @@ import torch
 from .. import geometry as G
 from .pairset import PairSet
 
-KEYS = ("pairs", "objects_per_scan", "objects_min", "objects_max", "nn_spacing_m", "height_m", "motion_m", "motion_deg")
+KEYS = ("pairs", "objects_per_scan", "objects_min", "objects_max", "nn_spacing_m", "height_m", "motion_m", "motion_deg",
+        "floor_m", "floor_deg")
 
 
 def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
@@ -57,7 +63,24 @@ def pairset_stats(ps: PairSet) -> dict[str, float]:
     T = ps.T_gt.double()
     out["motion_m"] = float(T[:, :3, 3].norm(dim=1).median()) if len(ps) else math.nan
     out["motion_deg"] = float(G.rotation_angle_deg(T[:, :3, :3]).median()) if len(ps) else math.nan
+    out.update(correspondence_floor(ps))
     return out
+
+
+def correspondence_floor(ps: PairSet) -> dict[str, float]:
+    """``floor_m`` / ``floor_deg`` (module docstring): the mean RTE / RRE of the Procrustes fit
+    of every real source node to the real target node nearest to it under the ground truth."""
+    from ..metrics import rre_deg, rte_m
+
+    if not len(ps):
+        return {"floor_m": math.nan, "floor_deg": math.nan}
+    T = ps.T_gt.double()
+    src, tgt = ps.src.double(), ps.tgt.double()
+    moved = src @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+    d = torch.cdist(moved, tgt).masked_fill(~ps.tgt_mask[:, None, :], math.inf)
+    nearest = torch.gather(tgt, 1, d.argmin(-1)[..., None].expand(-1, -1, 3))
+    T_fit = G.procrustes(src, nearest, ps.src_mask.double())[0]
+    return {"floor_m": float(rte_m(T_fit, T).mean()), "floor_deg": float(rre_deg(T_fit, T).mean())}
 
 
 def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.2) -> dict[str, Any]:
@@ -75,9 +98,11 @@ def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.
 
 def format_table(rows: Mapping[str, Mapping[str, float]]) -> str:
     """Markdown table: one row per variant."""
-    head = "| variant | pairs | objects/scan (min-max) | NN spacing m | height m | motion m | motion deg |"
-    lines = [head, "|---|---|---|---|---|---|---|"]
+    head = ("| variant | pairs | objects/scan (min-max) | NN spacing m | height m | motion m | motion deg "
+            "| correspondence floor m / deg |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(f"| {name} | {r['pairs']:.0f} | {r['objects_per_scan']:.0f} ({r['objects_min']:.0f}-{r['objects_max']:.0f}) "
-                     f"| {r['nn_spacing_m']:.2f} | {r['height_m']:+.2f} | {r['motion_m']:.2f} | {r['motion_deg']:.2f} |")
+                     f"| {r['nn_spacing_m']:.2f} | {r['height_m']:+.2f} | {r['motion_m']:.2f} | {r['motion_deg']:.2f} "
+                     f"| {r['floor_m']:.3f} / {r['floor_deg']:.3f} |")
     return "\n".join(lines)
