@@ -4,7 +4,7 @@
 # simulator (street_sim profile kitti00, reports/calibration.md section 4) at 11.3 m, 32 nodes per scan (a random
 # subset of the ~62 objects, as naricp_claim), naricp_p2pv2_plus with the paper's inputs (xyz and the semantic
 # one-hot class) against its teacher p2p_icp (same 10 iterations, same test pairs), the identity and the
-# constant-motion prior. Run at seeds 0-2 (seed=S); reports/naricp_claim.md, "The claim under both protocols".
+# constant-motion prior. Run at seeds 0-2 (seed=S); reports/naricp_claim.md, "The `+` claim under the realistic and the paper protocol".
 name: naricp_claim_protocols
 methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus]
 datasets: [street_sim]
