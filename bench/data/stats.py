@@ -76,10 +76,8 @@ def correspondence_floor(ps: PairSet) -> dict[str, float]:
         return {"floor_m": math.nan, "floor_deg": math.nan}
     T = ps.T_gt.double()
     src, tgt = ps.src.double(), ps.tgt.double()
-    moved = src @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-    d = torch.cdist(moved, tgt).masked_fill(~ps.tgt_mask[:, None, :], math.inf)
-    nearest = torch.gather(tgt, 1, d.argmin(-1)[..., None].expand(-1, -1, 3))
-    T_fit = G.procrustes(src, nearest, ps.src_mask.double())[0]
+    _, idx = G.nearest_neighbor(G.apply_transform(T, src), tgt, ps.tgt_mask)
+    T_fit = G.procrustes(src, G.gather_points(tgt, idx), ps.src_mask.double())[0]
     return {"floor_m": float(rte_m(T_fit, T).mean()), "floor_deg": float(rre_deg(T_fit, T).mean())}
 
 
