@@ -169,6 +169,47 @@ def procrustes(
     return make_transform(R, t), ok
 
 
+#: the robust kernels of :func:`robust_procrustes`
+ROBUST_KERNELS = ("geman_mcclure", "cauchy")
+
+
+def robust_procrustes(
+    src: Tensor,
+    tgt: Tensor,
+    weights: Tensor | None = None,
+    sigma: float = 1.0,
+    kernel: str = "geman_mcclure",
+    iterations: int = 20,
+) -> tuple[Tensor, Tensor]:
+    """:func:`procrustes` with a robust kernel on the residuals, by iteratively reweighted
+    least squares: start from the weighted fit, then refit ``iterations`` times with
+    ``weights * rho'(r) / r`` of each pair's residual ``r = |R src + t - tgt|``.
+
+    ``geman_mcclure``: ``(sigma^2 / (sigma^2 + r^2))^2`` (KISS-ICP's kernel; a pair ``3 sigma``
+    off weighs 1 %); ``cauchy``: ``1 / (1 + (r / sigma)^2)``. ``sigma`` is in the points' units.
+    A fit whose robust weights vanish (every pair far off) keeps the last fit that had weight.
+
+    Returns ``T (B, 4, 4)`` and ``ok (B,)``: ``ok`` of the starting (weighted, unkernelled) fit, as
+    :func:`procrustes`; a reweighted fit that is degenerate is not taken.
+    """
+    if kernel not in ROBUST_KERNELS:
+        raise ValueError(f"robust_procrustes: kernel must be one of {', '.join(ROBUST_KERNELS)}, got {kernel!r}")
+    if not (sigma > 0 and math.isfinite(sigma)):
+        raise ValueError(f"robust_procrustes: sigma must be a positive number, got {sigma!r}")
+    if weights is None:
+        weights = torch.ones(src.shape[:-1], dtype=src.dtype, device=src.device)
+    w0 = weights.to(src.dtype).clamp_min(0)
+    T, ok = procrustes(src, tgt, w0)
+    s2 = float(sigma) ** 2
+    for _ in range(int(iterations)):
+        r2 = (apply_transform(T, src) - tgt).pow(2).sum(-1)
+        k = (s2 / (s2 + r2)).pow(2) if kernel == "geman_mcclure" else 1.0 / (1.0 + r2 / s2)
+        T_new, ok_new = procrustes(src, tgt, w0 * k)
+        keep = ok_new[:, None, None]
+        T = torch.where(keep, T_new, T)
+    return T, ok
+
+
 # ----------------------------------------------------------------------------- neighbours
 
 

@@ -54,6 +54,8 @@ def test_correspondence_floor_is_zero_for_shared_objects_and_not_for_subsets():
     part = pairset_stats(make_pairset([CentroidPair(_objects(pts[:8]), _objects(moved[4:]), T, "p")], ["object"],
                                       n=16, mode="mask", seed=0))
     assert part["floor_m"] > 0.54  # half of the source has no counterpart: worse than not moving
+    # the robust read-out's fit lets the four shared objects decide (the others are metres off)
+    assert same["robust_floor_m"] < 1e-5 and part["robust_floor_m"] < 0.05 < part["floor_m"]
 
 
 def test_compare_within_tolerance():

@@ -55,6 +55,60 @@ def test_procrustes_degenerate_is_flagged_not_nan():
     assert not ok.any() and torch.allclose(T, G.identity(2, torch.float64))
 
 
+def _with_outliers(seed=0, frac=0.4, noise=0.0):
+    x, T = _pairs(B=4, N=60, seed=seed)
+    g = torch.Generator().manual_seed(seed + 1)
+    y = G.apply_transform(T, x) + noise * torch.randn(x.shape, generator=g, dtype=x.dtype)
+    k = int(frac * x.shape[1])
+    y[:, :k] += (torch.rand(4, k, 3, generator=g, dtype=x.dtype) - 0.5) * 30  # gross mismatches, metres off
+    return x, y, T
+
+
+@pytest.mark.parametrize("kernel", G.ROBUST_KERNELS)
+def test_robust_procrustes_recovers_the_transform_through_outliers(kernel):
+    """Known answer: 40 % of the pairs are wrong; the plain fit is pulled off, the robust one is not."""
+    from bench.metrics import rre_deg, rte_m
+
+    x, y, T = _with_outliers()
+    plain, _ = G.procrustes(x, y)
+    rob, ok = G.robust_procrustes(x, y, sigma=1.0, kernel=kernel, iterations=30)
+    assert ok.all()
+    assert (rte_m(plain, T) > 0.3).all()
+    # a kernel never reaches zero, so the wrong pairs keep a trace of weight: centimetres, not the plain fit's metres
+    assert (rte_m(rob, T) < 0.05).all() and (rre_deg(rob, T) < 0.2).all()
+    # clean pairs: the robust fit is the plain one
+    clean = G.apply_transform(T, x)
+    assert torch.allclose(G.robust_procrustes(x, clean)[0], G.procrustes(x, clean)[0], atol=1e-10)
+
+
+def test_robust_procrustes_cauchy_matches_scipy_least_squares():
+    """Peer check: IRLS with the Cauchy weight is the minimiser of sum log(1 + (r / sigma)^2), which
+    scipy's least_squares(loss='cauchy', f_scale=sigma) finds over (rotation vector, translation)."""
+    from scipy.optimize import least_squares
+
+    x, y, _ = _with_outliers(seed=5, noise=0.05)
+    T0, _ = G.procrustes(x, y)
+    T, _ = G.robust_procrustes(x, y, sigma=0.5, kernel="cauchy", iterations=200)
+    for b in range(x.shape[0]):
+        xs, ys = x[b].numpy(), y[b].numpy()
+
+        def res(p):
+            return np.linalg.norm(Rotation.from_rotvec(p[:3]).apply(xs) + p[3:] - ys, axis=1)
+
+        p0 = np.r_[Rotation.from_matrix(T0[b, :3, :3].numpy()).as_rotvec(), T0[b, :3, 3].numpy()]
+        sol = least_squares(res, p0, loss="cauchy", f_scale=0.5, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        assert np.allclose(Rotation.from_rotvec(sol.x[:3]).as_matrix(), T[b, :3, :3].numpy(), atol=1e-6)
+        assert np.allclose(sol.x[3:], T[b, :3, 3].numpy(), atol=1e-5)
+
+
+def test_robust_procrustes_rejects_a_bad_kernel_or_scale():
+    x, T = _pairs(B=1)
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        G.robust_procrustes(x, x, kernel="huberish")
+    with pytest.raises(ValueError, match="sigma must be a positive"):
+        G.robust_procrustes(x, x, sigma=0.0)
+
+
 def test_inverse_compose_and_angles():
     _, T = _pairs(B=16)
     assert torch.allclose(G.compose(G.invert(T), T), G.identity(16, torch.float64).expand(16, 4, 4), atol=1e-12)

@@ -7,7 +7,7 @@ import io
 import pytest
 import torch
 
-from bench.api import FitContext, Registration, Trainable
+from bench.api import BenchError, FitContext, Registration, Trainable
 from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.registry import create, list_methods
@@ -237,3 +237,40 @@ def test_the_teachers_cut_off_and_gicp_epsilon_reach_the_hints_and_the_teacher_r
     assert (tc.algorithm, tc.max_correspondence_distance, tc.gicp_epsilon) == ("g_icp", 6.0, 0.1)
     params = inspect.signature(resolve("g_icp")).parameters
     assert {"max_correspondence_distance", "gicp_epsilon"} <= set(params)  # the runner passes both on
+
+
+def test_the_robust_readout_uses_the_same_model_and_resists_unmatched_nodes(data, tmp_path, monkeypatch):
+    """``readout`` changes inference only: the same trained weights, read off by a robust kernel. Known
+    answer: when the rollout puts a third of the source nodes on wrong places, the robust read-out still
+    recovers the transform the other nodes carry, the paper's Procrustes does not. Bad values name the key."""
+    from bench import geometry as G
+    from bench.metrics import rte_m
+    from bench.runner.models import training_config
+
+    a = fitted("naricp_p2pv2_plus", data, tmp_path)
+    b = create("naricp_p2pv2_plus", **method_config("naricp_p2pv2_plus", "quick",
+                                                      {**TINY, "readout": "geman_mcclure"}))
+    b.load_state_dict(a.state_dict())
+    batch = data[1].batch(slice(0, 4))
+    T = batch.T_gt.double()
+    good = G.apply_transform(batch.T_gt, batch.src)
+    bad = good.clone()
+    bad[:, :3] += torch.tensor([4.0, -3.0, 2.0])  # 3 of 10 nodes moved onto no counterpart
+
+    for m in (a, b):
+        monkeypatch.setattr(m.model, "rollout", lambda *args, **kw: _fake_rollout(bad))
+    plain, robust = a.register(batch).T_tgt_src.double(), b.register(batch).T_tgt_src.double()
+    assert (rte_m(plain, T) > 0.5).all() and (rte_m(robust, T) < 0.05).all()
+    # the readout keys do not enter the shared model's key: one trained model serves both variants
+    assert training_config(b, {"hidden": 8, "readout": "geman_mcclure", "readout_sigma_m": 2.0}) == {"hidden": 8}
+    with pytest.raises(BenchError, match="readout must be one of"):
+        create("naricp_p2pv2_plus", "quick", readout="ransac")
+    with pytest.raises(BenchError, match="readout_sigma_m must be a positive"):
+        create("naricp_p2pv2_plus", "quick", readout="cauchy", readout_sigma_m=0)
+
+
+def _fake_rollout(src_final):
+    B, N, _ = src_final.shape
+    return {"src_final": src_final, "adj": torch.zeros(B, N, N), "weights": torch.ones(B, N),
+            "steps": torch.ones(B, dtype=torch.long), "hint_steps": torch.ones(B, dtype=torch.long),
+            "trace": src_final[:, None], "phase": torch.ones(B, 1, dtype=torch.long), "stop_prob": torch.ones(B, 1)}

@@ -131,3 +131,24 @@ def test_one_cell_trains_on_another_dataset_and_the_report_says_so(tmp_path):
     assert f"trained elsewhere: cm_street on {trained_on}" in md
     with pytest.raises(BenchError, match="train_data: a dataset name, for a method that trains"):
         method_spec("v", "quick", {"v": {"base": "p2p_icp", "train_data": "street_sim"}}, None)
+
+
+def test_a_variant_that_changes_only_the_readout_reuses_the_trained_model(tmp_path):
+    """``readout`` is one of NAR-*ICP's inference keys: within one suite the variant with ``model_of`` loads
+    the model the other trained (same weights, same cell seed) and only reads its transform off differently.
+    A ``model_of`` whose config differs in a training key is refused before anything runs."""
+    args = [f"workdir={tmp_path}", "methods=[nar_a,nar_b]", *TINY,
+            "+method_variants.nar_a={base: naricp_p2pv2_plus, steps: 2, val_every: 2, checkpoint_every: 2}",
+            "+method_variants.nar_b={base: naricp_p2pv2_plus, steps: 2, val_every: 2, checkpoint_every: 2, "
+            "readout: geman_mcclure, model_of: nar_a}"]
+    out = run(validate(compose(args)))
+    cells = _cells(default_uri(tmp_path), out["suite_run_id"])
+    a, b = cells["nar_a"], cells["nar_b"]
+    assert "bench.model_reused_from" not in a.data.tags
+    assert b.data.tags["bench.model_reused_from"] == a.info.run_id
+    assert b.data.tags["bench.model_key"] == a.data.tags["bench.model_key"]
+    bad = [f"workdir={tmp_path}", "methods=[nar_a,nar_b]", *TINY,
+           "+method_variants.nar_a={base: naricp_p2pv2_plus, steps: 2}",
+           "+method_variants.nar_b={base: naricp_p2pv2_plus, steps: 3, readout: cauchy, model_of: nar_a}"]
+    with pytest.raises(BenchError, match="method_variants.nar_b.model_of: .*keys steps differ"):
+        run(validate(compose(bad)))

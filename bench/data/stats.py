@@ -15,6 +15,9 @@ ground truth:
   paired with its nearest real target node (the ground-truth step's correspondences), one
   Procrustes fit. Where scans do not share their objects (node subsets, occlusion) it is not
   zero; a pointer read-out (``out_positions: pointer``) cannot do better, the identity can.
+* ``robust_floor_m`` / ``robust_floor_deg``: the same correspondences fitted with NAR-*ICP's robust
+  read-out (``readout: geman_mcclure``, sigma 1 m, :func:`bench.geometry.robust_procrustes`):
+  what a pointer read-out can reach when the unmatched nodes stop pulling the fit.
 
 Count statistics need every object as a node: build the dataset with
 ``fixed_nodes: {n: <large>, mode: mask}`` (the CLI does); under ``mode: repeat``
@@ -32,7 +35,9 @@ from .. import geometry as G
 from .pairset import PairSet
 
 KEYS = ("pairs", "objects_per_scan", "objects_min", "objects_max", "nn_spacing_m", "height_m", "motion_m", "motion_deg",
-        "floor_m", "floor_deg")
+        "floor_m", "floor_deg", "robust_floor_m", "robust_floor_deg")
+#: the robust read-out's scale (metres) in ``robust_floor_*``: NAR-*ICP's ``readout_sigma_m`` default
+ROBUST_SIGMA_M = 1.0
 
 
 def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
@@ -73,12 +78,15 @@ def correspondence_floor(ps: PairSet) -> dict[str, float]:
     from ..metrics import rre_deg, rte_m
 
     if not len(ps):
-        return {"floor_m": math.nan, "floor_deg": math.nan}
+        return {k: math.nan for k in ("floor_m", "floor_deg", "robust_floor_m", "robust_floor_deg")}
     T = ps.T_gt.double()
     src, tgt = ps.src.double(), ps.tgt.double()
     _, idx = G.nearest_neighbor(G.apply_transform(T, src), tgt, ps.tgt_mask)
-    T_fit = G.procrustes(src, G.gather_points(tgt, idx), ps.src_mask.double())[0]
-    return {"floor_m": float(rte_m(T_fit, T).mean()), "floor_deg": float(rre_deg(T_fit, T).mean())}
+    corr, w = G.gather_points(tgt, idx), ps.src_mask.double()
+    T_fit = G.procrustes(src, corr, w)[0]
+    T_rob = G.robust_procrustes(src, corr, w, sigma=ROBUST_SIGMA_M)[0]
+    return {"floor_m": float(rte_m(T_fit, T).mean()), "floor_deg": float(rre_deg(T_fit, T).mean()),
+            "robust_floor_m": float(rte_m(T_rob, T).mean()), "robust_floor_deg": float(rre_deg(T_rob, T).mean())}
 
 
 def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.2) -> dict[str, Any]:
@@ -97,10 +105,11 @@ def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.
 def format_table(rows: Mapping[str, Mapping[str, float]]) -> str:
     """Markdown table: one row per variant."""
     head = ("| variant | pairs | objects/scan (min-max) | NN spacing m | height m | motion m | motion deg "
-            "| correspondence floor m / deg |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+            "| correspondence floor m / deg | robust floor m / deg |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(f"| {name} | {r['pairs']:.0f} | {r['objects_per_scan']:.0f} ({r['objects_min']:.0f}-{r['objects_max']:.0f}) "
                      f"| {r['nn_spacing_m']:.2f} | {r['height_m']:+.2f} | {r['motion_m']:.2f} | {r['motion_deg']:.2f} "
-                     f"| {r['floor_m']:.3f} / {r['floor_deg']:.3f} |")
+                     f"| {r['floor_m']:.3f} / {r['floor_deg']:.3f} "
+                     f"| {r['robust_floor_m']:.3f} / {r['robust_floor_deg']:.3f} |")
     return "\n".join(lines)

@@ -75,7 +75,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
 
     key = f"{spec.name}|{vname}"
     tracker, cfg = suite.tracker, suite.cfg
-    seed = cell_seed(int(cfg["seed"]), key)
+    # a variant that uses another method's model (model_of) takes that method's seed: the shared model is the same
+    seed = cell_seed(int(cfg["seed"]), f"{spec.model_of or spec.name}|{vname}")
     seed_everything(seed)
     params = {"method": spec.name, "dataset": vname, "method_cfg": spec.cfg, "data_cfg": cfg_for_log(splits),
               "seed": int(cfg["seed"]), "cell_seed": seed, "preset": cfg["preset"]["name"]}
@@ -150,7 +151,7 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
 
     tracker = suite.tracker
     ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
-    shared = models.model_key(spec.base, spec.cfg, splits.train, splits.val, seed, suite.device, suite.tags,
+    shared = models.model_key(spec.base, models.training_config(method, spec.cfg), splits.train, splits.val, seed, suite.device, suite.tags,
                                 str(suite.cfg.get("share_models", "auto")))
     with (models.locked(suite.workdir, shared) if shared else contextlib.nullcontext()):
         stored = models.load_shared(suite.workdir, shared) if shared else None

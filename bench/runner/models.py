@@ -31,6 +31,13 @@ def data_digest(ps: PairSet) -> str:
     return digest or config_hash({k: v for k, v in meta.items() if k != "cache_path"})
 
 
+def training_config(method: Any, cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """``cfg`` less the method's ``inference_keys`` (keys that change only how a trained model is used, e.g.
+    NAR-*ICP's ``readout``): variants that differ only in those share one trained model."""
+    skip = set(getattr(method, "inference_keys", ()) or ())
+    return {k: v for k, v in dict(cfg).items() if k not in skip}
+
+
 def model_key(base: str, cfg: Mapping[str, Any], train: PairSet, val: PairSet, seed: int, device: str,
               tags: Mapping[str, str], share: str = "auto") -> str | None:
     """The shared model's key, or None where models are not shared: ``share`` ``never``, or

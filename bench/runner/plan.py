@@ -26,6 +26,9 @@ class MethodSpec:
     base: str = ""
     #: the dataset this method trains on when it is not the suite's (a variant's ``train_data``)
     train_data: str | None = None
+    #: the suite method whose trained model this one uses (a variant's ``model_of``): same base and config but
+    #: for the base's ``inference_keys``; its cells take that method's seeds, so the shared model is the same
+    model_of: str | None = None
 
     def __post_init__(self) -> None:
         if not self.base:
@@ -42,6 +45,7 @@ def method_spec(name: str, preset: str, variants: Mapping[str, Any] | None,
         entry = dict(variants[name] or {})
         base = entry.pop("base", None)
         train_data = entry.pop("train_data", None)
+        model_of = entry.pop("model_of", None)
         if not isinstance(base, str) or not base:
             raise BenchError(f"method_variants.{name}: needs `base: <registered method>` (bench list), got {base!r}")
         if name in registry.available():
@@ -55,7 +59,9 @@ def method_spec(name: str, preset: str, variants: Mapping[str, Any] | None,
         if train_data is not None and (not isinstance(train_data, str) or not issubclass(cls, Trainable)):
             raise BenchError(f"method_variants.{name}.train_data: a dataset name, for a method that trains "
                              f"({base} {'trains' if issubclass(cls, Trainable) else 'does not train'}), got {train_data!r}")
-        return MethodSpec(name, cls, mcfg, base, train_data)
+        if model_of is not None and not isinstance(model_of, str):
+            raise BenchError(f"method_variants.{name}.model_of: the name of a method of the suite, got {model_of!r}")
+        return MethodSpec(name, cls, mcfg, base, train_data, model_of)
     cls = registry.resolve(name)
     mcfg = method_config(name, preset, overrides)
     check_method_config(name, cls, mcfg)
@@ -110,6 +116,31 @@ def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any], where: 
         raise BenchError(f"method {name!r}: bad config in {where or f'method/{name}.yaml'} or overrides: {e}") from None
 
 
+def check_model_of(methods: list[MethodSpec]) -> None:
+    """A variant's ``model_of`` names a learned method of the suite that trains the same thing: the same base, the
+    same training data and the same config up to the base's ``inference_keys``."""
+    by_name = {m.name: m for m in methods}
+    for m in methods:
+        if m.model_of is None:
+            continue
+        where = f"method_variants.{m.name}.model_of"
+        other = by_name.get(m.model_of)
+        if other is None or other.model_of is not None:
+            raise BenchError(f"{where}: {m.model_of!r} is not a method of this suite that trains its own model "
+                             f"(methods: {', '.join(by_name)})")
+        skip = set(getattr(m.cls, "inference_keys", ()) or ())
+        if not skip or not issubclass(m.cls, Trainable):
+            raise BenchError(f"{where}: {m.base} has no inference-only keys; its variants train their own models")
+        a = {k: v for k, v in m.cfg.items() if k not in skip}
+        b = {k: v for k, v in other.cfg.items() if k not in skip}
+        diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        if other.base != m.base or diff or other.train_data != m.train_data:
+            raise BenchError(f"{where}: {m.name} would not use {other.name}'s trained model: "
+                             + (f"base {m.base} vs {other.base}" if other.base != m.base else
+                                f"keys {', '.join(diff)} differ" if diff else "train_data differs")
+                             + f" (only {', '.join(sorted(skip))} may)")
+
+
 def plan(cfg: Mapping[str, Any]) -> Plan:
     from ..schema import validate
 
@@ -121,6 +152,7 @@ def plan(cfg: Mapping[str, Any]) -> Plan:
     if not names:
         raise BenchError("methods=[] is empty: name at least one method (bench list)")
     methods = [method_spec(name, preset, cfg.get("method_variants"), method_over.get(name)) for name in names]
+    check_model_of(methods)
     for t in {getattr(m.cls, "teacher", None) for m in methods} - {None}:
         registry.resolve(t)
     datasets = list(cfg["datasets"])

@@ -22,6 +22,11 @@ descriptor_edges: false   # with descriptor_k > 0: their per-edge differences |d
 # a quick model ends worse than the identity, + models (issue 11 item 5) and the others alike: NAR-P2Pv2 on the 32-point
 # synthetic set 12.41 m / 23.54 deg with offset, 4.12 / 14.17 with pointer, identity 7.50 / 23.52 (reports/paper.md)
 out_positions: pointer
+# readout: how T is read off the final positions. procrustes (the paper's weighted SVD) | geman_mcclure | cauchy
+# (robust IRLS with scale readout_sigma_m metres, not in the paper: nodes moved onto no counterpart stop pulling the
+# fit; reports/naricp_claim.md). Inference only: a variant that changes just these reuses the trained model.
+readout: procrustes
+readout_sigma_m: 1.0
 alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
 teacher_forcing: 0.1       # P_T
 lr: 1.0e-3

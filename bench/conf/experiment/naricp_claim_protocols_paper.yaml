@@ -4,7 +4,11 @@
 # and the paper regime's teacher settings, a 6 m correspondence cut-off, for the teacher row and the model's hints
 # alike. Otherwise naricp_claim_protocols (its realistic twin): run both at seeds 0-2.
 name: naricp_claim_protocols_paper
-methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus]
+# _robust: the same trained model read off with the robust Geman-McClure read-out (readout: geman_mcclure, sigma
+# 1 m; not in the paper; inference only, one training serves both); _offset: the paper's regressed output probe
+# (out_positions: offset), with and without the robust read-out. Two trainings per seed.
+methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust, naricp_p2pv2_plus_offset,
+          naricp_p2pv2_plus_offset_robust]
 datasets: [street_sim]
 data_overrides:
   street_sim:
@@ -15,3 +19,11 @@ data_overrides:
 method_overrides:
   p2p_icp: {max_correspondence_distance: 6.0}
   naricp_p2pv2_plus: {use_features: true, max_correspondence_distance: 6.0}
+method_variants:
+  naricp_p2pv2_plus_robust: {base: naricp_p2pv2_plus, use_features: true, max_correspondence_distance: 6.0,
+                             readout: geman_mcclure, model_of: naricp_p2pv2_plus}
+  naricp_p2pv2_plus_offset: {base: naricp_p2pv2_plus, use_features: true, max_correspondence_distance: 6.0,
+                             out_positions: offset}
+  naricp_p2pv2_plus_offset_robust: {base: naricp_p2pv2_plus, use_features: true, max_correspondence_distance: 6.0,
+                                    out_positions: offset, readout: geman_mcclure,
+                                    model_of: naricp_p2pv2_plus_offset}

@@ -26,7 +26,7 @@ from typing import Any, Mapping
 import torch
 
 from ...api import FitContext, PairBatch, Registration
-from ...geometry import procrustes
+from ...geometry import ROBUST_KERNELS, procrustes, robust_procrustes
 from ..learned import TRAIN_KEYS, LearnedMethod
 from .model import NARConfig, NARModel
 
@@ -50,11 +50,16 @@ class NARICP(LearnedMethod):
     ``stop_loss``, ``descriptor_k``, ``descriptor_edges``, ``out_positions``, ``grad_checkpoint``,
     ``output_weight``; ``use_features`` (encode ``PairBatch.src_feat``/``tgt_feat``);
     ``plus`` (ground-truth step), ``termination`` (learned stop; False = NAR-CLRS),
-    ``max_steps`` (inference cap), ``teacher_forcing`` (P_T); training: the keys of
+    ``max_steps`` (inference cap), ``teacher_forcing`` (P_T); ``readout`` (how the transform is read off the
+    final positions: ``procrustes``, the paper's weighted SVD, or a robust kernel of
+    :data:`bench.geometry.ROBUST_KERNELS` with scale ``readout_sigma_m`` metres, so that source nodes the
+    model moved onto no counterpart do not pull the fit; inference only, :attr:`inference_keys`); training: the keys of
     :class:`bench.train.TrainConfig` (``steps``, ``batch_size``, ``lr``, ``grad_clip``,
     ``val_every``, ``checkpoint_every``, ``log_every``, ...)."""
 
     name = "naricp"
+    #: keys that change only inference: a model trained with any value serves them all (bench.runner.models)
+    inference_keys = ("readout", "readout_sigma_m")
     prepares = "fixed node count (the dataset's padding/masking); coordinates min-max scaled per pair"
     teacher = "p2p_icp"
 
@@ -62,7 +67,7 @@ class NARICP(LearnedMethod):
                  tolerance: float = 1e-10, direction: str = "tgt_to_src", k_normals: int = 20,
                  plus: bool = False, termination: bool = True, p2l_stability: float | None = None,
                  max_correspondence_distance: float | None = None, gicp_epsilon: float | None = None,
-                 max_steps: int | None = None,
+                 max_steps: int | None = None, readout: str = "procrustes", readout_sigma_m: float = 1.0,
                  use_features: bool = False, teacher_forcing: float = 0.1, traj_batch_size: int = 256, **kw: Any):
         train = {k: kw.pop(k) for k in list(kw) if k in TRAIN_KEYS}
         unknown = set(kw) - _MODEL_KEYS
@@ -78,6 +83,11 @@ class NARICP(LearnedMethod):
             self.teacher_cfg["max_correspondence_distance"] = float(max_correspondence_distance)
         if gicp_epsilon is not None:
             self.teacher_cfg["gicp_epsilon"] = float(gicp_epsilon)
+        if readout != "procrustes" and readout not in ROBUST_KERNELS:
+            raise ValueError(f"{self.name}: readout must be one of procrustes, {', '.join(ROBUST_KERNELS)}, got {readout!r}")
+        if not (float(readout_sigma_m) > 0):
+            raise ValueError(f"{self.name}: readout_sigma_m must be a positive number of metres, got {readout_sigma_m!r}")
+        self.readout, self.readout_sigma_m = str(readout), float(readout_sigma_m)
         self.plus, self.termination = bool(plus), bool(termination)
         self.max_steps = int(max_steps) if max_steps else STEPS_PER_ITERATION.get(hints, 2) * int(max_iterations) + 1
         self.teacher_forcing = float(teacher_forcing)
@@ -193,7 +203,11 @@ class NARICP(LearnedMethod):
         finite = torch.isfinite(src_final).all(-1).all(-1)
         finite &= torch.isfinite(batch.src).all(-1).all(-1) & torch.isfinite(batch.tgt).all(-1).all(-1)
         w = r["weights"] * sm.to(src_final.dtype)
-        T, ok = procrustes(torch.nan_to_num(batch.src), torch.nan_to_num(src_final), torch.nan_to_num(w))
+        src0, src1, w = torch.nan_to_num(batch.src), torch.nan_to_num(src_final), torch.nan_to_num(w)
+        if self.readout == "procrustes":
+            T, ok = procrustes(src0, src1, w)
+        else:
+            T, ok = robust_procrustes(src0, src1, w, sigma=self.readout_sigma_m, kernel=self.readout)
         T = torch.where(finite[:, None, None], T, torch.eye(4, dtype=T.dtype, device=T.device).expand_as(T))
         trace, trace_steps = self._trace(r, sm)
         ok = ok & finite & teacher_ok.to(ok.device)
