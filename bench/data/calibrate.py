@@ -55,19 +55,76 @@ def teachers(p2l_stability: float | None = P2L_STABILITY, preset: str = "paper",
     return out
 
 
-def teacher_rows(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, float]]:
-    """Mean RTE^GT / RRE^GT over all pairs and the failed pairs of each method on ``ps``."""
+def teacher_errors(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, np.ndarray]]:
+    """Per-pair RTE^GT / RRE^GT (``rte``, ``rre``) and the failed flags (``failed``) of each method on ``ps``."""
     from ..metrics import rre_deg, rte_m
 
     b = ps.batch(slice(0, len(ps)))
     out = {}
     for name, m in methods.items():
         r = m.register(b)
-        e = rte_m(r.T_tgt_src.double(), b.T_gt.double())
-        a = rre_deg(r.T_tgt_src.double(), b.T_gt.double())
-        out[name] = {"rte": float(e.mean()), "rre": float(a.mean()), "rte_median": float(e.median()),
-                     "failed": int((~r.ok_mask).sum()), "pairs": len(ps)}
+        out[name] = {"rte": rte_m(r.T_tgt_src.double(), b.T_gt.double()).numpy(),
+                     "rre": rre_deg(r.T_tgt_src.double(), b.T_gt.double()).numpy(),
+                     "failed": (~r.ok_mask).numpy()}
     return out
+
+
+def teacher_rows(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """Mean RTE^GT / RRE^GT over all pairs and the failed pairs of each method on ``ps``."""
+    out = {}
+    for name, e in teacher_errors(ps, methods).items():
+        out[name] = {"rte": float(e["rte"].mean()), "rre": float(e["rre"].mean()),
+                     "rte_median": float(np.median(e["rte"])), "failed": int(e["failed"].sum()), "pairs": len(e["rte"])}
+    return out
+
+
+def bootstrap_mean_ci(values: np.ndarray, n: int = 4000, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values (P, S)`` over its rows: a row is one pair
+    (its errors under S seeds), resampled whole, since a pair's seeds are not independent samples."""
+    values = np.asarray(values, float).reshape(len(values), -1)
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, len(values), (n, len(values)))].mean(axis=(1, 2))
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def spread(errors: Mapping[str, Mapping[str, list[dict[str, np.ndarray]]]], tol: float = 0.3) -> list[dict[str, Any]]:
+    """Per cell (``errors[column][teacher]``: one :func:`teacher_errors` entry per seed, the same pairs in
+    the same order, or, for synthetic, new pairs per seed): our mean, its 95 % bootstrap interval over pairs,
+    the paper's value and a verdict: ``within`` (the mean is within ``tol``), ``noise`` (not, but the interval
+    reaches the band ``paper * (1 +- tol)``: this sample cannot tell) or ``off`` (the whole interval misses it)."""
+    out = []
+    for col, per in errors.items():
+        for t, seeds in per.items():
+            for k, metric in enumerate(("rte", "rre")):
+                same_pairs = col != "synthetic"
+                v = (np.stack([s[metric] for s in seeds], 1) if same_pairs
+                     else np.concatenate([s[metric] for s in seeds])[:, None])
+                mean, (lo, hi) = float(v.mean()), bootstrap_mean_ci(v)
+                p = PAPER[t][col][k]
+                verdict = ("within" if abs(mean - p) <= tol * p else
+                           "noise" if hi >= (1 - tol) * p and lo <= (1 + tol) * p else "off")
+                seed_means = [float(s[metric].mean()) for s in seeds]
+                sd = float(np.std(seed_means, ddof=1)) if len(seeds) > 1 else math.nan
+                row = {"column": col, "teacher": t, "metric": metric, "mean": mean, "lo": lo, "hi": hi,
+                       "paper": p, "off": (mean - p) / p, "verdict": verdict, "pairs": int(len(v)),
+                       "seeds": len(seeds), "seed_sd": sd}
+                if not same_pairs:  # each seed is a new test set of the paper's size: where one such set's mean lands
+                    row["set_lo"], row["set_hi"] = mean - 1.96 * sd, mean + 1.96 * sd
+                    row["paper_in_set_range"] = bool(row["set_lo"] <= p <= row["set_hi"])
+                out.append(row)
+    return out
+
+
+def format_spread(rows: list[Mapping[str, Any]]) -> str:
+    lines = ["| column | teacher | metric | ours (95 % interval) | paper | off | verdict | one test set's 95 % range |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        rng = (f"{r['set_lo']:.3f}-{r['set_hi']:.3f} (paper {'inside' if r['paper_in_set_range'] else 'outside'})"
+               if "set_lo" in r else "(the same pairs every seed)")
+        lines.append(f"| {r['column']} | {r['teacher']} | {r['metric'].upper()} | {r['mean']:.3f} ({r['lo']:.3f}-{r['hi']:.3f}) "
+                     f"| {r['paper']:.3f} | {100 * r['off']:+.0f} % | {r['verdict']} | {rng} |")
+    return "\n".join(lines)
 
 
 def distance(rows: Mapping[str, Mapping[str, Mapping[str, float]]], columns: Iterable[str]) -> tuple[float, float]:
@@ -148,8 +205,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--only", choices=["kitti", "street_sim", "synthetic"], action="append")
     ap.add_argument("--json", default=None, help="write every candidate's rows here")
+    ap.add_argument("--spread", action="store_true",
+                    help="only the chosen paper regimes: each cell's 95 %% bootstrap interval over pairs and its verdict")
     args = ap.parse_args(argv)
     cache = Path(args.cache)
+    if args.spread:
+        return spread_main(args.kitti_root, range(args.seeds), cache, set(args.only or ["kitti", "synthetic"]))
     methods = teachers()
     methods["p2l_icp (Open3D, no fallback)"] = teachers(None)["p2l_icp"]
     seeds = range(args.seeds)
@@ -195,6 +256,39 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.json).write_text(json.dumps(results, indent=1, default=str))
     for r in results:
         print(format_candidate(r))
+    return 0
+
+
+#: the chosen regimes (section 0 of reports/calibration.md): the real scans' candidate and teacher settings,
+#: and the synthetic set's protocol with the plain teachers
+PAPER_KITTI_CANDIDATE = "aligned + <= 5 deg, <= 1 m; geometry-only, nodes 64 repeat"
+
+
+def spread_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[str]) -> int:
+    from ..config import data_config
+    from . import registry
+
+    seeds = list(seeds)
+    errors: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {}
+    if "kitti" in only:
+        over = dict(kitti_candidates(kitti_root))[PAPER_KITTI_CANDIDATE]
+        methods = teachers(over=PAPER_TEACHERS)
+        for seed in seeds:
+            built = registry.build("kitti_objects", data_config("kitti_objects", "paper", dict(over)), seed, cache,
+                                   progress=False)
+            for v, sp in built.items():
+                for t, e in teacher_errors(sp.test, methods).items():
+                    errors.setdefault(v.rpartition("@")[2], {}).setdefault(t, []).append(e)
+    if "synthetic" in only:
+        methods = teachers()
+        for seed in seeds:
+            built = registry.build("synthetic", data_config("synthetic", "paper", {"protocol": "paper"}), seed, cache,
+                                   progress=False)
+            for t, e in teacher_errors(next(iter(built.values())).test, methods).items():
+                errors.setdefault("synthetic", {}).setdefault(t, []).append(e)
+    rows = spread(errors)
+    print(format_spread(rows))
+    print(json.dumps({"spread": rows}))
     return 0
 
 

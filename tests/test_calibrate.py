@@ -1,0 +1,40 @@
+"""The calibration's arithmetic (bench.data.calibrate): the distance to the paper's rows, and each cell's
+bootstrap interval and verdict, on known inputs."""
+import numpy as np
+import pytest
+
+from bench.data import calibrate as C
+
+
+def _rows(rte, rre):
+    return {"1.6": {t: {"rte": rte * C.PAPER[t]["1.6"][0], "rre": rre * C.PAPER[t]["1.6"][1]} for t in C.TEACHERS}}
+
+
+def test_distance_is_the_mean_and_worst_relative_gap():
+    assert C.distance(_rows(1.0, 1.0), ["1.6"]) == pytest.approx((0.0, 0.0))
+    assert C.distance(_rows(1.2, 0.6), ["1.6"]) == pytest.approx((0.3, 0.4))
+
+
+def test_bootstrap_interval_resamples_whole_pairs():
+    const = np.full((10, 3), 2.5)
+    assert C.bootstrap_mean_ci(const) == pytest.approx((2.5, 2.5))
+    rng = np.random.default_rng(0)
+    v = rng.normal(1.0, 0.5, (400, 1))
+    lo, hi = C.bootstrap_mean_ci(v)
+    assert lo < v.mean() < hi and hi - lo == pytest.approx(2 * 1.96 * 0.5 / 20, rel=0.2)  # ~ the normal interval
+    # a pair's seeds move together: resampling pairs (not single errors) keeps the interval as wide as the pairs'
+    shared = np.repeat(v, 5, axis=1)
+    assert C.bootstrap_mean_ci(shared)[1] - C.bootstrap_mean_ci(shared)[0] == pytest.approx(hi - lo, rel=0.15)
+
+
+def test_spread_verdicts():
+    p = C.PAPER["p2p_icp"]["24"][0]
+
+    def cell(values):
+        seeds = [{"rte": np.asarray(values, float), "rre": np.asarray(values, float)}]
+        return [r for r in C.spread({"24": {"p2p_icp": seeds}}) if r["metric"] == "rte"][0]
+
+    assert cell([p * 1.1] * 7)["verdict"] == "within"
+    assert cell([p * 2.0] * 7)["verdict"] == "off"  # every pair far off: the interval misses the band
+    wide = cell([p * 0.2, p * 0.3, p * 3.0, p * 3.1, p * 0.2, p * 3.2, p * 0.4])  # mean 1.49 p, 7 scattered pairs
+    assert wide["verdict"] == "noise" and wide["lo"] <= 1.3 * p
