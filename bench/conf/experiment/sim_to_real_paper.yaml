@@ -11,7 +11,8 @@ methods: [identity, constant_motion, p2p_icp, p2l_icp, g_icp, kiss_icp, naricp_p
 datasets: [kitti_objects]
 train_data: street_sim
 data_overrides:
-  kitti_objects: {split: all, geometry_only: true, sequences: ["00"], frame_protocol: paper}
+  # stride 1: every scan of the 31 (29 / 21 / 7 test pairs); nothing trains on them, so the quick preset's stride 5 saves nothing
+  kitti_objects: {split: all, geometry_only: true, sequences: ["00"], frame_protocol: paper, stride: 1}
   street_sim: {profile: kitti00, frame_protocol: paper}
 method_overrides:
   p2p_icp: {max_correspondence_distance: 6.0}
