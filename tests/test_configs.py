@@ -42,13 +42,13 @@ def test_every_dataset_has_a_config():
 
 @pytest.mark.parametrize("exp", sorted(p.stem for p in (conf_dir() / "experiment").glob("*.yaml")))
 def test_experiment_configs_compose(exp):
-    from bench.runner.plan import method_spec
+    from bench.runner.plan import check_model_of, method_spec
     from bench.runner.tables import table_jobs
     from bench.schema import validate
 
     cfg = validate(compose([f"experiment={exp}"]))
-    for m in cfg["methods"]:  # a registered method, or a variant of one, with a config that constructs
-        method_spec(m, "quick", cfg["method_variants"], cfg["method_overrides"].get(m))
+    # a registered method, or a variant of one, with a config that constructs; a model_of names a method that trains it
+    check_model_of([method_spec(m, "quick", cfg["method_variants"], cfg["method_overrides"].get(m)) for m in cfg["methods"]])
     for d in cfg["datasets"]:
         data_registry.resolve(d)
     if cfg.get("tables"):  # experiment=paper: every table composes, at both presets
