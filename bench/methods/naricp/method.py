@@ -85,7 +85,7 @@ class NARICP(LearnedMethod):
             self.teacher_cfg["gicp_epsilon"] = float(gicp_epsilon)
         if readout != "procrustes" and readout not in ROBUST_KERNELS:
             raise ValueError(f"{self.name}: readout must be one of procrustes, {', '.join(ROBUST_KERNELS)}, got {readout!r}")
-        if not (float(readout_sigma_m) > 0):
+        if not (0 < float(readout_sigma_m) < float("inf")):
             raise ValueError(f"{self.name}: readout_sigma_m must be a positive number of metres, got {readout_sigma_m!r}")
         self.readout, self.readout_sigma_m = str(readout), float(readout_sigma_m)
         self.plus, self.termination = bool(plus), bool(termination)
