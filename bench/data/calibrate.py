@@ -69,13 +69,15 @@ def teacher_errors(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, np.nda
     return out
 
 
+def _summary(e: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """A :func:`teacher_errors` entry as a row: means, the RTE median, failed pairs and pairs."""
+    return {"rte": float(e["rte"].mean()), "rre": float(e["rre"].mean()), "rte_median": float(np.median(e["rte"])),
+            "failed": int(e["failed"].sum()), "pairs": len(e["rte"])}
+
+
 def teacher_rows(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, float]]:
     """Mean RTE^GT / RRE^GT over all pairs and the failed pairs of each method on ``ps``."""
-    out = {}
-    for name, e in teacher_errors(ps, methods).items():
-        out[name] = {"rte": float(e["rte"].mean()), "rre": float(e["rre"].mean()),
-                     "rte_median": float(np.median(e["rte"])), "failed": int(e["failed"].sum()), "pairs": len(e["rte"])}
-    return out
+    return {name: _summary(e) for name, e in teacher_errors(ps, methods).items()}
 
 
 def bootstrap_mean_ci(values: np.ndarray, n: int = 4000, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
@@ -153,29 +155,37 @@ def _pool(parts: list[dict[str, dict[str, dict[str, float]]]]) -> dict[str, dict
     return out
 
 
+def seed_errors(dataset: str, over: Mapping[str, Any], seeds: Iterable[int], methods, cache: Path,
+                preset: str = "paper") -> dict[str, dict[str, list[dict[str, np.ndarray]]]]:
+    """``{column: {method: [teacher_errors entry per seed]}}`` on the test pairs of ``dataset`` built with
+    ``over`` at each seed; the column is the distance band (``"1.6"``), or ``"synthetic"``."""
+    from ..config import data_config
+    from . import registry
+
+    out: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {}
+    for seed in seeds:
+        built = registry.build(dataset, data_config(dataset, preset, dict(over)), int(seed), cache, progress=False)
+        for v, sp in built.items():
+            col = v.rpartition("@")[2] if "@" in v else "synthetic"
+            for name, e in teacher_errors(sp.test, methods).items():
+                out.setdefault(col, {}).setdefault(name, []).append(e)
+    return out
+
+
+def _rows_over_seeds(errors: Mapping[str, Mapping[str, list[dict[str, np.ndarray]]]]):
+    n_seeds = len(next(iter(next(iter(errors.values())).values())))
+    return _pool([{c: {t: _summary(es[k]) for t, es in per.items()} for c, per in errors.items()} for k in range(n_seeds)])
+
+
 def centroid_rows(dataset: str, over: Mapping[str, Any], seeds: Iterable[int], methods, cache: Path,
                   preset: str = "paper") -> dict[str, dict[str, dict[str, float]]]:
     """Teacher rows per band of ``dataset`` built with ``over``, pooled over ``seeds``
     (perturbations and node subsamples differ by seed; the pairs are the same)."""
-    from ..config import data_config
-    from . import registry
-
-    parts = []
-    for seed in seeds:
-        out = registry.build(dataset, data_config(dataset, preset, dict(over)), int(seed), cache, progress=False)
-        parts.append({v.rpartition("@")[2]: teacher_rows(sp.test, methods) for v, sp in out.items()})
-    return _pool(parts)
+    return _rows_over_seeds(seed_errors(dataset, over, seeds, methods, cache, preset))
 
 
 def synthetic_rows(over: Mapping[str, Any], seeds: Iterable[int], methods, cache: Path, preset: str = "paper"):
-    from ..config import data_config
-    from . import registry
-
-    parts = []
-    for seed in seeds:
-        out = registry.build("synthetic", data_config("synthetic", preset, dict(over)), int(seed), cache, progress=False)
-        parts.append({"synthetic": teacher_rows(out["synthetic"].test, methods)})
-    return _pool(parts)
+    return _rows_over_seeds(seed_errors("synthetic", over, seeds, methods, cache, preset))
 
 
 # ----------------------------------------------------------------------------- the sweep
@@ -265,27 +275,13 @@ PAPER_KITTI_CANDIDATE = "aligned + <= 5 deg, <= 1 m; geometry-only, nodes 64 rep
 
 
 def spread_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[str]) -> int:
-    from ..config import data_config
-    from . import registry
-
     seeds = list(seeds)
     errors: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {}
     if "kitti" in only:
         over = dict(kitti_candidates(kitti_root))[PAPER_KITTI_CANDIDATE]
-        methods = teachers(over=PAPER_TEACHERS)
-        for seed in seeds:
-            built = registry.build("kitti_objects", data_config("kitti_objects", "paper", dict(over)), seed, cache,
-                                   progress=False)
-            for v, sp in built.items():
-                for t, e in teacher_errors(sp.test, methods).items():
-                    errors.setdefault(v.rpartition("@")[2], {}).setdefault(t, []).append(e)
+        errors.update(seed_errors("kitti_objects", over, seeds, teachers(over=PAPER_TEACHERS), cache))
     if "synthetic" in only:
-        methods = teachers()
-        for seed in seeds:
-            built = registry.build("synthetic", data_config("synthetic", "paper", {"protocol": "paper"}), seed, cache,
-                                   progress=False)
-            for t, e in teacher_errors(next(iter(built.values())).test, methods).items():
-                errors.setdefault("synthetic", {}).setdefault(t, []).append(e)
+        errors.update(seed_errors("synthetic", {"protocol": "paper"}, seeds, teachers(), cache))
     rows = spread(errors)
     print(format_spread(rows))
     print(json.dumps({"spread": rows}))

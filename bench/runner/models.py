@@ -32,7 +32,7 @@ def data_digest(ps: PairSet) -> str:
 
 
 def training_config(method: Any, cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """``cfg`` less the method's ``inference_keys`` (keys that change only how a trained model is used, e.g.
+    """``cfg`` less the ``inference_keys`` of ``method`` (an instance or its class) (keys that change only how a trained model is used, e.g.
     NAR-*ICP's ``readout``): variants that differ only in those share one trained model."""
     skip = set(getattr(method, "inference_keys", ()) or ())
     return {k: v for k, v in dict(cfg).items() if k not in skip}

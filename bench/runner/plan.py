@@ -13,6 +13,7 @@ from ..api import BenchError, Method, Trainable
 from ..config import data_config, method_config
 from ..data import Splits
 from ..data import registry as data_registry
+from .models import training_config
 
 
 @dataclass(frozen=True)
@@ -131,8 +132,7 @@ def check_model_of(methods: list[MethodSpec]) -> None:
         skip = set(getattr(m.cls, "inference_keys", ()) or ())
         if not skip or not issubclass(m.cls, Trainable):
             raise BenchError(f"{where}: {m.base} has no inference-only keys; its variants train their own models")
-        a = {k: v for k, v in m.cfg.items() if k not in skip}
-        b = {k: v for k, v in other.cfg.items() if k not in skip}
+        a, b = training_config(m.cls, m.cfg), training_config(other.cls, other.cfg)
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         if other.base != m.base or diff or other.train_data != m.train_data:
             raise BenchError(f"{where}: {m.name} would not use {other.name}'s trained model: "
