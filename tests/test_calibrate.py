@@ -38,3 +38,13 @@ def test_spread_verdicts():
     assert cell([p * 2.0] * 7)["verdict"] == "off"  # every pair far off: the interval misses the band
     wide = cell([p * 0.2, p * 0.3, p * 3.0, p * 3.1, p * 0.2, p * 3.2, p * 0.4])  # mean 1.49 p, 7 scattered pairs
     assert wide["verdict"] == "noise" and wide["lo"] <= 1.3 * p
+
+
+def test_teachers_none_is_open3ds_point_to_plane_even_though_the_method_config_sets_the_fallback():
+    from bench.config import method_config
+
+    assert method_config("p2l_icp", "paper")["p2l_stability"] == C.P2L_STABILITY  # what `None` has to undo
+    assert C.teachers(None)["p2l_icp"].cfg.p2l_stability is None
+    assert C.teachers()["p2l_icp"].cfg.p2l_stability == C.P2L_STABILITY
+    over = C.teachers(None, over=C.PAPER_TEACHERS)
+    assert over["p2l_icp"].cfg.p2l_stability is None and over["g_icp"].cfg.gicp_epsilon == 0.1

@@ -50,8 +50,9 @@ def teachers(p2l_stability: float | None = P2L_STABILITY, preset: str = "paper",
     from ..config import method_config
 
     out = {m: registry.build(m, {**method_config(m, preset), **dict(over or {})}) for m in TEACHERS}
-    if p2l_stability is not None:
-        out["p2l_icp"].cfg = replace(out["p2l_icp"].cfg, p2l_stability=float(p2l_stability))
+    # set either way: the method config carries the fallback, so None must undo it, not leave it
+    out["p2l_icp"].cfg = replace(out["p2l_icp"].cfg,
+                                 p2l_stability=None if p2l_stability is None else float(p2l_stability))
     return out
 
 
