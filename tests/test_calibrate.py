@@ -48,3 +48,26 @@ def test_teachers_none_is_open3ds_point_to_plane_even_though_the_method_config_s
     assert C.teachers()["p2l_icp"].cfg.p2l_stability == C.P2L_STABILITY
     over = C.teachers(None, over=C.PAPER_TEACHERS)
     assert over["p2l_icp"].cfg.p2l_stability is None and over["g_icp"].cfg.gicp_epsilon == 0.1
+
+
+def test_trade_off_entries_count_the_verdicts_and_tabulate_every_cell():
+    def cells(scale):  # every pair at scale x the paper's value, in two bands
+        seeds = {c: {"g_icp": [{"rte": np.full(7, scale * C.PAPER["g_icp"][c][0]),
+                                "rre": np.full(7, scale * C.PAPER["g_icp"][c][1])}]} for c in ("1.6", "24")}
+        return C.spread(seeds)
+
+    near, far = C.trade_off_entry("near", cells(1.1)), C.trade_off_entry("far", cells(2.0))
+    assert near["counts"] == {"within": 4, "noise": 0, "off": 0} and near["distance"] == pytest.approx((0.1, 0.1))
+    assert far["counts"] == {"within": 0, "noise": 0, "off": 4} and far["distance"] == pytest.approx((1.0, 1.0))
+    table = C.format_trade_offs([near, far]).splitlines()
+    assert len(table) == 4 and "g_icp 24 RRE" in table[0]
+    assert "| far | 1.00 / 1.00 | 0 / 0 / 4 |" in table[3] and table[3].count("+100 %, off") == 4
+
+
+def test_synthetic_trade_offs_say_where_the_paper_falls_against_one_test_sets_range():
+    rng = np.random.default_rng(0)
+    seeds = [{"rte": rng.normal(C.PAPER[t]["synthetic"][0], 0.05, 64), "rre": rng.normal(3 * C.PAPER[t]["synthetic"][1], 0.05, 64)}
+             for t in ("g_icp",) for _ in range(5)]
+    e = C.trade_off_entry("x", C.spread({"synthetic": {"g_icp": seeds}}))
+    assert e["outside_set_range"] == 1  # the RRE, 3x the paper's; the RTE is the paper's
+    assert "paper outside one test set's range" in C.format_trade_offs([e]).splitlines()[0]

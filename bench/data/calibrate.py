@@ -9,6 +9,12 @@ preset settings; point-to-plane also with the stability fallback,
 the paper's numbers: the mean of ``|ours - paper| / paper`` over RTE and RRE, the three
 teachers and the dataset's columns (``worst``: the largest such ratio). Means are over
 all pairs (the paper's tables do not say; failed pairs count with their errors).
+
+``--spread`` scores only the chosen regimes, each cell with its 95 % bootstrap interval over pairs
+and a verdict (within 30 %, within the sample's noise, or off); ``--trade-offs`` turns the knobs
+left after that one at a time with the same verdicts (G-ICP's regulariser and point-to-plane
+without its fallback on the real scans; points per cloud x rotation x G-ICP's regulariser on the
+synthetic set). ``reports/calibration.md`` holds the tables.
 """
 from __future__ import annotations
 
@@ -218,10 +224,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="write every candidate's rows here")
     ap.add_argument("--spread", action="store_true",
                     help="only the chosen paper regimes: each cell's 95 %% bootstrap interval over pairs and its verdict")
+    ap.add_argument("--trade-offs", action="store_true",
+                    help="the knobs left after --spread, one at a time, with each cell's verdict: G-ICP's regulariser and "
+                         "point-to-plane without its fallback on the real scans; points per cloud x rotation x G-ICP's "
+                         "regulariser on the synthetic set (--seeds 6 is what the report used)")
     args = ap.parse_args(argv)
     cache = Path(args.cache)
     if args.spread:
         return spread_main(args.kitti_root, range(args.seeds), cache, set(args.only or ["kitti", "synthetic"]))
+    if args.trade_offs:
+        return trade_offs_main(args.kitti_root, range(args.seeds), cache, set(args.only or ["kitti", "synthetic"]))
     methods = teachers()
     methods["p2l_icp (Open3D, no fallback)"] = teachers(None)["p2l_icp"]
     seeds = range(args.seeds)
@@ -286,6 +298,115 @@ def spread_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[st
     rows = spread(errors)
     print(format_spread(rows))
     print(json.dumps({"spread": rows}))
+    return 0
+
+
+# ----------------------------------------------------------------------------- the trade-offs (--trade-offs)
+
+#: G-ICP's covariance regulariser on the real scans, the rest of the paper regime as chosen
+REAL_GICP_EPSILONS = (0.003, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
+#: point-to-plane without the stability fallback on the real scans (the 6 m cut-off kept): normals' neighbours
+REAL_P2L_PLAIN_K = (10, 20, 40)
+#: the synthetic set's protocol (overlap 0.9, translation <= 10 m) over the points per cloud and the rotation
+#: range, each with G-ICP at these regularisers (P2P and P2L do not depend on it)
+SYNTHETIC_POINTS = (64, 80, 96, 112, 128)
+SYNTHETIC_ROTATIONS = (35.0, 40.0)
+SYNTHETIC_GICP_EPSILONS = (1e-3, 0.01, 0.1)
+
+
+def verdict_counts(rows: Iterable[Mapping[str, Any]]) -> dict[str, int]:
+    """How many of :func:`spread`'s cells are within, noise and off."""
+    out = {"within": 0, "noise": 0, "off": 0}
+    for r in rows:
+        out[r["verdict"]] += 1
+    return out
+
+
+def trade_off_entry(label: str, rows: list[Mapping[str, Any]]) -> dict[str, Any]:
+    """One candidate of a trade-off: its :func:`spread` cells, the mean and worst ``|off|`` and the verdict counts."""
+    off = [abs(r["off"]) for r in rows]
+    out = {"candidate": label, "distance": (float(np.mean(off)), float(np.max(off))),
+           "counts": verdict_counts(rows), "cells": list(rows)}
+    if any("paper_in_set_range" in r for r in rows):  # synthetic: new pairs every seed
+        out["outside_set_range"] = sum(not r["paper_in_set_range"] for r in rows if "paper_in_set_range" in r)
+    return out
+
+
+def format_trade_offs(entries: list[Mapping[str, Any]]) -> str:
+    """A markdown table: a row per candidate, a column per cell (``mean (off, verdict)``)."""
+    if not entries:
+        return ""
+    keys = [(r["teacher"], r["column"], r["metric"]) for r in entries[0]["cells"]]
+    head = " | ".join(f"{t} {c} {m.upper()}" for t, c, m in keys)
+    sets = "outside_set_range" in entries[0]
+    lines = [f"| candidate | distance (mean / worst) | within / noise / off |"
+             + (" paper outside one test set's range |" if sets else "") + f" {head} |",
+             "|---|---|---|" + ("---|" if sets else "") + "---|" * len(keys)]
+    for e in entries:
+        cells = {(r["teacher"], r["column"], r["metric"]): r for r in e["cells"]}
+        n = e["counts"]
+        row = " | ".join(f"{cells[k]['mean']:.3f} ({100 * cells[k]['off']:+.0f} %, {cells[k]['verdict']})" for k in keys)
+        lines.append(f"| {e['candidate']} | {e['distance'][0]:.2f} / {e['distance'][1]:.2f} "
+                     f"| {n['within']} / {n['noise']} / {n['off']} |" + (f" {e['outside_set_range']} |" if sets else "")
+                     + f" {row} |")
+    return "\n".join(lines)
+
+
+def _failures(errors: Mapping[str, Mapping[str, list[dict[str, np.ndarray]]]]) -> list[dict[str, Any]]:
+    """Per column and method: failed pairs (pooled over seeds), pairs, mean and median RTE / RRE."""
+    out = []
+    for col, per in errors.items():
+        for name, seeds in per.items():
+            rte = np.concatenate([s["rte"] for s in seeds])
+            rre = np.concatenate([s["rre"] for s in seeds])
+            out.append({"column": col, "method": name, "failed": int(sum(s["failed"].sum() for s in seeds)),
+                        "pairs": int(len(rte)), "rte": float(rte.mean()), "rre": float(rre.mean()),
+                        "rte_median": float(np.median(rte)), "rre_median": float(np.median(rre))})
+    return out
+
+
+def trade_offs_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[str]) -> int:
+    seeds = list(seeds)
+    report: dict[str, Any] = {}
+    if "kitti" in only:
+        over = dict(kitti_candidates(kitti_root))[PAPER_KITTI_CANDIDATE]
+        entries = []
+        for eps in REAL_GICP_EPSILONS:
+            g = teachers(over={**PAPER_TEACHERS, "gicp_epsilon": eps})["g_icp"]
+            rows = spread(seed_errors("kitti_objects", over, seeds, {"g_icp": g}, cache))
+            entries.append(trade_off_entry(f"G-ICP epsilon {eps:g}", rows))
+            print(json.dumps({"candidate": entries[-1]["candidate"], "counts": entries[-1]["counts"]}),
+                  file=sys.stderr, flush=True)
+        print("Real scans, G-ICP's regulariser (cut-off 6 m; P2P and P2L do not depend on it):\n")
+        print(format_trade_offs(entries) + "\n")
+        plain = {f"p2l_icp without the fallback, k {k}": teachers(None, over={**PAPER_TEACHERS, "k_normals": k})["p2l_icp"]
+                 for k in REAL_P2L_PLAIN_K}
+        plain["p2l_icp (the fallback, chosen)"] = teachers(over=PAPER_TEACHERS)["p2l_icp"]
+        fails = _failures(seed_errors("kitti_objects", over, seeds, plain, cache))
+        print("Real scans, point-to-plane with the 6 m cut-off, with and without the stability fallback:\n")
+        print("| band | method | failed / pairs | RTE mean (median) m | RRE mean (median) deg |\n|---|---|---|---|---|")
+        for f in fails:
+            print(f"| {f['column']} | {f['method']} | {f['failed']} / {f['pairs']} | {f['rte']:.3f} ({f['rte_median']:.3f}) "
+                  f"| {f['rre']:.3f} ({f['rre_median']:.3f}) |")
+        print()
+        report["kitti_gicp_epsilon"], report["kitti_p2l_plain"] = entries, fails
+    if "synthetic" in only:
+        ms = {m: t for m, t in teachers().items() if m != "g_icp"}
+        for eps in SYNTHETIC_GICP_EPSILONS:
+            ms[f"g_icp@{eps:g}"] = teachers(over={"gicp_epsilon": eps})["g_icp"]
+        entries = []
+        for n, rot in itertools.product(SYNTHETIC_POINTS, SYNTHETIC_ROTATIONS):
+            over = {"rotation_max_deg": rot, "translation_max_m": 10.0, "overlap": 0.9, "num_points": n}
+            err = seed_errors("synthetic", over, seeds, ms, cache)["synthetic"]
+            for eps in SYNTHETIC_GICP_EPSILONS:
+                sub = {"synthetic": {"p2p_icp": err["p2p_icp"], "p2l_icp": err["p2l_icp"], "g_icp": err[f"g_icp@{eps:g}"]}}
+                entries.append(trade_off_entry(f"{n} points, rotation <= {rot:g} deg, G-ICP epsilon {eps:g}", spread(sub)))
+                print(json.dumps({"candidate": entries[-1]["candidate"], "counts": entries[-1]["counts"]}),
+                      file=sys.stderr, flush=True)
+        print("Synthetic (overlap 0.9, translation <= 10 m):\n")
+        print(format_trade_offs(entries) + "\n")
+        report["synthetic"] = entries
+    print(json.dumps({"trade_offs": report}))
     return 0
 
 
