@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trade-offs", action="store_true",
                     help="the knobs left after --spread, one at a time, with each cell's verdict: G-ICP's regulariser and "
                          "point-to-plane without its fallback on the real scans; points per cloud x rotation x G-ICP's "
-                         "regulariser on the synthetic set (--seeds 6 is what the report used)")
+                         "regulariser on the synthetic set (reports/calibration.md used --seeds 3 for kitti, 10 for synthetic)")
     args = ap.parse_args(argv)
     cache = Path(args.cache)
     if args.spread:
