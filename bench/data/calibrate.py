@@ -12,8 +12,8 @@ all pairs (the paper's tables do not say; failed pairs count with their errors).
 
 ``--spread`` scores only the chosen regimes, each cell with its 95 % bootstrap interval over pairs
 and a verdict (within 30 %, within the sample's noise, or off); ``--trade-offs`` turns the knobs
-left after that one at a time with the same verdicts (G-ICP's regulariser and point-to-plane
-without its fallback on the real scans; points per cloud x rotation x G-ICP's regulariser on the
+left after that one at a time with the same verdicts (G-ICP's regulariser, point-to-plane
+without its fallback and the source's perturbation on the real scans; points per cloud x rotation x G-ICP's regulariser on the
 synthetic set). ``reports/calibration.md`` holds the tables.
 """
 from __future__ import annotations
@@ -225,8 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spread", action="store_true",
                     help="only the chosen paper regimes: each cell's 95 %% bootstrap interval over pairs and its verdict")
     ap.add_argument("--trade-offs", action="store_true",
-                    help="the knobs left after --spread, one at a time, with each cell's verdict: G-ICP's regulariser and "
-                         "point-to-plane without its fallback on the real scans; points per cloud x rotation x G-ICP's "
+                    help="the knobs left after --spread, one at a time, with each cell's verdict: G-ICP's regulariser, "
+                         "point-to-plane without its fallback and the source's perturbation on the real scans; points per cloud x rotation x G-ICP's "
                          "regulariser on the synthetic set (reports/calibration.md used --seeds 3 for kitti, 10 for synthetic)")
     args = ap.parse_args(argv)
     cache = Path(args.cache)
@@ -307,6 +307,8 @@ def spread_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[st
 REAL_GICP_EPSILONS = (0.003, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
 #: point-to-plane without the stability fallback on the real scans (the 6 m cut-off kept): normals' neighbours
 REAL_P2L_PLAIN_K = (10, 20, 40)
+#: the source's perturbation (deg, m) on the real scans, under the chosen teachers (it was chosen under a 2 m cut-off)
+REAL_PERTURBATIONS = ((2.0, 0.5), (5.0, 1.0), (7.5, 1.5), (10.0, 2.0), (15.0, 3.0))
 #: the synthetic set's protocol (overlap 0.9, translation <= 10 m) over the points per cloud and the rotation
 #: range, each with G-ICP at these regularisers (P2P and P2L do not depend on it)
 SYNTHETIC_POINTS = (64, 80, 96, 112, 128)
@@ -390,6 +392,16 @@ def trade_offs_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: se
                   f"| {f['rre']:.3f} ({f['rre_median']:.3f}) |")
         print()
         report["kitti_gicp_epsilon"], report["kitti_p2l_plain"] = entries, fails
+        perturbed = []
+        for r, t in REAL_PERTURBATIONS:
+            o = {**over, "perturb": {"rotation_deg": r, "translation_m": t}}
+            rows = spread(seed_errors("kitti_objects", o, seeds, teachers(over=PAPER_TEACHERS), cache))
+            perturbed.append(trade_off_entry(f"<= {r:g} deg, <= {t:g} m", rows))
+            print(json.dumps({"candidate": perturbed[-1]["candidate"], "counts": perturbed[-1]["counts"]}),
+                  file=sys.stderr, flush=True)
+        print("Real scans, the source's perturbation under the chosen teachers (cut-off 6 m, G-ICP epsilon 0.1):\n")
+        print(format_trade_offs(perturbed) + "\n")
+        report["kitti_perturbation"] = perturbed
     if "synthetic" in only:
         ms = {m: t for m, t in teachers().items() if m != "g_icp"}
         for eps in SYNTHETIC_GICP_EPSILONS:
