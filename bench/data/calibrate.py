@@ -13,8 +13,8 @@ all pairs (the paper's tables do not say; failed pairs count with their errors).
 ``--spread`` scores only the chosen regimes, each cell with its 95 % bootstrap interval over pairs
 and a verdict (within 30 %, within the sample's noise, or off); ``--trade-offs`` turns the knobs
 left after that one at a time with the same verdicts (G-ICP's regulariser, point-to-plane
-without its fallback and the source's perturbation on the real scans; points per cloud x rotation x G-ICP's regulariser on the
-synthetic set). ``reports/calibration.md`` holds the tables.
+without its fallback and the source's perturbation on the real scans; points per cloud x
+rotation x G-ICP's regulariser on the synthetic set). ``reports/calibration.md`` holds the tables.
 """
 from __future__ import annotations
 
@@ -355,35 +355,39 @@ def format_trade_offs(entries: list[Mapping[str, Any]]) -> str:
 
 
 def _failures(errors: Mapping[str, Mapping[str, list[dict[str, np.ndarray]]]]) -> list[dict[str, Any]]:
-    """Per column and method: failed pairs (pooled over seeds), pairs, mean and median RTE / RRE."""
+    """Per column and method, over the seeds' pairs pooled: :func:`_summary`'s row and the RRE median."""
     out = []
     for col, per in errors.items():
         for name, seeds in per.items():
-            rte = np.concatenate([s["rte"] for s in seeds])
-            rre = np.concatenate([s["rre"] for s in seeds])
-            out.append({"column": col, "method": name, "failed": int(sum(s["failed"].sum() for s in seeds)),
-                        "pairs": int(len(rte)), "rte": float(rte.mean()), "rre": float(rre.mean()),
-                        "rte_median": float(np.median(rte)), "rre_median": float(np.median(rre))})
+            pooled = {k: np.concatenate([s[k] for s in seeds]) for k in ("rte", "rre", "failed")}
+            out.append({"column": col, "method": name, **_summary(pooled),
+                        "rre_median": float(np.median(pooled["rre"]))})
     return out
 
 
+def _progress(entry: Mapping[str, Any]) -> None:
+    print(json.dumps({"candidate": entry["candidate"], "counts": entry["counts"]}), file=sys.stderr, flush=True)
+
+
 def trade_offs_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: set[str]) -> int:
+    from .synthetic import PROTOCOLS as SYNTHETIC_PROTOCOLS
+
     seeds = list(seeds)
     report: dict[str, Any] = {}
     if "kitti" in only:
         over = dict(kitti_candidates(kitti_root))[PAPER_KITTI_CANDIDATE]
+        chosen = teachers(over=PAPER_TEACHERS)
         entries = []
         for eps in REAL_GICP_EPSILONS:
             g = teachers(over={**PAPER_TEACHERS, "gicp_epsilon": eps})["g_icp"]
             rows = spread(seed_errors("kitti_objects", over, seeds, {"g_icp": g}, cache))
             entries.append(trade_off_entry(f"G-ICP epsilon {eps:g}", rows))
-            print(json.dumps({"candidate": entries[-1]["candidate"], "counts": entries[-1]["counts"]}),
-                  file=sys.stderr, flush=True)
+            _progress(entries[-1])
         print("Real scans, G-ICP's regulariser (cut-off 6 m; P2P and P2L do not depend on it):\n")
         print(format_trade_offs(entries) + "\n")
         plain = {f"p2l_icp without the fallback, k {k}": teachers(None, over={**PAPER_TEACHERS, "k_normals": k})["p2l_icp"]
                  for k in REAL_P2L_PLAIN_K}
-        plain["p2l_icp (the fallback, chosen)"] = teachers(over=PAPER_TEACHERS)["p2l_icp"]
+        plain["p2l_icp (the fallback, chosen)"] = chosen["p2l_icp"]
         fails = _failures(seed_errors("kitti_objects", over, seeds, plain, cache))
         print("Real scans, point-to-plane with the 6 m cut-off, with and without the stability fallback:\n")
         print("| band | method | failed / pairs | RTE mean (median) m | RRE mean (median) deg |\n|---|---|---|---|---|")
@@ -395,10 +399,9 @@ def trade_offs_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: se
         perturbed = []
         for r, t in REAL_PERTURBATIONS:
             o = {**over, "perturb": {"rotation_deg": r, "translation_m": t}}
-            rows = spread(seed_errors("kitti_objects", o, seeds, teachers(over=PAPER_TEACHERS), cache))
+            rows = spread(seed_errors("kitti_objects", o, seeds, chosen, cache))
             perturbed.append(trade_off_entry(f"<= {r:g} deg, <= {t:g} m", rows))
-            print(json.dumps({"candidate": perturbed[-1]["candidate"], "counts": perturbed[-1]["counts"]}),
-                  file=sys.stderr, flush=True)
+            _progress(perturbed[-1])
         print("Real scans, the source's perturbation under the chosen teachers (cut-off 6 m, G-ICP epsilon 0.1):\n")
         print(format_trade_offs(perturbed) + "\n")
         report["kitti_perturbation"] = perturbed
@@ -408,13 +411,12 @@ def trade_offs_main(kitti_root: str, seeds: Iterable[int], cache: Path, only: se
             ms[f"g_icp@{eps:g}"] = teachers(over={"gicp_epsilon": eps})["g_icp"]
         entries = []
         for n, rot in itertools.product(SYNTHETIC_POINTS, SYNTHETIC_ROTATIONS):
-            over = {"rotation_max_deg": rot, "translation_max_m": 10.0, "overlap": 0.9, "num_points": n}
+            over = {**SYNTHETIC_PROTOCOLS["paper"], "rotation_max_deg": rot, "num_points": n}  # translation: the default 10 m
             err = seed_errors("synthetic", over, seeds, ms, cache)["synthetic"]
             for eps in SYNTHETIC_GICP_EPSILONS:
                 sub = {"synthetic": {"p2p_icp": err["p2p_icp"], "p2l_icp": err["p2l_icp"], "g_icp": err[f"g_icp@{eps:g}"]}}
                 entries.append(trade_off_entry(f"{n} points, rotation <= {rot:g} deg, G-ICP epsilon {eps:g}", spread(sub)))
-                print(json.dumps({"candidate": entries[-1]["candidate"], "counts": entries[-1]["counts"]}),
-                      file=sys.stderr, flush=True)
+                _progress(entries[-1])
         print("Synthetic (overlap 0.9, translation <= 10 m):\n")
         print(format_trade_offs(entries) + "\n")
         report["synthetic"] = entries
