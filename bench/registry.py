@@ -21,6 +21,7 @@ BUILTIN: dict[str, str] = {
     "identity": "bench.methods.floors.identity:Identity",
     "constant_motion": "bench.methods.floors.constant_motion:ConstantMotion",
     "descriptor_match": "bench.methods.floors.descriptor_match:DescriptorMatch",
+    "icp_one_step": "bench.methods.floors.icp_one_step:ICPOneStep",
     "o3d_p2p": "bench.methods.classical.o3d:Open3DPointToPoint",
     "o3d_p2l": "bench.methods.classical.o3d:Open3DPointToPlane",
     "o3d_gicp": "bench.methods.classical.o3d:Open3DGeneralized",

@@ -4,7 +4,7 @@
 # GATv2 (full graph) and MPNN. The Triplet-MPNN rows are naricp_p2pv2 / naricp_p2pv2_plus themselves (the same
 # model as in experiment=algorithms / ground_truth_step: trained once, shared).
 name: ablation_processors
-methods: [p2p_icp, naricp_p2pv2_pgn, naricp_p2pv2_gat, naricp_p2pv2, naricp_p2pv2_gatv2, naricp_p2pv2_mpnn,
+methods: [icp_one_step, p2p_icp, naricp_p2pv2_pgn, naricp_p2pv2_gat, naricp_p2pv2, naricp_p2pv2_gatv2, naricp_p2pv2_mpnn,
           naricp_p2pv2_plus_pgn, naricp_p2pv2_plus_gat, naricp_p2pv2_plus, naricp_p2pv2_plus_gatv2,
           naricp_p2pv2_plus_mpnn]
 datasets: [synthetic]

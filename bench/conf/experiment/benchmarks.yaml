@@ -7,7 +7,7 @@
 #   bench run experiment=benchmarks kitti_root=/data/SemanticKITTI/dataset 'datasets=[kitti_objects]'
 # (train 00-05, val 06-07, test 08-10, pairs about 10 m apart).
 name: benchmarks
-methods: [identity, constant_motion, descriptor_match, p2p_icp, g_icp, dcp, difficp, dgr,
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, g_icp, dcp, difficp, dgr,
           geotransformer_lite, predator_lite, naricp_p2pv1_plus, naricp_p2pv2_plus, naricp_p2l_plus,
           naricp_gicp_plus]
 datasets: [street_sim, synthetic]

@@ -6,7 +6,7 @@
 # same test pairs), the identity and the constant-motion prior. As naricp_claim / naricp_claim_24: 32 nodes per
 # scan, legacy street profile. Four trainings per band; run it at seeds 0-3 (seed=S).
 name: naricp_claim_graphs
-methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_desc,
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_desc,
           naricp_p2pv2_plus_bip, naricp_p2pv2_plus_bip_desc]
 datasets: [street_sim]
 data_overrides:

@@ -6,7 +6,7 @@
 # up to 90 deg (the 45-deg set: +data_overrides.synthetic.rotation_max_deg=45), translations up to 10 m.
 # Eight trainings; run at seeds 0-2 (seed=S), or name the rows wanted with methods=[...].
 name: naricp_claim_graphs_synthetic
-methods: [identity, constant_motion, descriptor_match, p2p_icp,
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp,
           naricp_p2pv2_plus, naricp_p2pv2_plus_desc, naricp_p2pv2_plus_bip, naricp_p2pv2_plus_bip_desc,
           naricp_p2pv1_plus, naricp_p2pv1_plus_desc, naricp_p2pv1_plus_bip, naricp_p2pv1_plus_bip_desc]
 datasets: [synthetic]

@@ -5,7 +5,7 @@
 # training; 32 nodes per scan (scans hold ~36 objects; a random subset is kept) so that it trains in minutes.
 # Lost here (seed 0): 13.19 m / 6.22 deg against the teacher's 10.57 m / 6.46 deg (kept as the P2-hints counterpart).
 name: naricp_claim_p2pv1
-methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv1_plus]
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv1_plus]
 datasets: [street_sim]
 data_overrides:
   street_sim:

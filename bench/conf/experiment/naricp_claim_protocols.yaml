@@ -8,7 +8,7 @@
 name: naricp_claim_protocols
 # naricp_p2pv2_plus_robust: the same trained model (readout is inference only, one training serves both), its
 # transform read off with the robust Geman-McClure read-out (readout: geman_mcclure, sigma 1 m; not in the paper).
-methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust]
+methods: [identity, constant_motion, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust]
 datasets: [street_sim]
 data_overrides:
   street_sim:

@@ -7,7 +7,7 @@ name: naricp_claim_protocols_paper
 # _robust: the same trained model read off with the robust Geman-McClure read-out (readout: geman_mcclure, sigma
 # 1 m; not in the paper; inference only, one training serves both); _offset: the paper's regressed output probe
 # (out_positions: offset), with and without the robust read-out. Two trainings per seed.
-methods: [identity, constant_motion, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust, naricp_p2pv2_plus_offset,
+methods: [identity, constant_motion, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust, naricp_p2pv2_plus_offset,
           naricp_p2pv2_plus_offset_robust]
 datasets: [street_sim]
 data_overrides:

@@ -13,7 +13,7 @@
 # Caveat (in the report): on this noise-free set, matching descriptors with no learning at all
 # (the descriptor_match row, k = 8) registers every pair exactly.
 name: naricp_claim_synthetic
-methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus]
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus]
 datasets: [synthetic]
 data_overrides:
   synthetic:

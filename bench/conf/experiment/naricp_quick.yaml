@@ -7,7 +7,7 @@
 #   bench run experiment=naricp_quick '+data_overrides.synthetic.shuffle_targets=true'   (the index-leak check)
 #   bench run experiment=naricp_quick 'methods=[p2p_icp,naricp_p2pv2]' data_overrides.synthetic.rotation_max_deg=10.0
 name: naricp_quick
-methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus, naricp_p2pv2,
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv1_plus, naricp_p2pv2,
           nar_clrs]
 datasets: [synthetic]
 data_overrides:

@@ -14,7 +14,7 @@ tables:
   - ground_truth_step              # Tables II, VIII, IX
   - experiment: termination        # Tables X and "time"; at quick on the synthetic set, last twins of P2Pv1/P2Pv2 only
     preset: quick
-    overrides: ["datasets=[synthetic]", "methods=[identity,constant_motion,descriptor_match,p2p_icp,naricp_p2pv1,naricp_p2pv1_last,naricp_p2pv2,nar_clrs,p2l_icp,naricp_p2l,g_icp,naricp_gicp]"]
+    overrides: ["datasets=[synthetic]", "methods=[identity,constant_motion,descriptor_match,icp_one_step,p2p_icp,naricp_p2pv1,naricp_p2pv1_last,naricp_p2pv2,nar_clrs,p2l_icp,naricp_p2l,g_icp,naricp_gicp]"]
   - {experiment: termination, preset: paper}
   - ablation_processors            # table and figure "ablation: processors"
   - experiment: ablation_hints     # table "ablation: hints"; at quick P2 and P12 only (P1I/P1I2 train 2.5-3x longer)

@@ -6,7 +6,7 @@
 #   bench run experiment=sim_to_real kitti_root=../shared/data/semantickitti
 # (their labels cover three scans only, so objects are geometry-only: ground removed, Euclidean clusters).
 name: sim_to_real
-methods: [identity, constant_motion, p2p_icp, p2l_icp, g_icp, naricp_p2pv1_plus, naricp_p2pv2_plus]
+methods: [identity, constant_motion, icp_one_step, p2p_icp, p2l_icp, g_icp, naricp_p2pv1_plus, naricp_p2pv2_plus]
 datasets: [kitti_objects]
 train_data: street_sim
 data_overrides:

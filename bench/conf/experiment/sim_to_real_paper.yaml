@@ -7,7 +7,7 @@
 # kiss_icp is the classical robust-kernel control for it. On the 31 scans of sequence 00 in ../shared/data:
 #   bench run experiment=sim_to_real_paper kitti_root=../shared/data/semantickitti
 name: sim_to_real_paper
-methods: [identity, constant_motion, p2p_icp, p2l_icp, g_icp, kiss_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust]
+methods: [identity, constant_motion, icp_one_step, p2p_icp, p2l_icp, g_icp, kiss_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust]
 datasets: [kitti_objects]
 train_data: street_sim
 data_overrides:

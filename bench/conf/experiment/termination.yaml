@@ -3,7 +3,7 @@
 # without it (last: NAR-CLRS, as many processor steps as the teacher's trajectory), and the algorithms' runtime and
 # steps beside both. nar_clrs is NAR-P2Pv2's last twin.
 name: termination
-methods: [identity, constant_motion, descriptor_match, p2p_icp, naricp_p2pv1, naricp_p2pv1_last, naricp_p2pv2,
+methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv1, naricp_p2pv1_last, naricp_p2pv2,
           nar_clrs, p2l_icp, naricp_p2l, naricp_p2l_last, g_icp, naricp_gicp, naricp_gicp_last]
 datasets: [synthetic, street_sim]
 method_variants:

@@ -10,7 +10,8 @@ Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge feature
   node's softmax over the target nodes, with the logits of the final correspondences
   (``adj_final``, below), weights the target positions, so the final moved source is read
   off the predicted final correspondences (and both losses train the same logits).
-* mask edge (correspondences): logits ``l1(h_a) + l2(h_b) + l3(e_ab)``. Decoded as a
+* mask edge (correspondences): logits ``l1(h_a) + l2(h_b) + l3(e_ab)`` (``pointer_head="additive"``)
+  or CLRS's node-pointer decoder ``w . max(p1(h_a), p2(h_b) + p3(e_ab))`` (``"clrs"``). Decoded as a
   pointer (``adj_decoder="pointer"``: softmax over source nodes for every target node,
   the paper's direction, each target has exactly one source) or as independent
   sigmoids (``"mask"``). Either way the loss is the paper's weighted BCE on the
@@ -29,6 +30,9 @@ from .graph import HintState
 from .processors import NEG
 
 Tensor = torch.Tensor
+#: decoders of the correspondence probes: "additive" (``l1(h_a) + l2(h_b) + l3(e_ab)``, CLRS's decoder of an
+#: edge mask) or "clrs" (CLRS's node-pointer decoder, :class:`_PointerHead`)
+POINTER_HEADS = ("additive", "clrs")
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,28 @@ class _EdgeHead(nn.Module):
         return self.l1(h_src) + self.l2(h_tgt).transpose(1, 2) + self.l3(e_t)[..., 0]
 
 
+class _PointerHead(nn.Module):
+    """CLRS's decoder of a node pointer (``clrs/_src/decoders.py``, ``_decode_node_fts`` for ``POINTER``):
+    the logit of query node ``a`` pointing at node ``c`` is ``w . max(p1(h_a), p2(h_c) + p3(e_ca)) + b``,
+    a hidden-wide interaction of the two ends, where the additive head's ``l1(h_a) + l2(h_c)`` cancels
+    out of a softmax over ``c`` (only the edge term can rank the candidates). Queries are the targets
+    (``tgt_to_src``: each target points at one source) or the sources (``src_to_tgt``); the logits come
+    out ``(B, N, M)`` like the additive head's."""
+
+    def __init__(self, node_dim: int, edge_dim: int, hidden: int, query: str = "tgt"):
+        super().__init__()
+        self.p1, self.p2 = nn.Linear(node_dim, hidden), nn.Linear(node_dim, hidden)
+        self.p3, self.p4 = nn.Linear(edge_dim, hidden), nn.Linear(hidden, 1)
+        self.query = query
+
+    def forward(self, h_src: Tensor, h_tgt: Tensor, e_t: Tensor) -> Tensor:
+        if self.query == "tgt":  # p_m[b, i, j] = max(p1(h_j), p2(h_i) + p3(e_ij)), j the query
+            m = torch.maximum(self.p1(h_tgt)[:, None], self.p2(h_src)[:, :, None] + self.p3(e_t))
+        else:
+            m = torch.maximum(self.p1(h_src)[:, :, None], self.p2(h_tgt)[:, None] + self.p3(e_t))
+        return self.p4(m)[..., 0]
+
+
 class _GraphHead(nn.Module):
     def __init__(self, node_dim: int, hidden: int, out: int):
         super().__init__()
@@ -87,24 +113,32 @@ class Decoders(nn.Module):
     final correspondences) used at the terminal and ground-truth steps."""
 
     def __init__(self, hidden: int, edge_dim: int, adj_decoder: str = "pointer",
-                 residual_positions: bool = True, out_positions: str = "offset"):
+                 residual_positions: bool = True, out_positions: str = "offset", pointer_head: str = "additive",
+                 direction: str = "tgt_to_src"):
         super().__init__()
         if out_positions not in ("offset", "pointer"):
             raise ValueError(f"out_positions must be 'offset' or 'pointer', got {out_positions!r}")
+        if pointer_head not in POINTER_HEADS:
+            raise ValueError(f"pointer_head must be one of {POINTER_HEADS}, got {pointer_head!r}")
         self.out_positions = out_positions
         H = hidden
         nd = 3 * H
         self.adj_decoder = adj_decoder
         self.residual = residual_positions
         self.src = nn.Linear(nd, 3)
-        self.adj = _EdgeHead(nd, edge_dim)
+        query = "tgt" if direction == "tgt_to_src" else "src"
+
+        def corr_head() -> nn.Module:
+            return _EdgeHead(nd, edge_dim) if pointer_head == "additive" else _PointerHead(nd, edge_dim, H, query)
+
+        self.adj = corr_head()
         self.dist = _EdgeHead(nd, edge_dim)
         self.error = _GraphHead(nd, H, 1)
         self.iter = _GraphHead(nd, H, 1)
         self.phase = _GraphHead(nd, H, 2)
         self.stop = _GraphHead(nd, H, 2)
         self.out_src = nn.Linear(nd, 3)
-        self.out_adj = _EdgeHead(nd, edge_dim)
+        self.out_adj = corr_head()
 
     def forward(self, h_t: Tensor, e_t: Tensor, graph_fts: Tensor, cur_src: Tensor,
                 src_mask: Tensor, tgt_mask: Tensor, tgt_s: Tensor | None = None,

@@ -81,11 +81,14 @@ class Encoders(nn.Module):
         return self.desc_edge(diff / mean.clamp_min(1e-9)) * em
 
     def step(self, static: Tensor, state: HintState, tgt_s: Tensor,
-             edge_mask: Tensor, static_edges: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+             edge_mask: Tensor, static_edges: Tensor | None = None,
+             pdist_scale: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """Embeddings of one step: nodes ``(B, L, H)``, edges ``(B, N, M, H)``
         (zero on pairs touching padding), graph ``(B, H)``."""
         nodes = static + self.coords_h(torch.cat([state.src_h, tgt_s], 1))
         pd = pairwise_dist(state.src_h, tgt_s)
+        if pdist_scale is not None:
+            pd = pd * pdist_scale[:, None, None]
         edges = self.adj(state.adj[..., None]) + self.dist(state.dist[..., None]) + self.pdist(pd[..., None])
         edges = edges * edge_mask[..., None]
         if static_edges is not None:

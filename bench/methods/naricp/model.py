@@ -18,17 +18,17 @@ probability exceeds 0.5 (or after ``max_steps``), or after a given number of ste
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import torch
 from torch import nn
 
 from ...api import PairBatch
-from ...geometry import apply_transform, correspondences
+from ...geometry import apply_transform, correspondences, procrustes
 from .decoders import Decoders
 from .encoders import Encoders
 from .graph import HintState, Scale, initial_state, shape_descriptor, teacher_state
-from .losses import categorical_loss, mask_loss, scalar_loss
+from .losses import categorical_loss, mask_loss, pointer_loss, scalar_loss
 from .processors import make_processor
 
 Tensor = torch.Tensor
@@ -73,6 +73,40 @@ class NARConfig:
     stop_loss: str = "mask"
     #: weight of the output (and ground-truth step) losses relative to the hint losses
     output_weight: float = 1.0
+    #: how decoded hints are fed back to the next step in training (CLRS's ``hint_repred_mode``):
+    #: "soft" (CLRS's default: the decoded probabilities and values, with gradients through them) or
+    #: "detach" (the same values, gradients stopped: the behaviour before this option)
+    hint_repred_mode: str = "detach"
+    #: loss of the correspondence pointer probes (hint ``adj`` and output ``adj_final``): "weighted_bce"
+    #: (the paper's mask loss on the pointer's probabilities) or "ce" (CLRS's pointer loss: cross entropy of
+    #: each target's softmax over the sources); "ce" needs ``adj_decoder: pointer``
+    adj_loss: str = "weighted_bce"
+    #: decoder of the correspondence probes: "additive" (``l1(h_a) + l2(h_b) + l3(e_ab)``: in a softmax over the
+    #: candidates the node terms cancel, so only the edge features rank them) or "clrs" (CLRS's decoder of a node
+    #: pointer, ``w . max(p1(h_a), p2(h_b) + p3(e_ab))``: the two ends' embeddings interact)
+    pointer_head: str = "additive"
+    #: unit of the edge input ``pdist`` (the distance between the current moved source and the target, computed
+    #: from the state): "span" (the pair's min-max span, as every coordinate: nearest-neighbour gaps read ~1e-2 and
+    #: a linear encoder needs weights ~1e2 to rank candidates by them) or "nn" (the pair's mean initial
+    #: nearest-neighbour distance, so that those gaps read ~1). An input, not a probe: no loss changes
+    pdist_unit: str = "span"
+    #: the MSE scale of the graph scalar probes (error, iterations); None: ``alpha``, as every scalar probe (the
+    #: paper's single alpha). ``alpha`` is sized for scaled coordinates that err ~1e-2; the error probe's sigmoid
+    #: errs ~0.4, so with alpha 100 its term is ~10x all the others together
+    graph_alpha: float | None = None
+    #: with ``residual_positions``: start the position decoders at zero (weights and bias), so that an untrained
+    #: model predicts "no move" rather than random offsets of ~0.5 of the pair's span (not in the paper or CLRS)
+    zero_init_offsets: bool = False
+    #: processor rounds per hint step (CLRS's ``nb_msg_passing_steps``; 1 there by default, as in the paper). A
+    #: step of ICP needs at least two: a target hears its correspondent's position, then every node hears the
+    #: fitted motion; with one round a P2 step must fit the transform from a hidden state one round old
+    msg_passing_steps: int = 1
+    #: the moved-source hint: "regressed" (decoded by a linear head, the paper's scalar node probe) or "procrustes"
+    #: (not in the paper or CLRS: the rigid fit of the source to the targets through the step's decoded
+    #: correspondences, each target's expected source under its pointer, as the P2P teacher's transform step
+    #: computes it, blended by the decoded phase: a correspondence step keeps the current moved source). The
+    #: model then learns the correspondences; the fit is exact and differentiable (weighted SVD)
+    hint_positions: str = "regressed"
 
 
 @dataclass
@@ -85,6 +119,21 @@ class _Ctx:
     src_mask: Tensor
     tgt_mask: Tensor
     emask: Tensor
+    pdist_scale: Tensor  # (B,): multiplies pdist in scaled units
+
+
+def fitted_positions(prob: Tensor, src_s: Tensor, tgt_s: Tensor, src_mask: Tensor, tgt_mask: Tensor,
+                     direction: str) -> Tensor:
+    """The source moved by the rigid fit through soft correspondences ``prob (B, N, M)`` (each query's
+    distribution over the reference nodes): every real query is paired with its expected partner and the
+    weighted SVD fits ``src -> tgt`` on those pairs (one-hot ``prob`` is the P2P teacher's step)."""
+    p = prob * (src_mask[:, :, None] & tgt_mask[:, None, :]).to(prob.dtype)
+    if direction == "tgt_to_src":  # target j with the source point its pointer expects
+        a, b, w = p.transpose(1, 2) @ src_s, tgt_s, p.sum(1)
+    else:
+        a, b, w = src_s, p @ tgt_s, p.sum(2)
+    T, _ = procrustes(a, b, w)
+    return apply_transform(T, src_s)
 
 
 class NARModel(nn.Module):
@@ -94,11 +143,30 @@ class NARModel(nn.Module):
         H = cfg.hidden
         if cfg.descriptor_edges and cfg.descriptor_k <= 0:
             raise ValueError("descriptor_edges needs descriptor_k > 0")
+        if cfg.hint_repred_mode not in ("soft", "detach"):
+            raise ValueError(f"hint_repred_mode must be 'soft' or 'detach', got {cfg.hint_repred_mode!r}")
+        if cfg.adj_loss not in ("weighted_bce", "ce"):
+            raise ValueError(f"adj_loss must be 'weighted_bce' or 'ce', got {cfg.adj_loss!r}")
+        if int(cfg.msg_passing_steps) < 1:
+            raise ValueError(f"msg_passing_steps must be >= 1, got {cfg.msg_passing_steps!r}")
+        if cfg.hint_positions not in ("regressed", "procrustes"):
+            raise ValueError(f"hint_positions must be 'regressed' or 'procrustes', got {cfg.hint_positions!r}")
+        if cfg.hint_positions == "procrustes" and cfg.adj_decoder != "pointer":
+            raise ValueError("hint_positions='procrustes' needs adj_decoder='pointer' (a distribution per query)")
+        if cfg.pdist_unit not in ("span", "nn"):
+            raise ValueError(f"pdist_unit must be 'span' or 'nn', got {cfg.pdist_unit!r}")
+        if cfg.adj_loss == "ce" and cfg.adj_decoder != "pointer":
+            raise ValueError("adj_loss='ce' needs adj_decoder='pointer' (a softmax over the sources per target)")
         self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k, cfg.descriptor_edges)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
                                         heads=cfg.heads, aggregation=cfg.aggregation, graph=cfg.graph)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
-        self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions, cfg.out_positions)
+        self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions, cfg.out_positions,
+                                 cfg.pointer_head, cfg.direction)
+        if cfg.zero_init_offsets and cfg.residual_positions:
+            for lin in (self.decoders.src, self.decoders.out_src):
+                nn.init.zeros_(lin.weight)
+                nn.init.zeros_(lin.bias)
 
     # ----------------------------------------------------------------- one step
     def _context(self, batch: PairBatch) -> _Ctx:
@@ -114,16 +182,29 @@ class NARModel(nn.Module):
             if self.cfg.descriptor_edges:
                 static_edges = self.encoders.descriptor_edges(d_src, d_tgt, emask)
         static = self.encoders.static_nodes(src_s, tgt_s, batch.src_feat, batch.tgt_feat, desc)
-        return _Ctx(scale, src_s, tgt_s, static, static_edges, sm, tm, emask)
+        pdist_scale = torch.ones_like(scale.span)
+        if self.cfg.pdist_unit == "nn":
+            _, d, _ = correspondences(batch.src, batch.tgt, sm, tm, self.cfg.direction)
+            q = (tm if self.cfg.direction == "tgt_to_src" else sm).to(d.dtype)
+            nn_mean = (d * q).sum(1) / q.sum(1).clamp_min(1)
+            pdist_scale = scale.span / nn_mean.clamp_min(1e-6 * scale.span)
+        return _Ctx(scale, src_s, tgt_s, static, static_edges, sm, tm, emask, pdist_scale)
 
     def _step(self, ctx: _Ctx, state: HintState, hidden: Tensor, hard: bool = False):
-        nodes, edges, graph = self.encoders.step(ctx.static, state, ctx.tgt_s, ctx.emask, ctx.static_edges)
-        new_hidden, tri = self.processor(nodes, edges, graph, hidden, ctx.src_mask, ctx.tgt_mask, state.adj)
+        nodes, edges, graph = self.encoders.step(ctx.static, state, ctx.tgt_s, ctx.emask, ctx.static_edges,
+                                                 ctx.pdist_scale)
+        new_hidden = hidden
+        for _ in range(self.cfg.msg_passing_steps):  # CLRS's nb_msg_passing_steps: same inputs, hidden refined
+            new_hidden, tri = self.processor(nodes, edges, graph, new_hidden, ctx.src_mask, ctx.tgt_mask, state.adj)
         h_t = torch.cat([nodes, hidden, new_hidden], -1)
         e_t = edges if tri is None else torch.cat([edges, tri], -1)
-        dec, out_src, _, out_prob, out_w = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask, ctx.tgt_mask,
-                                                         ctx.tgt_s, hard)
-        return new_hidden, dec, out_src, out_prob, out_w
+        dec, out_src, out_logits, out_prob, out_w = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask,
+                                                                  ctx.tgt_mask, ctx.tgt_s, hard)
+        if self.cfg.hint_positions == "procrustes":
+            moved = fitted_positions(dec.adj_prob, ctx.src_s, ctx.tgt_s, ctx.src_mask, ctx.tgt_mask, self.cfg.direction)
+            p_move = torch.softmax(dec.phase_logits, -1)[:, 1, None, None]
+            dec = replace(dec, src=p_move * moved + (1 - p_move) * state.src_h)
+        return new_hidden, dec, out_src, out_prob, out_w, out_logits
 
     def _init_hidden(self, batch: PairBatch) -> Tensor:
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
@@ -165,25 +246,28 @@ class NARModel(nn.Module):
             if s > 0:
                 teacher = teacher_state(traj, min(s, Hn - 1), ctx.scale, cfg.max_iterations)
                 force = torch.rand(batch.batch_size, generator=generator) < tf_prob
-                state = prev.detach().where(force.to(batch.device), teacher)
+                fed = prev if cfg.hint_repred_mode == "soft" else prev.detach()
+                state = fed.where(force.to(batch.device), teacher)
             if cfg.grad_checkpoint and torch.is_grad_enabled():
                 from torch.utils.checkpoint import checkpoint
 
-                hidden, dec, out_src, out_prob, _ = checkpoint(
+                hidden, dec, out_src, out_prob, _, out_logits = checkpoint(
                     lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
                     *(getattr(state, f) for f in HintState.__dataclass_fields__), use_reentrant=False)
             else:
-                hidden, dec, out_src, out_prob, _ = self._step(ctx, state, hidden)
+                hidden, dec, out_src, out_prob, _, out_logits = self._step(ctx, state, hidden)
             prev = dec.as_state()
+            out_pl = (out_prob, out_logits)
             valid = (s + 1) < lengths
             if valid.any() and s + 1 < Hn:
                 y = teacher_state(traj, s + 1, ctx.scale, cfg.max_iterations)
                 v = valid.to(hidden.dtype)
                 terms["src"].append(scalar_loss(dec.src, y.src_h, node_mask, cfg.alpha) * v)
-                terms["adj"].append(mask_loss(dec.adj_prob, y.adj, ctx.emask, valid) * v)
+                terms["adj"].append(self._adj_loss(dec.adj_prob, dec.adj_logits, y.adj, ctx, valid) * v)
                 terms["dist"].append(scalar_loss(dec.dist, y.dist, ctx.emask, cfg.alpha) * v)
-                terms["error"].append(cfg.alpha * (dec.error - y.error).square() * v)
-                terms["iter"].append(cfg.alpha * (dec.iter - y.iter).square() * v)
+                g_alpha = cfg.alpha if cfg.graph_alpha is None else cfg.graph_alpha
+                terms["error"].append(g_alpha * (dec.error - y.error).square() * v)
+                terms["iter"].append(g_alpha * (dec.iter - y.iter).square() * v)
                 terms["phase"].append(categorical_loss(dec.phase_logits, y.phase) * v)
                 if cfg.stop_loss == "categorical":
                     terms["stop"].append(categorical_loss(dec.stop_logits, y.stop) * v)
@@ -194,13 +278,13 @@ class NARModel(nn.Module):
             term = s == (lengths - 2).clamp_min(0)
             if term.any():
                 lo = (scalar_loss(out_src, t_src, node_mask, cfg.alpha)
-                      + mask_loss(out_prob, t_adj, ctx.emask, term))
+                      + self._adj_loss(*out_pl, t_adj, ctx, term))
                 out_losses.append(lo * term.to(lo.dtype))
             if cfg.plus:
                 gstep = s == (lengths - 1)
                 if gstep.any():
                     lg = (scalar_loss(out_src, gt_src, node_mask, cfg.alpha)
-                          + mask_loss(out_prob, gt_adj, ctx.emask, gstep))
+                          + self._adj_loss(*out_pl, gt_adj, ctx, gstep))
                     gt_losses.append(lg * gstep.to(lg.dtype))
         B = batch.batch_size
         n_valid = torch.stack(counts).sum() if counts else hidden.new_zeros(())
@@ -223,6 +307,12 @@ class NARModel(nn.Module):
         if cfg.plus:
             metrics["loss_gt"] = float(gt_loss.detach())
         return loss, metrics
+
+    def _adj_loss(self, prob: Tensor, logits: Tensor | None, target: Tensor, ctx: _Ctx, valid: Tensor) -> Tensor:
+        """Loss of a correspondence pointer probe per pair ``(B,)`` (``adj_loss``)."""
+        if self.cfg.adj_loss == "ce":
+            return pointer_loss(logits, target, ctx.src_mask, ctx.tgt_mask, self.cfg.direction)
+        return mask_loss(prob, target, ctx.emask, valid)
 
     # ----------------------------------------------------------------- inference
     @torch.no_grad()
@@ -257,7 +347,7 @@ class NARModel(nn.Module):
         w_out = batch.src.new_zeros(B, N)
         trace, phase, stop_p = [], [], []
         for s in range(cap + 1):
-            hidden, dec, out_src, out_prob, out_w = self._step(ctx, state, hidden, hard=True)
+            hidden, dec, out_src, out_prob, out_w, _ = self._step(ctx, state, hidden, hard=True)
             if cfg.plus and pending.any():
                 src_out[pending] = out_src[pending]
                 adj_out[pending] = out_prob[pending]
