@@ -18,6 +18,7 @@ import hydra
 from omegaconf import DictConfig
 
 from .api import BenchError
+from .config import compose, conf_dir
 
 EXIT_USER = 2
 
@@ -28,22 +29,6 @@ def _err(msg: str) -> int:
 
 
 # ----------------------------------------------------------------------------- run
-
-
-def compose(overrides: Sequence[str]) -> DictConfig:
-    """The suite config with hydra ``overrides`` applied (errors as BenchError)."""
-    from hydra import compose as h_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from .config import conf_dir
-
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-            return h_compose("config", overrides=list(overrides))
-    except Exception as e:  # hydra's override / composition errors
-        raise BenchError(f"bad override: {str(e).splitlines()[0]}") from None
 
 
 def _print_result(result: dict) -> None:
@@ -148,8 +133,6 @@ def describe(name: str, cls: type) -> str:
     first line of its own class docstring, else of its module's docstring."""
     import inspect
     import sys as _sys
-
-    from .config import conf_dir
 
     path = conf_dir() / "method" / f"{name}.yaml"
     if path.exists():

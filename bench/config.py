@@ -18,19 +18,50 @@
 
 User overrides on the command line: ``+method_overrides.<name>.<key>=value`` and
 ``+data_overrides.<name>.<key>=value``, merged last.
+
+The suite itself is composed by hydra (:func:`compose`, what ``bench run`` does with its overrides);
+:func:`experiment_tables` answers which table experiments a tables experiment (``experiment=paper``) lists.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from .api import BenchError
+from .schema import validate
 
 
 def conf_dir() -> Path:
     return Path(__file__).resolve().parent / "conf"
+
+
+def compose(overrides: Sequence[str]) -> DictConfig:
+    """The suite config with hydra ``overrides`` applied (errors as BenchError)."""
+    from hydra import compose as h_compose  # hydra is heavy: only when a suite is composed
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            return h_compose("config", overrides=list(overrides))
+    except Exception as e:  # hydra's override / composition errors
+        raise BenchError(f"bad override: {str(e).splitlines()[0]}") from None
+
+
+def experiment_tables(name: str) -> list[str]:
+    """The table experiments that experiment ``name`` (``bench/conf/experiment/<name>.yaml``) lists under
+    ``tables:``, in order, each once; empty when it lists none (an ordinary experiment) or has no file."""
+    if not (conf_dir() / "experiment" / f"{name}.yaml").exists():
+        return []
+    out: list[str] = []
+    for entry in validate(compose([f"experiment={name}"])).get("tables") or []:
+        t = entry if isinstance(entry, str) else entry.get("experiment")
+        if t and t not in out:
+            out.append(t)
+    return out
 
 
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> Any:

@@ -57,6 +57,15 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     return out
 
 
+#: suite params that say nothing about what was measured (left out of a suite's identity)
+NOT_IDENTITY = ("seed", "sweep_id", "group_id", "jobs", "share_models", "workdir", "tracking_uri", "progress", "resume")
+
+
+def identity(params: Mapping[str, str]) -> tuple:
+    """A suite's config (its logged params, :func:`flatten`) less the keys that do not change what it measures."""
+    return tuple(sorted((k, v) for k, v in params.items() if k.split(".")[0] not in NOT_IDENTITY))
+
+
 def provenance(seed: int | None = None) -> dict[str, str]:
     """Git commit, package versions, seed and host: tags of every run."""
     tags: dict[str, str] = {"bench.host": socket.gethostname(), "bench.python": platform.python_version()}

@@ -19,7 +19,7 @@ DATA = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 8, val:
 
 
 def _suite(name, workdir, seed=0):
-    from bench.cli import compose
+    from bench.config import compose
     from bench.config import method_config
     from bench.runner import run
 

@@ -111,7 +111,7 @@ def test_trained_cell_model_registers_from_the_cli_as_in_the_suite(tmp_path):
     reproduces the suite's own result on a test pair."""
     import pandas as pd
 
-    from bench.cli import compose
+    from bench.config import compose
     from bench.data import synthetic
     from bench.runner import run
     from bench.tracking import Tracker, default_uri

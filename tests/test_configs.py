@@ -4,7 +4,7 @@ import inspect
 import pytest
 
 from bench import registry
-from bench.cli import compose
+from bench.config import compose
 from bench.config import conf_dir, data_config, method_config
 from bench.data import registry as data_registry
 

@@ -59,7 +59,7 @@ def test_floor_methods_constant_motion_and_descriptor_match():
 def test_shuffle_targets_is_a_dataset_option(tmp_path):
     """``shuffle_targets: true`` permutes every target cloud's points (and its mask,
     features and ground-truth correspondences with it): the same problem, another order."""
-    from bench.cli import compose
+    from bench.config import compose
     from bench.runner import plan
 
     def built(extra):

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from bench.api import BenchError
-from bench.cli import compose
+from bench.config import compose
 from bench.report import render
 from bench.runner import run
 from bench.tracking import Tracker, default_uri

@@ -11,7 +11,7 @@ import mlflow
 import pandas as pd
 import pytest
 
-from bench.cli import compose
+from bench.config import compose
 from bench.report import render
 from bench.report.tables import _fmt
 from bench.runner.tables import run_tables

@@ -53,7 +53,7 @@ def _live(runs) -> list:
 
 
 def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch):
-    from bench.cli import compose
+    from bench.config import compose
     from bench.runner import run
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
@@ -78,7 +78,7 @@ def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch)
 
 def test_resume_of_unknown_suite_is_a_clear_error(tmp_path, monkeypatch):
     from bench.api import BenchError
-    from bench.cli import compose
+    from bench.config import compose
     from bench.runner import run
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
@@ -165,7 +165,7 @@ def test_truncated_checkpoint_and_cache_on_resume(tmp_path, monkeypatch, capfd):
     truncated (a disk that filled up, a copy cut short). The resume says which files
     it could not use, continues from the previous checkpoint, rebuilds the cache,
     and still ends with the uninterrupted run's results."""
-    from bench.cli import compose
+    from bench.config import compose
     from bench.runner import run
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)

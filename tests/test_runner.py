@@ -4,7 +4,7 @@ import pytest
 
 from bench import registry
 from bench.api import BenchError, Method, Registration
-from bench.cli import compose
+from bench.config import compose
 from bench.runner import run
 from bench.tracking import Tracker, default_uri
 

@@ -10,7 +10,7 @@ import mlflow
 import pytest
 
 from bench.api import BenchError
-from bench.cli import compose
+from bench.config import compose
 from bench.runner import run
 from bench.runner.plan import method_spec
 from bench.runner.tables import run_tables, table_jobs

@@ -68,7 +68,7 @@ def test_debug_mode_names_the_parameter(tmp_path):
 
 
 def _suite_cfg(tmp_path, methods):
-    from bench.cli import compose
+    from bench.config import compose
 
     cfg = compose([f"methods=[{','.join(methods)}]", f"workdir={tmp_path}", "progress=false", "datasets=[synthetic]",
                    "+data_overrides={synthetic: {sizes: {train: 16, val: 4, test: 8}}}"])

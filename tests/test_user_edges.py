@@ -81,7 +81,7 @@ def test_4_6_8_bad_values_are_one_line_and_rc_2_before_anything_runs(tmp_path, a
 
 
 def test_5_a_bare_method_name_is_one_method(tmp_path):
-    from bench.cli import compose
+    from bench.config import compose
     from bench.schema import validate
 
     assert validate(compose(["methods=identity"]))["methods"] == ["identity"]
@@ -158,7 +158,7 @@ def test_10_11_register_checks_its_preset_takes_settings_and_an_initial_guess(tm
 
 
 def test_11_evaluation_progress_counts_pairs(tmp_path):
-    from bench.cli import compose
+    from bench.config import compose
     from bench.runner import run
 
     import io
@@ -182,7 +182,7 @@ def test_12_list_shows_a_description_and_how_each_method_prepares():
 
 # ----------------------------------------------------------------------------- 14-18: MLflow as its users expect
 def test_14_to_18_runs_tell_themselves_apart_and_fill_mlflows_panels(tmp_path):
-    from bench.cli import compose
+    from bench.config import compose
     from bench.report import render
     from bench.runner import run
     from bench.tracking import Tracker, default_uri

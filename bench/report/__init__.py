@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
+from ..config import experiment_tables
 
 #: (column title, metric key, format) of the main table
 MAIN_COLUMNS: list[tuple[str, str, str]] = [
@@ -376,7 +377,7 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     from . import robustness
 
     uri = resolve_uri(uri)
-    if name is not None and lists_tables(name):
+    if name is not None and experiment_tables(name):
         from .paper_page import render_paper
 
         return render_paper(uri, out_dir, experiment, name)
@@ -422,18 +423,6 @@ def attach(tracker, runs, paths: list[Path]) -> None:
                 tracker.log_file(r_.info.run_id, p, "report")
     except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
         print(f"bench: warning: could not attach the report to the suites' runs: {e}", file=sys.stderr)
-
-
-def lists_tables(name: str) -> bool:
-    """Whether experiment ``name`` is a tables run (``experiment=paper``: one suite per table)."""
-    from ..config import conf_dir
-
-    path = conf_dir() / "experiment" / f"{name}.yaml"
-    if not path.exists():
-        return False
-    from omegaconf import OmegaConf
-
-    return bool(OmegaConf.load(path).get("tables"))
 
 
 def html_page(runs, rows: list[dict[str, Any]], uri: str, figures: list[dict[str, Any]]) -> str:

@@ -16,28 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
+from ..config import experiment_tables
 
 #: a figure's caption for the per-step box plots (the paper's Fig. "intermediate box plots")
 STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source against its teacher's, over every "
                 "step of every test pair, per model and dataset (the paper's box plots of intermediate steps): box = "
                 "IQR, line = median, whiskers = 1.5 IQR; outliers above the axis are drawn at its top as triangles with "
                 "their count.")
-
-
-def table_names(name: str) -> list[str]:
-    """The table experiments of the tables experiment ``name`` (``bench/conf/experiment/<name>.yaml``)."""
-    from ..cli import compose
-    from ..schema import validate
-
-    cfg = validate(compose([f"experiment={name}"]))
-    if not cfg.get("tables"):
-        raise BenchError(f"experiment {name} lists no tables")
-    out: list[str] = []
-    for entry in cfg["tables"]:
-        t = entry if isinstance(entry, str) else entry.get("experiment")
-        if t and t not in out:
-            out.append(t)
-    return out
 
 
 def group_suites(tracker, name: str, tables: list[str]) -> tuple[dict[str, list], str | None]:
@@ -186,7 +171,9 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
 
     require_store(uri)
     tracker = Tracker(uri, experiment, fallback=False)
-    names = table_names(name)
+    names = experiment_tables(name)
+    if not names:
+        raise BenchError(f"experiment {name} lists no tables")
     suites, group = group_suites(tracker, name, names)
     if not suites:
         raise BenchError(f"bench report --experiment {name}: no finished suite of its tables ({', '.join(names)}) in "

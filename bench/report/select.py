@@ -14,15 +14,11 @@ import math
 from typing import Any
 
 from ..api import BenchError
-
-#: suite params that say nothing about what was measured (left out of a suite's identity)
-NOT_IDENTITY = ("seed", "sweep_id", "group_id", "jobs", "share_models", "workdir", "tracking_uri", "progress", "resume")
+from ..tracking import SUITE_TAG, identity
 
 
 def suites_of_experiment(tracker, name: str) -> list:
     """The latest finished suite of each config (less seed) and seed that ran ``experiment=name``."""
-    from ..tracking import SUITE_TAG
-
     if not name or any(c in name for c in "'\"`"):
         raise BenchError(f"bench report --experiment {name!r}: expected an experiment name "
                          "(a file stem of bench/conf/experiment/)")
@@ -41,11 +37,6 @@ def suites_of_experiment(tracker, name: str) -> list:
     for r in finished:  # newest first: the first of each identity wins
         latest.setdefault((identity(r.data.params), r.data.tags.get("bench.seed", r.data.params.get("seed"))), r)
     return sorted(latest.values(), key=lambda r: r.info.start_time)
-
-
-def identity(params: dict[str, str]) -> tuple:
-    """A suite's config less the keys that do not change what it measures."""
-    return tuple(sorted((k, v) for k, v in params.items() if k.split(".")[0] not in NOT_IDENTITY))
 
 
 def data_signature(params: dict[str, str], dataset: str) -> dict[str, str]:

@@ -21,7 +21,11 @@ import uuid
 from typing import Any, Mapping, Sequence
 
 from ..api import BenchError
+from ..config import compose
+from ..schema import validate
+from ..tracking import SUITE_TAG, Tracker, flatten, identity, provenance, resolve_uri
 from .log import log
+from .suite import run
 
 #: overrides of the command that belong to the tables run itself, not to its tables
 OWN_KEYS = ("experiment", "tables", "table_overrides", "jobs", "group_id", "resume")
@@ -69,9 +73,6 @@ def table_jobs(cfg: Mapping[str, Any], overrides: Sequence[str]) -> list[dict[st
 
 def _finished_match(tracker, cfg: Mapping[str, Any], tags: Mapping[str, str]) -> tuple[str, str] | None:
     """The newest suite of this exact config at this clean commit: ``(run_id, status)``."""
-    from ..report.select import identity
-    from ..tracking import SUITE_TAG, flatten
-
     commit = tags.get("bench.git_commit", "")
     if not commit or tags.get("bench.git_dirty") != "false":
         return None
@@ -90,11 +91,6 @@ def _finished_match(tracker, cfg: Mapping[str, Any], tags: Mapping[str, str]) ->
 
 def run_one(job: Mapping[str, Any], threads: int | None = None) -> dict[str, Any]:
     """One table suite (also the body of a worker process)."""
-    from ..cli import compose
-    from ..schema import validate
-    from ..tracking import Tracker, provenance, resolve_uri
-    from .suite import run
-
     if threads:
         import torch
 
@@ -119,10 +115,6 @@ def run_one(job: Mapping[str, Any], threads: int | None = None) -> dict[str, Any
 
 def run_tables(cfg: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Run every table of ``cfg["tables"]``; ``{"group_id", "tables": [per-table result]}``."""
-    from ..cli import compose
-
-    from ..schema import validate
-
     cfg = validate(cfg)  # plain containers (a DictConfig's lists are not lists)
     jobs = table_jobs(cfg, overrides)
     group = str(cfg.get("group_id") or uuid.uuid4().hex[:12])
