@@ -52,18 +52,6 @@ def _fmt(row: dict[str, Any], key: str, fmt: str) -> str:
     return fmt.format(v)
 
 
-def load_suite(uri: str | None = None, suite: str = "last", experiment: str = "bench"):
-    """The suite run and a list of cell rows ``{method, dataset, kind, status, metrics...}``."""
-    from ..tracking import Tracker, resolve_uri
-
-    uri = resolve_uri(uri)
-    require_store(uri)
-    tracker = Tracker(uri, experiment, fallback=False)
-    suite_id = tracker.last_suite("bench report") if suite == "last" else suite
-    run = tracker.get_suite(suite_id, "bench report --suite ")
-    return tracker, run, _rows(tracker, suite_id)
-
-
 def load_suites(uri: str | None = None, suites: str = "last", experiment: str = "bench", name: str | None = None):
     """Several suites as one report: ``suites`` is ``last``, a suite id or ``sweep:<id>`` (every
     suite of a ``bench run -m`` sweep), or several of them joined by commas; or, with ``name``, the suites
