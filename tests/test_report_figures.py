@@ -17,7 +17,7 @@ from bench import geometry as G  # noqa: E402
 from bench import registry  # noqa: E402
 from bench.api import PairBatch  # noqa: E402
 from bench.data.synthetic import DEFAULTS, make_split  # noqa: E402
-from bench.report import step_boxes  # noqa: E402
+from bench.report.figures import step_boxes  # noqa: E402
 from bench.report.figures import (  # noqa: E402
     box_groups_figure,
     check_trajectory,

@@ -198,7 +198,7 @@ def test_rotation_bins_add_up_to_the_logged_recall(store, tmp_path):
 
 
 def test_step_boxes_clip_and_count_outliers():
-    from bench.report import step_boxes
+    from bench.report.figures import step_boxes
 
     rng = np.random.default_rng(0)
     body = rng.uniform(0.0, 1.0, 200)

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
 from ..config import experiment_tables
+from .figures import STEP_MSE_CAPTION, plot_step_mse
+from .runs import attach, cell_rows, require_store
 
 #: (column title, metric key, format) of the main table
 MAIN_COLUMNS: list[tuple[str, str, str]] = [
@@ -89,51 +90,10 @@ def load_suites(uri: str | None = None, suites: str = "last", experiment: str = 
     for sid in ids:
         run = tracker.get_suite(sid, "bench report --suite ")
         runs.append(run)
-        rows += [{**r, "suite": sid} for r in _rows(tracker, sid)]
+        rows += [{**r, "suite": sid} for r in cell_rows(tracker, sid)]
     label_datasets(runs, rows)
     rows = merge_seeds(rows, explicit=name is None)
     return tracker, runs, rows
-
-
-def _rows(tracker, suite_id: str) -> list[dict[str, Any]]:
-    rows = []
-    for key, cells in tracker.cells(suite_id).items():
-        runs = [tracker.client.get_run(c.run_id) for c in cells]
-        finished = [r for r in runs if r.info.status == "FINISHED" and r.data.tags.get("bench.superseded") != "true"]
-        chosen = finished[0] if finished else runs[0]
-        tags, params = chosen.data.tags, chosen.data.params
-        rows.append({
-            "method": tags.get("bench.method", key.split("|")[0]),
-            "method_base": tags.get("bench.method_base", tags.get("bench.method", key.split("|")[0])),
-            "method_cfg": {k[len("method_cfg."):]: v for k, v in params.items() if k.startswith("method_cfg.")},
-            "table": params.get("name", ""),
-            "dataset": tags.get("bench.dataset", key.split("|")[-1]),
-            "kind": tags.get("bench.method_kind", ""),
-            "simulated": tags.get("bench.simulated") == "true",
-            "status": chosen.info.status,
-            "error": tags.get("bench.error", ""),
-            "run_id": chosen.info.run_id,
-            "teacher": tags.get("bench.teacher", ""),
-            "train_dataset": tags.get("bench.train_dataset", ""),
-            "seed": tags.get("bench.seed", params.get("seed", "")),
-            "preset": params.get("preset", ""),
-            "pairs": params.get("data_cfg.sizes.test", ""),
-            "split": params.get("data_cfg.meta.split", "test"),
-            "rr_protocol": tags.get("bench.rr_protocol", ""),
-            "commit": tags.get("bench.git_commit", ""),
-            "dirty": tags.get("bench.git_dirty", ""),
-            **dict(chosen.data.metrics),
-        })
-    return rows
-
-
-def require_store(uri: str) -> None:
-    """Reading never creates a store: a local SQLite store that does not exist is an error."""
-    if uri.startswith("sqlite:///"):
-        path = Path(uri[len("sqlite:///"):])
-        if not path.exists():
-            raise BenchError(f"no tracking store at {path}: run `bench run` there first, or pass --workdir "
-                             "(or --tracking-uri / MLFLOW_TRACKING_URI) to the store that holds the suite")
 
 
 def _order(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, Any]]:
@@ -275,84 +235,6 @@ def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-STEP_MSE_CAPTION = ("Per-step MSE^t of each model step against the teacher's, per method and dataset: box = IQR, line = "
-                    "median, whiskers = 1.5 IQR. The axis stops just above the highest whisker; outliers beyond it are "
-                    "drawn at its top edge as triangles, with their count.")
-
-
-def step_boxes(series: list[tuple[str, Any]]) -> tuple[list[dict[str, Any]], float]:
-    """Box statistics (1.5 IQR whiskers) of each series, and the axis top: 1.15 x the highest
-    upper whisker (the outliers above it are clipped to it and counted, not drawn to scale)."""
-    import numpy as np
-
-    stats = []
-    for label, v in series:
-        v = np.asarray(v, dtype=float)
-        v = v[np.isfinite(v)]
-        q1, med, q3 = np.percentile(v, [25, 50, 75])
-        iqr = q3 - q1
-        lo_f, hi_f = q1 - 1.5 * iqr, q3 + 1.5 * iqr
-        inside = v[(v >= lo_f) & (v <= hi_f)]
-        stats.append({"label": label, "q1": q1, "med": med, "q3": q3, "whislo": float(inside.min()),
-                      "whishi": float(inside.max()), "fliers": v[(v < lo_f) | (v > hi_f)]})
-    top = max(s["whishi"] for s in stats) if stats else 1.0
-    top = 1.15 * top if top > 0 else 1.0
-    return stats, top
-
-
-def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path | None, list[dict[str, Any]]]:
-    """Box plots of the per-step MSE^t (artifact ``step_mse.txt``), one per method and dataset (every
-    seed's steps pooled); outliers clipped at the axis top and marked. Returns the path (None: no
-    model logged steps) and the rows drawn."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from ..cache import atomic_write_bytes
-
-    series, drawn = [], []
-    for r in rows:
-        if r["status"] != "FINISHED" or "step/mse_median" not in r:
-            continue
-        parts = []
-        for rid in r.get("run_ids", [r["run_id"]]):
-            text = tracker.load_text(rid, "step_mse.txt")
-            if text and text.strip():
-                parts.append(np.loadtxt(io.StringIO(text), ndmin=1))
-        vals = np.concatenate(parts) if parts else np.zeros(0)
-        if np.isfinite(vals).any():
-            series.append((f"{r['method']}\n{r['dataset']}", vals))
-            drawn.append(r)
-    if not series:
-        return None, []
-    stats, top = step_boxes(series)
-    fig, ax = plt.subplots(figsize=(max(7, 1.1 * len(series)), 4.5))
-    ax.bxp([{k: (np.minimum(v, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
-           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
-    for i, s in enumerate(stats, start=1):
-        over = int((s["fliers"] > top).sum())
-        if over:
-            ax.plot([i], [top], marker="^", color="crimson", markersize=7, clip_on=False, zorder=5)
-            ax.annotate(f"+{over} > {top:.3g}", (i, top), textcoords="offset points", xytext=(7, -10), fontsize=7,
-                        color="crimson")
-    ax.set_ylim(0, top)
-    ax.set_xticks(range(1, len(series) + 1))
-    ax.set_xticklabels([s for s, _ in series], rotation=45, ha="right", fontsize=7)
-    ax.set_ylabel("MSE$^t$ per step (m$^2$)")
-    ax.set_title("Per-step error against the teacher\n(box: IQR, whiskers: 1.5 IQR, "
-                 "\u25b2: outliers above the axis, with their count)", fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue()), drawn
-
-
 def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLike = "reports",
            experiment: str = "bench", name: str | None = None) -> list[Path]:
     """Render the report of the suites ``suite`` (or of the suites that ran ``experiment=<name>``)
@@ -401,16 +283,6 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
                               "bench report " + (f"--experiment {name}" if name else f"--runs {','.join(r.info.run_id for r in runs)}")))
     attach(tracker, runs, paths)
     return paths
-
-
-def attach(tracker, runs, paths: list[Path]) -> None:
-    """The rendered report beside the suites' runs, as their artifacts (``report/``)."""
-    try:
-        for r_ in runs:
-            for p in paths:
-                tracker.log_file(r_.info.run_id, p, "report")
-    except Exception as e:  # noqa: BLE001 - a read-only store still gets its files on disk
-        print(f"bench: warning: could not attach the report to the suites' runs: {e}", file=sys.stderr)
 
 
 def html_page(runs, rows: list[dict[str, Any]], uri: str, figures: list[dict[str, Any]]) -> str:

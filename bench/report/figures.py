@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from ..cache import atomic_write_bytes
+
 #: trajectory keys that must be present (``teacher`` and ``teacher_run`` may be missing or null)
 REQUIRED_KEYS = ("pair", "dataset", "method", "src", "tgt", "T_gt", "model")
 TARGET_COLOR, SOURCE_COLOR, LINE_COLOR, CLIP_COLOR = "tab:blue", "tab:orange", "0.45", "crimson"
@@ -253,8 +255,6 @@ def trajectory_figure(traj: dict[str, Any], max_panels: int = 6):
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    from ..cache import atomic_write_bytes
-
     buf = io.BytesIO()
     try:
         fig.savefig(buf, format="png", dpi=120)
@@ -294,8 +294,6 @@ def box_groups_figure(series: list[tuple[str, np.ndarray]], title: str,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from . import step_boxes
-
     kept = []
     for label, v in series:
         v = np.asarray(v, dtype=float).ravel()
@@ -333,7 +331,7 @@ def box_groups_figure(series: list[tuple[str, np.ndarray]], title: str,
 
 def plot_box_groups(series: list[tuple[str, np.ndarray]], path: Path, title: str,
                     ylabel: str = "MSE$^t$ per step (m$^2$)") -> Path:
-    """Box plots of several ``(label, values)`` series (1.5 IQR whiskers, :func:`bench.report.step_boxes`),
+    """Box plots of several ``(label, values)`` series (1.5 IQR whiskers, :func:`step_boxes`),
     each with its median, IQR and outlier count underneath; outliers beyond the axis are drawn at
     its edge as triangles with their count. Series with no finite value are skipped; none left is
     a ValueError. Writes a PNG at ``path``."""
@@ -344,3 +342,76 @@ def parse_mse(title: str) -> float:
     """The MSE^GT of a panel title written by :func:`panel_title` (NaN if there is none)."""
     m = MSE_TITLE.search(title)
     return float(m.group(1)) if m else math.nan
+
+
+# ----------------------------------------------------------------------------- per-step MSE^t box plots
+
+STEP_MSE_CAPTION = ("Per-step MSE^t of each model step against the teacher's, per method and dataset: box = IQR, line = "
+                    "median, whiskers = 1.5 IQR. The axis stops just above the highest whisker; outliers beyond it are "
+                    "drawn at its top edge as triangles, with their count.")
+
+
+def step_boxes(series: list[tuple[str, Any]]) -> tuple[list[dict[str, Any]], float]:
+    """Box statistics (1.5 IQR whiskers) of each series, and the axis top: 1.15 x the highest
+    upper whisker (the outliers above it are clipped to it and counted, not drawn to scale)."""
+    stats = []
+    for label, v in series:
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        q1, med, q3 = np.percentile(v, [25, 50, 75])
+        iqr = q3 - q1
+        lo_f, hi_f = q1 - 1.5 * iqr, q3 + 1.5 * iqr
+        inside = v[(v >= lo_f) & (v <= hi_f)]
+        stats.append({"label": label, "q1": q1, "med": med, "q3": q3, "whislo": float(inside.min()),
+                      "whishi": float(inside.max()), "fliers": v[(v < lo_f) | (v > hi_f)]})
+    top = max(s["whishi"] for s in stats) if stats else 1.0
+    top = 1.15 * top if top > 0 else 1.0
+    return stats, top
+
+
+def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path | None, list[dict[str, Any]]]:
+    """Box plots of the per-step MSE^t (artifact ``step_mse.txt``), one per method and dataset (every
+    seed's steps pooled); outliers clipped at the axis top and marked. Returns the path (None: no
+    model logged steps) and the rows drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series, drawn = [], []
+    for r in rows:
+        if r["status"] != "FINISHED" or "step/mse_median" not in r:
+            continue
+        parts = []
+        for rid in r.get("run_ids", [r["run_id"]]):
+            text = tracker.load_text(rid, "step_mse.txt")
+            if text and text.strip():
+                parts.append(np.loadtxt(io.StringIO(text), ndmin=1))
+        vals = np.concatenate(parts) if parts else np.zeros(0)
+        if np.isfinite(vals).any():
+            series.append((f"{r['method']}\n{r['dataset']}", vals))
+            drawn.append(r)
+    if not series:
+        return None, []
+    stats, top = step_boxes(series)
+    fig, ax = plt.subplots(figsize=(max(7, 1.1 * len(series)), 4.5))
+    ax.bxp([{k: (np.minimum(v, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
+           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
+    for i, s in enumerate(stats, start=1):
+        over = int((s["fliers"] > top).sum())
+        if over:
+            ax.plot([i], [top], marker="^", color="crimson", markersize=7, clip_on=False, zorder=5)
+            ax.annotate(f"+{over} > {top:.3g}", (i, top), textcoords="offset points", xytext=(7, -10), fontsize=7,
+                        color="crimson")
+    ax.set_ylim(0, top)
+    ax.set_xticks(range(1, len(series) + 1))
+    ax.set_xticklabels([s for s, _ in series], rotation=45, ha="right", fontsize=7)
+    ax.set_ylabel("MSE$^t$ per step (m$^2$)")
+    ax.set_title("Per-step error against the teacher\n(box: IQR, whiskers: 1.5 IQR, "
+                 "\u25b2: outliers above the axis, with their count)", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    return atomic_write_bytes(path, buf.getvalue()), drawn

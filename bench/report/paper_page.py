@@ -17,6 +17,8 @@ from typing import Any
 
 from ..api import BenchError
 from ..config import experiment_tables
+from .figures import plot_step_mse
+from .runs import attach, cell_rows, require_store
 
 #: a figure's caption for the per-step box plots (the paper's Fig. "intermediate box plots")
 STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source against its teacher's, over every "
@@ -50,12 +52,11 @@ def group_suites(tracker, name: str, tables: list[str]) -> tuple[dict[str, list]
 
 
 def table_rows(tracker, runs: list) -> list[dict[str, Any]]:
-    from . import _rows
     from .select import label_datasets, merge_seeds
 
     rows: list[dict[str, Any]] = []
     for r_ in runs:
-        rows += [{**row, "suite": r_.info.run_id} for row in _rows(tracker, r_.info.run_id)]
+        rows += [{**row, "suite": r_.info.run_id} for row in cell_rows(tracker, r_.info.run_id)]
     label_datasets(runs, rows)
     return merge_seeds(rows, explicit=False)
 
@@ -83,7 +84,6 @@ def _step_values(tracker, row: dict[str, Any]):
 
 def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> list[dict[str, Any]]:
     """Every figure the logged runs support: ``[{"path", "title", "caption", "rows", "stat"}]``."""
-    from . import plot_step_mse
     from . import robustness
     from .figures import plot_box_groups, plot_trajectory, trajectory_caption
     from .paper import PROCESSORS, is_plus, setting
@@ -162,7 +162,6 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
 
     from ..cache import atomic_write_text
     from ..tracking import Tracker
-    from . import attach, require_store
     from .html import MISSING, Block, page
     from .paper import paper_tables
     from .protocol import line
