@@ -17,8 +17,10 @@ from typing import Sequence
 import hydra
 from omegaconf import DictConfig
 
-from .api import BenchError
-from .config import compose, conf_dir
+from . import registry
+from .api import BenchError, PairBatch, Trainable
+from .config import compose, conf_dir, method_config
+from .factory import create
 
 EXIT_USER = 2
 
@@ -147,14 +149,12 @@ def describe(name: str, cls: type) -> str:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from . import registry
-
     rows = []
     for name in registry.list_methods():
         try:
             cls = registry.resolve(name)
             try:  # as configured (a peer's preparation depends on its settings); no model is built
-                prepares = registry.create(name).prepares
+                prepares = create(name).prepares
             except Exception:  # noqa: BLE001 - listing never fails on one method's config
                 prepares = cls.prepares
             rows.append({"name": name, "kind": cls.kind, "prepares": prepares, "description": describe(name, cls),
@@ -179,9 +179,6 @@ def cmd_register(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from . import registry
-    from .api import PairBatch, Trainable
-    from .config import method_config
     from .io import read_cloud
 
     src = read_cloud(args.source)

@@ -29,6 +29,7 @@ from typing import Any, Mapping, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
+from . import registry
 from .api import BenchError
 from .schema import validate
 
@@ -39,7 +40,7 @@ def conf_dir() -> Path:
 
 def compose(overrides: Sequence[str]) -> DictConfig:
     """The suite config with hydra ``overrides`` applied (errors as BenchError)."""
-    from hydra import compose as h_compose  # hydra is heavy: only when a suite is composed
+    from hydra import compose as h_compose  # hydra is heavy: imported when a suite is composed
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -82,8 +83,6 @@ def _plugin_config(name: str) -> Path | None:
     """``<name>.yaml`` beside the module of an outside method's class (None: built-in or none)."""
     import inspect
 
-    from . import registry
-
     table = registry.available()
     if name not in table or name in registry.BUILTIN:
         return None
@@ -94,8 +93,6 @@ def _plugin_config(name: str) -> Path | None:
 def _load_group(group: str, name: str, preset: str, overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     path = conf_dir() / group / f"{name}.yaml"
     if not path.exists() and group == "method":
-        from . import registry
-
         if name in registry.available() and name not in registry.BUILTIN:  # a plugin: its own file, or defaults
             found = _plugin_config(name)
             path = found if found is not None else path

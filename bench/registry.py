@@ -114,17 +114,9 @@ def resolve(name: str) -> type[Method]:
     return cls
 
 
-def create(name: str, preset: str = "quick", **overrides: Any) -> Method:
-    """Method ``name`` as configured: its config file (``bench/conf/method/<name>.yaml``
-    at ``preset``) with ``overrides`` on top. Its ``name`` is the registered name, so
-    one class may serve several names (the NAR-*ICP variants are one class and nine files)."""
-    from .config import method_config
-
-    return build(name, method_config(name, preset, overrides))
-
-
 def build(name: str, cfg: Mapping[str, Any]) -> Method:
-    """Method ``name`` from its complete config ``cfg`` (what :func:`bench.config.method_config` gives)."""
+    """Method ``name`` from its complete config ``cfg`` (what :func:`bench.config.method_config` gives;
+    :func:`bench.factory.create` reads it and calls this)."""
     cls = resolve(name)
     try:
         method = cls(**cfg)

@@ -12,6 +12,7 @@ from bench import registry
 from bench.api import FitContext, PairBatch, Trainable
 from bench.config import method_config
 from bench.data.synthetic import make_split
+from bench.factory import create
 
 #: config keys that shrink a learned method to a seconds-long fit (only those it has are used)
 TINY = {"steps": 2, "hidden": 8, "max_iterations": 2, "val_every": 1000, "checkpoint_every": 1000, "epochs": 1,
@@ -123,7 +124,7 @@ def test_accuracy_is_declared_not_implied_by_kind():
 
 
 def test_kiss_icp_recovers_the_known_pair_with_a_sparse_cloud_kernel():
-    method = registry.create("kiss_icp", **{**method_config("kiss_icp"), "initial_threshold": 10.0})
+    method = create("kiss_icp", **{**method_config("kiss_icp"), "initial_threshold": 10.0})
     batch = _known_pair()
     T = method.register(batch).T_tgt_src
     moved = G.apply_transform(T.double(), batch.src.double())

@@ -6,9 +6,9 @@ import math
 import torch
 
 from bench import geometry as G
-from bench import registry
 from bench.api import FitContext
 from bench.data.synthetic import DEFAULTS, make_split
+from bench.factory import create
 from bench.methods.dgr import DGR
 from bench.methods.dgr.inputs import first_copies
 from bench.methods.dgr.matching import min_count, mutual_matches, weighted_registration
@@ -24,7 +24,7 @@ def _cfg(n=16, **kw):
 
 
 def _fit(steps=5, seed=0, pairs=None, **kw):
-    m = registry.create("dgr", **{**SMALL, "steps": steps, **kw})
+    m = create("dgr", **{**SMALL, "steps": steps, **kw})
     pairs = pairs if pairs is not None else make_split(_cfg(), 8, 3, "train")
     m.fit(pairs, None, FitContext(seed=seed, progress=False))
     return m
@@ -137,7 +137,7 @@ def test_weighted_path_ignores_clipped_outliers_and_low_weight_sums_trigger_the_
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = make_split(_cfg(16), 4, 11, "train")
     logs = []
-    m = registry.create("dgr", **{**SMALL, "hidden": 32, "steps": 400, "batch_size": 4, "lr": 3e-3,
+    m = create("dgr", **{**SMALL, "hidden": 32, "steps": 400, "batch_size": 4, "lr": 3e-3,
                                   "schedule": "cosine", "weight_decay": 0.0, "augment_rotation_deg": 0.0})
     m.fit(pairs, None, FitContext(seed=0, progress=False, log=lambda d, s: logs.append(dict(d))))
     start = logs[0]["loss"]
@@ -176,7 +176,7 @@ def test_checkpoint_round_trip_gives_identical_predictions(tmp_path):
     m = _fit(steps=5)
     path = tmp_path / "dgr.pt"
     torch.save(m.state_dict(), path)
-    fresh = registry.create("dgr", **{**SMALL, "steps": 5})
+    fresh = create("dgr", **{**SMALL, "steps": 5})
     fresh.load_state_dict(torch.load(path, weights_only=True))
     batch = make_split(_cfg(), 4, 9, "test").batch(slice(0, 4))
     assert torch.equal(m.register(batch).T_tgt_src, fresh.register(batch).T_tgt_src)

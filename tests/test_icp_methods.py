@@ -8,9 +8,10 @@ import torch
 
 from bench.api import PairBatch
 from bench.config import method_config
+from bench.factory import create
 from bench.geometry import apply_transform, axis_angle_to_matrix, make_transform, rotation_angle_deg
 from bench.icp import TeacherConfig, run_icp
-from bench.registry import create, kind_of
+from bench.registry import kind_of
 
 TEACHERS = ["p2p_icp", "p2l_icp", "g_icp"]
 

@@ -14,6 +14,7 @@ from bench import registry
 from bench.api import BenchError, FitContext
 from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
+from bench.factory import create
 from bench.train import TrainConfig, make_optimizer, train
 
 PLUGIN = Path(__file__).resolve().parent / "plugins" / "soft_match"
@@ -35,7 +36,7 @@ def test_a_plugin_method_brings_its_yaml_and_learns(soft_match, tmp_path):
     cfg = method_config(soft_match)
     assert cfg["optimizer"] == "adamw" and cfg["schedule"] == "cosine"  # read from the YAML beside the module
     train_set, val, test = _data()
-    m = registry.create(soft_match)
+    m = create(soft_match)
     curve = []
     figures = m.fit(train_set, val, FitContext(seed=0, progress=False, checkpoint_dir=str(tmp_path / "ck"),
                                                log=lambda d, s: curve.append(d.get("loss"))))
@@ -48,7 +49,7 @@ def test_a_plugin_method_brings_its_yaml_and_learns(soft_match, tmp_path):
     assert float(M.rte_m(T, b.T_gt).mean()) < 0.5 * float(M.rte_m(eye, b.T_gt).mean())
     assert float(M.rre_deg(T, b.T_gt).mean()) < 0.5 * float(M.rre_deg(eye, b.T_gt).mean())
     # a checkpoint round trip predicts the same
-    other = registry.create(soft_match)
+    other = create(soft_match)
     other.load_state_dict(m.state_dict())
     assert torch.equal(other.register(b).T_tgt_src, T)
 
@@ -64,7 +65,7 @@ def test_same_seed_same_weights_other_seed_other_weights(soft_match, tmp_path):
     train_set, val, _ = _data()
 
     def weights(seed, d):
-        m = registry.create(soft_match, steps=5)
+        m = create(soft_match, steps=5)
         m.fit(train_set, val, FitContext(seed=seed, progress=False, checkpoint_dir=str(tmp_path / d)))
         return torch.cat([p.detach().flatten() for p in m.model.parameters()])
 

@@ -37,7 +37,7 @@ def test_floor_methods_constant_motion_and_descriptor_match():
     from bench import metrics as M
     from bench.api import FitContext
     from bench.data.synthetic import DEFAULTS, make_split
-    from bench.registry import create
+    from bench.factory import create
 
     cfg = dict(DEFAULTS, num_points=24, rotation_max_deg=90.0, translation_max_m=5.0)
     train, test = make_split(cfg, 16, 0, "train"), make_split(cfg, 8, 1, "test")

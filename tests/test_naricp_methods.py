@@ -10,7 +10,8 @@ import torch
 from bench.api import BenchError, FitContext, Registration, Trainable
 from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
-from bench.registry import create, list_methods
+from bench.factory import create
+from bench.registry import list_methods
 from bench.train import TrainConfig, TrainingDiverged, train
 
 torch.set_num_threads(1)

@@ -14,10 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from bench import geometry as G  # noqa: E402
-from bench import registry  # noqa: E402
 from bench.api import PairBatch  # noqa: E402
 from bench.data.synthetic import DEFAULTS, make_split  # noqa: E402
-from bench.report.figures import step_boxes  # noqa: E402
+from bench.factory import create  # noqa: E402
 from bench.report.figures import (  # noqa: E402
     box_groups_figure,
     check_trajectory,
@@ -26,6 +25,7 @@ from bench.report.figures import (  # noqa: E402
     parse_mse,
     plot_box_groups,
     plot_trajectory,
+    step_boxes,
     trajectory_caption,
     trajectory_figure,
 )
@@ -39,7 +39,7 @@ def traj() -> dict:
     that closes 60% of the remaining gap to the ground truth each step (6 steps), plus jitter."""
     cfg = {**DEFAULTS, "num_points": 40, "rotation_max_deg": 40.0, "noise_std_m": 0.3}
     ps = make_split(cfg, 1, 2, "test")
-    reg = registry.create("p2p_icp").register(PairBatch(src=ps.src, tgt=ps.tgt))
+    reg = create("p2p_icp").register(PairBatch(src=ps.src, tgt=ps.tgt))
     steps = int(reg.steps[0]) if reg.trace_steps is None else int(reg.trace_steps[0])
     src, gt = ps.src[0].double().numpy(), G.apply_transform(ps.T_gt, ps.src)[0].double().numpy()
     rng = np.random.default_rng(0)

@@ -5,6 +5,7 @@ import pytest
 from bench import registry
 from bench.api import BenchError, Method, Registration
 from bench.config import compose
+from bench.factory import create
 from bench.runner import run
 from bench.tracking import Tracker, default_uri
 
@@ -139,7 +140,7 @@ class _Taught(Method):
     teacher_cfg = {"max_iterations": 1, "hints": "P12"}  # hints: not a teacher-method key, ignored
 
     def register(self, batch):
-        return registry.create("p2p_icp", max_iterations=1).register(batch)
+        return create("p2p_icp", max_iterations=1).register(batch)
 
 
 def test_teacher_metrics_use_the_settings_that_made_the_hints(tmp_path, monkeypatch):

@@ -252,7 +252,7 @@ def test_13_teachers_register_a_real_scan_pair_as_the_open3d_peers_do(shared_dat
     from bench import metrics as M
     from bench.api import PairBatch
     from bench.data import semantickitti as sk
-    from bench.registry import create
+    from bench.factory import create
 
     seq = shared_data / "semantickitti" / "sequences" / "00"
     poses, Tr = sk.read_poses(seq / "poses.txt"), sk.read_calib(seq / "calib.txt")

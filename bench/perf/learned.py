@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from bench.api import FitContext
     from bench.data.synthetic import DEFAULTS, make_split
-    from bench.registry import create
+    from bench.factory import create
 
     torch.set_num_threads(a.threads)
     cfg = dict(DEFAULTS, num_points=a.points)

@@ -24,7 +24,7 @@ VARIANTS = ("naricp_p2pv1", "naricp_p2pv2", "naricp_p2l", "naricp_gicp", "naricp
 def main(argv=None) -> None:
     from bench.config import method_config
     from bench.data.synthetic import DEFAULTS, make_split
-    from bench.registry import create
+    from bench.factory import create
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--preset", default="quick")

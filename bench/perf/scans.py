@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from bench import metrics as M
     from bench.api import PairBatch
-    from bench.registry import create
+    from bench.factory import create
 
     torch.set_num_threads(a.threads)
     figures: dict[str, dict] = {}
