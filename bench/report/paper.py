@@ -22,7 +22,7 @@ An experiment that is absent gives none of its tables; a (method, dataset) with 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from .tables import _dataset_key, _fmt, _num
 
@@ -54,7 +54,8 @@ NAR_DEFAULTS: dict[str, dict[str, str]] = {
     "naricp_gicp_plus": {"algorithm": "g_icp", "hints": "P12", "plus": "True"},
 }
 PROCESSORS = {"pgn": "PGN", "gat": "GAT-Full", "triplet_mpnn": "Triplet-MPNN", "gatv2": "GATv2-Full", "mpnn": "MPNN"}
-HINTS = {"P2": "P2", "P12": "P12", "P1I": "P1I", "P1I2": "P1I2"}
+#: the hint configurations in the paper's order (each is its own label)
+HINT_ORDER = ("P2", "P12", "P1I", "P1I2")
 MSE_T = ("teacher/mse_x", "teacher/mse_y", "teacher/mse_z")
 MSE_GT = ("gt/mse_x", "gt/mse_y", "gt/mse_z")
 MEANS = "means over all test pairs"
@@ -556,15 +557,16 @@ def _benchmarks(rows: Sequence[Row], missing: str, experiment: str) -> list[dict
     return out
 
 
-def _ablation(rows: Sequence[Row], key: str, names: dict[str, str],
-              groups: tuple[str, str]) -> tuple[list[Line], list[Block], list[str]]:
-    """Lines per value of the NAR setting ``key`` (one block of lines per dataset): its + model's
-    MSE^GT, F1^GT, A^GT and its model's MSE^T, F1^T, A^T."""
+def _ablation(rows: Sequence[Row], key: str, order: Sequence[str], groups: tuple[str, str],
+              names: Mapping[str, str]) -> tuple[list[Line], list[Block], list[str]]:
+    """Lines per value of the NAR setting ``key`` (one block of lines per dataset; the values of ``order``
+    first, in its order, each labelled ``names.get(value, value)``): its + model's MSE^GT, F1^GT, A^GT and its
+    model's MSE^T, F1^T, A^T."""
     datasets = datasets_of(rows)
     methods, cells = _methods(rows), _cells(rows)
     nar = [m for m in methods if is_nar(m) and setting(m, key)]
     present = list(dict.fromkeys(setting(m, key) for m in nar))
-    values = [v for v in names if v in present] + [v for v in present if v not in names]
+    values = [v for v in order if v in present] + [v for v in present if v not in order]
     lines = []
     for g, ds in enumerate(datasets):
         for v in values:
@@ -582,9 +584,10 @@ def _ablation(rows: Sequence[Row], key: str, names: dict[str, str],
 
 
 def _ablation_table(rows: Sequence[Row], missing: str, experiment: str, key: str, order: Sequence[str],
-                    groups: tuple[str, str], tab_id: str, title: str, what: str, second: bool) -> list[dict[str, Any]]:
+                    groups: tuple[str, str], tab_id: str, title: str, what: str, second: bool,
+                    names: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
     """Tables XIII and XIV: one line per setting of ``key``, the + model's and the plain model's scores."""
-    lines, blocks, datasets = _ablation(rows, key, order, groups)
+    lines, blocks, datasets = _ablation(rows, key, order, groups, names or {})
     if not lines:
         return []
     marks_text = "best in bold" + (", second underlined" if second else "")
@@ -597,12 +600,13 @@ def _ablation_table(rows: Sequence[Row], missing: str, experiment: str, key: str
 
 
 def _ablation_model(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
-    return _ablation_table(rows, missing, experiment, "processor", PROCESSORS, ("NAR-P2Pv2+", "NAR-P2Pv2"),
-                           "tab:ablation_model", "Table XIII (tab:ablation_model): processors", "processor", False)
+    return _ablation_table(rows, missing, experiment, "processor", list(PROCESSORS), ("NAR-P2Pv2+", "NAR-P2Pv2"),
+                           "tab:ablation_model", "Table XIII (tab:ablation_model): processors", "processor", False,
+                           PROCESSORS)
 
 
 def _ablation_hints(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[str, Any]]:
-    return _ablation_table(rows, missing, experiment, "hints", HINTS, ("NAR-P2P+", "NAR-P2P"), "tab:ablation_hints",
+    return _ablation_table(rows, missing, experiment, "hints", HINT_ORDER, ("NAR-P2P+", "NAR-P2P"), "tab:ablation_hints",
                            "Table XIV (tab:ablation_hints): hint configurations", "hints configuration", True)
 
 

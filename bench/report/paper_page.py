@@ -86,7 +86,7 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
     """Every figure the logged runs support: ``[{"path", "title", "caption", "rows", "stat"}]``."""
     from . import robustness
     from .figures import plot_box_groups, plot_trajectory, trajectory_caption
-    from .paper import PROCESSORS, is_plus, setting
+    from .paper import HINT_ORDER, PROCESSORS, is_plus, setting
 
     made: list[dict[str, Any]] = []
     algo = [r for r in by_table.get("algorithms", []) if r["status"] == "FINISHED"]
@@ -118,7 +118,7 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
                               ("ablation_hints", "hints", "MSE^t per hint configuration")):
         rows = [r for r in by_table.get(table, []) if r["status"] == "FINISHED" and r.get("teacher")
                 and not is_plus(r)]
-        order = {"processor": list(PROCESSORS), "hints": ["P2", "P12", "P1I", "P1I2"]}.get(key)
+        order = {"processor": list(PROCESSORS), "hints": list(HINT_ORDER)}.get(key)
 
         def rank(r: dict[str, Any]) -> tuple:
             value = setting(r, key)
