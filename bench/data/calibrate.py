@@ -82,11 +82,6 @@ def _summary(e: Mapping[str, np.ndarray]) -> dict[str, float]:
             "failed": int(e["failed"].sum()), "pairs": len(e["rte"])}
 
 
-def teacher_rows(ps, methods: Mapping[str, Any]) -> dict[str, dict[str, float]]:
-    """Mean RTE^GT / RRE^GT over all pairs and the failed pairs of each method on ``ps``."""
-    return {name: _summary(e) for name, e in teacher_errors(ps, methods).items()}
-
-
 def bootstrap_mean_ci(values: np.ndarray, n: int = 4000, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean of ``values (P, S)`` over its rows: a row is one pair
     (its errors under S seeds), resampled whole, since a pair's seeds are not independent samples."""

@@ -35,7 +35,3 @@ def build(name: str, cfg: dict[str, Any], seed: int, cache_dir: Path, progress: 
     rest, opts = split_options(dict(cfg))
     built = resolve(name)(rest, seed, cache_dir, progress=progress)
     return {v: apply_options(sp, opts, seed) for v, sp in built.items()}
-
-
-def list_datasets() -> list[str]:
-    return DATASETS.names()

@@ -219,11 +219,3 @@ class Sequence:
     def __iter__(self) -> Iterator[Scan]:
         for f in self.frames:
             yield self.read(f)
-
-
-def list_sequences(root: str | os.PathLike) -> list[str]:
-    """Sequence folder names under ``root/sequences`` that have a ``velodyne/`` folder."""
-    seq = Path(root) / "sequences"
-    if not seq.is_dir():
-        return []
-    return sorted(p.name for p in seq.iterdir() if (p / "velodyne").is_dir())

@@ -13,7 +13,6 @@
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -119,8 +118,3 @@ def weighted_registration(src: Tensor, tgt: Tensor, probs: Tensor, selected: Ten
     ok = torch.where(guard, ok_all, ok_w)
     weights = torch.where(guard[:, None], all_matches.to(w.dtype), w)
     return T, ok, {"safeguard": guard, "fallback": few, "wsum": wsum, "weights": weights}
-
-
-def min_count_for(n: int, min_matches: int, min_fraction: float) -> int:
-    """Scalar form of :func:`min_count` (for docs and tests)."""
-    return min(n, max(int(min_matches), math.ceil(n * float(min_fraction))))
