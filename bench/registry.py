@@ -124,7 +124,3 @@ def build(name: str, cfg: Mapping[str, Any]) -> Method:
         raise BenchError(f"method {name!r}: bad config: {e}") from None
     method.name = name
     return method
-
-
-def kind_of(name: str) -> str:
-    return resolve(name).kind

@@ -11,7 +11,6 @@ from bench.config import method_config
 from bench.factory import create
 from bench.geometry import apply_transform, axis_angle_to_matrix, make_transform, rotation_angle_deg
 from bench.icp import TeacherConfig, run_icp
-from bench.registry import kind_of
 
 TEACHERS = ["p2p_icp", "p2l_icp", "g_icp"]
 
@@ -30,7 +29,7 @@ def known_pairs(B=4, N=64, seed=0):
 def test_teacher_recovers_a_known_transform(name, preset):
     batch, T = known_pairs()
     m = create(name, preset)
-    assert kind_of(name) == "teacher" and m.name == name
+    assert m.kind == "teacher" and m.name == name
     r = m.register(batch)
     assert r.ok.all()
     assert (r.T_tgt_src[:, :3, 3] - T[:, :3, 3]).norm(dim=-1).max() < 1e-3

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import json
+import math
+import re
 import struct
 
 import matplotlib
@@ -22,7 +24,6 @@ from bench.report.figures import (  # noqa: E402
     check_trajectory,
     mse_gt,
     panel_steps,
-    parse_mse,
     plot_box_groups,
     plot_trajectory,
     step_boxes,
@@ -31,6 +32,14 @@ from bench.report.figures import (  # noqa: E402
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+#: a panel title's MSE^GT, as bench.report.figures.panel_title writes it
+MSE_TITLE = re.compile(r"MSE\$\^\{GT\}\$ = (\S+) m")
+
+
+def parse_mse(title: str) -> float:
+    """The MSE^GT of a panel title (NaN if there is none)."""
+    m = MSE_TITLE.search(title)
+    return float(m.group(1)) if m else math.nan
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,6 @@ itself (a trace that repeats the initial source in front is recognised and that 
 from __future__ import annotations
 
 import io
-import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,8 +30,6 @@ from ..cache import atomic_write_bytes
 #: trajectory keys that must be present (``teacher`` and ``teacher_run`` may be missing or null)
 REQUIRED_KEYS = ("pair", "dataset", "method", "src", "tgt", "T_gt", "model")
 TARGET_COLOR, SOURCE_COLOR, LINE_COLOR, CLIP_COLOR = "tab:blue", "tab:orange", "0.45", "crimson"
-#: a panel title's MSE^GT, as :func:`panel_title` writes it
-MSE_TITLE = re.compile(r"MSE\$\^\{GT\}\$ = (\S+) m")
 
 
 @dataclass
@@ -336,12 +332,6 @@ def plot_box_groups(series: list[tuple[str, np.ndarray]], path: Path, title: str
     its edge as triangles with their count. Series with no finite value are skipped; none left is
     a ValueError. Writes a PNG at ``path``."""
     return _save(box_groups_figure(series, title, ylabel), Path(path))
-
-
-def parse_mse(title: str) -> float:
-    """The MSE^GT of a panel title written by :func:`panel_title` (NaN if there is none)."""
-    m = MSE_TITLE.search(title)
-    return float(m.group(1)) if m else math.nan
 
 
 # ----------------------------------------------------------------------------- per-step MSE^t box plots
