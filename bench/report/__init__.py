@@ -18,9 +18,17 @@ from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
+from ..cache import atomic_write_bytes, atomic_write_text
 from ..config import experiment_tables
+from ..tracking import SUITE_TAG, Tracker, resolve_uri
+from . import robustness
 from .figures import STEP_MSE_CAPTION, plot_step_mse
+from .html import MISSING, Block, page
+from .index import manifest
+from .protocol import line, statistic
 from .runs import attach, cell_rows, require_store
+from .select import label_datasets, merge_seeds, suites_of_experiment
+from .tables import SECTIONS, markdown_table, paper_tables
 
 #: (column title, metric key, format) of the main table
 MAIN_COLUMNS: list[tuple[str, str, str]] = [
@@ -59,9 +67,6 @@ def load_suites(uri: str | None = None, suites: str = "last", experiment: str = 
     that ran ``experiment=<name>`` (the latest of each config and seed). One dataset built with
     different settings in different suites gets one label per setting; the same cell from
     several seeds is their mean and std (:mod:`bench.report.select`)."""
-    from ..tracking import SUITE_TAG, Tracker, resolve_uri
-    from .select import label_datasets, merge_seeds, suites_of_experiment
-
     uri = resolve_uri(uri)
     require_store(uri)
     tracker = Tracker(uri, experiment, fallback=False)
@@ -167,9 +172,6 @@ def dataset_tables(rows: list[dict[str, Any]], methods: list[str], missing: str 
 
 
 def markdown(runs, rows: list[dict[str, Any]], uri: str) -> str:
-    from .protocol import line, statistic
-    from .tables import SECTIONS, markdown_table, paper_tables
-
     runs = runs if isinstance(runs, (list, tuple)) else [runs]
     methods = method_order(runs)
     lines = [f"# {title_of(runs)}", ""] + [f"- {s}" for s in suite_lines(runs, rows, uri)] + [""]
@@ -227,8 +229,6 @@ def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
     fig.tight_layout()
     import io
 
-    from ..cache import atomic_write_bytes
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
@@ -241,10 +241,6 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     into ``out_dir``; returns the paths written (``index.html`` last). ``experiment`` is the MLflow
     experiment that holds them."""
     import pandas as pd
-
-    from ..cache import atomic_write_text
-    from ..tracking import resolve_uri
-    from . import robustness
 
     uri = resolve_uri(uri)
     if name is not None and experiment_tables(name):
@@ -277,7 +273,6 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     figures += robustness.figures(tracker, rows, out, method_order(runs))
     paths += [f["path"] for f in figures]
     paths.append(atomic_write_text(out / "index.html", html_page(runs, rows, uri, figures)))
-    from .index import manifest
 
     paths.insert(-1, manifest(out, title_of(runs), runs, paths,
                               "bench report " + (f"--experiment {name}" if name else f"--runs {','.join(r.info.run_id for r in runs)}")))
@@ -287,10 +282,6 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
 
 def html_page(runs, rows: list[dict[str, Any]], uri: str, figures: list[dict[str, Any]]) -> str:
     """``index.html``: the tables of ``suite.md`` and every figure, each with its protocol."""
-    from .html import MISSING, Block, page
-    from .protocol import statistic
-    from .tables import SECTIONS, paper_tables
-
     methods = method_order(runs)
     keys = {t: [k for _, k in cols] for t, cols, _, _ in SECTIONS}
     blocks = [Block("heading", "Paper-style tables"),

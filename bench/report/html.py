@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .protocol import facts
+from .tables import mark_of
 
 CSS = """
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 1400px;
@@ -61,8 +62,6 @@ def _table(t: dict[str, Any]) -> str:
     """A table as HTML: column groups (``t["groups"]``, where there are any) as a first header row
     with colspans, best values bold and second best underlined (their ``class``), and a rule above
     each row that starts a section (``t["sections"]``)."""
-    from .tables import mark_of
-
     head = "".join(f"<th>{escape(h)}</th>" for h in t["header"])
     groups = t.get("groups") or []
     if groups:

@@ -13,14 +13,13 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from ..api import BenchError
+from ..cache import atomic_write_text
 
 START, END = "<!-- index:start -->", "<!-- index:end -->"
 
 
 def manifest(out: Path, title: str, runs: Iterable, paths: Iterable[Path], command: str) -> Path:
     """Write ``<out>/report.json``: what this render is, its suites, commits, presets and files."""
-    from ..cache import atomic_write_text
-
     runs = list(runs)
     data: dict[str, Any] = {
         "title": title,
@@ -54,8 +53,6 @@ def index_lines(root: Path) -> list[str]:
 
 def update_readme(root: str | Path) -> Path:
     """Rewrite the index section of ``<root>/README.md`` (created when absent)."""
-    from ..cache import atomic_write_text
-
     root = Path(root)
     if not root.is_dir():
         raise BenchError(f"bench report --index {root}: not a folder")

@@ -16,9 +16,19 @@ from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
+from ..cache import atomic_write_text
 from ..config import experiment_tables
-from .figures import plot_step_mse
+from ..tracking import SUITE_TAG, Tracker
+from . import robustness
+from .figures import plot_box_groups, plot_step_mse, plot_trajectory, trajectory_caption
+from .html import MISSING, Block, page
+from .index import manifest
+from .paper import HINT_ORDER, PROCESSORS, is_plus, paper_tables, setting
+from .protocol import line
 from .runs import attach, cell_rows, require_store
+from .select import label_datasets, merge_seeds, suites_of_experiment
+from .tables import csv_rows, latex_table, markdown_table
+from .tables import tex as tex_escape
 
 #: a figure's caption for the per-step box plots (the paper's Fig. "intermediate box plots")
 STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source against its teacher's, over every "
@@ -29,9 +39,6 @@ STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source
 
 def group_suites(tracker, name: str, tables: list[str]) -> tuple[dict[str, list], str | None]:
     """``{table: [suite runs]}`` and the tables run's group id they come from (None: none)."""
-    from ..tracking import SUITE_TAG
-    from .select import suites_of_experiment
-
     found = tracker.client.search_runs([tracker.experiment_id], order_by=["attributes.start_time DESC"],
                                        filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.group` != ''",
                                        max_results=10000)
@@ -52,8 +59,6 @@ def group_suites(tracker, name: str, tables: list[str]) -> tuple[dict[str, list]
 
 
 def table_rows(tracker, runs: list) -> list[dict[str, Any]]:
-    from .select import label_datasets, merge_seeds
-
     rows: list[dict[str, Any]] = []
     for r_ in runs:
         rows += [{**row, "suite": r_.info.run_id} for row in cell_rows(tracker, r_.info.run_id)]
@@ -84,10 +89,6 @@ def _step_values(tracker, row: dict[str, Any]):
 
 def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> list[dict[str, Any]]:
     """Every figure the logged runs support: ``[{"path", "title", "caption", "rows", "stat"}]``."""
-    from . import robustness
-    from .figures import plot_box_groups, plot_trajectory, trajectory_caption
-    from .paper import HINT_ORDER, PROCESSORS, is_plus, setting
-
     made: list[dict[str, Any]] = []
     algo = [r for r in by_table.get("algorithms", []) if r["status"] == "FINISHED"]
     nar = [r for r in algo if r.get("teacher")]
@@ -160,14 +161,6 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     """Render the tables experiment ``name``; returns the paths written (``index.html`` last)."""
     import pandas as pd
 
-    from ..cache import atomic_write_text
-    from ..tracking import Tracker
-    from .html import MISSING, Block, page
-    from .paper import paper_tables
-    from .protocol import line
-    from .tables import csv_rows, latex_table, markdown_table
-    from .tables import tex as tex_escape
-
     require_store(uri)
     tracker = Tracker(uri, experiment, fallback=False)
     names = experiment_tables(name)
@@ -219,7 +212,6 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
     paths += [Path(f["path"]) for f in figs]
     paths.append(atomic_write_text(out / "index.html",
                                    page(f"bench report: the paper's tables ({name})", intro, blocks)))
-    from .index import manifest
 
     paths.insert(-1, manifest(out, f"the paper's tables and figures (experiment={name})", all_runs, paths,
                               f"bench report --experiment {name}"))

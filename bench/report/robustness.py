@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .. import metrics as M
+from ..cache import atomic_write_bytes
 
 #: rotation bins (deg): [0, 30), [30, 60), ..., [150, 180]
 ROTATION_BINS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0)
@@ -165,8 +166,6 @@ def plot(x: list[float], curves: dict[str, list[tuple[float, float]]], xlabel: s
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..cache import atomic_write_bytes
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     markers = "os^vD<>ph*"

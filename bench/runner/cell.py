@@ -13,8 +13,11 @@ from typing import Any, Mapping
 from .. import metrics as M
 from .. import registry
 from ..api import FitContext, Registration, Trainable
+from ..checkpoint import save_checkpoint
 from ..config import method_config
 from ..data import PairSet, Splits
+from ..tracking import finite
+from . import models
 from .evaluate import cell_metrics, evaluate, pair_table
 from .log import cell_seed, log, seed_everything
 from .plan import MethodSpec
@@ -70,8 +73,6 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
     crashed (the run is then FAILED; the suite goes on)."""
     train_name, train_splits = training if training is not None else (vname, splits)
     import pandas as pd
-
-    from ..tracking import finite
 
     key = f"{spec.name}|{vname}"
     tracker, cfg = suite.tracker, suite.cfg
@@ -145,10 +146,6 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     them) and store the trained method as ``model.pt`` (``bench register --checkpoint``). A model
     another suite already trained from the same config, data, seed and commit is loaded instead
     (:mod:`bench.runner.models`; tag ``bench.model_reused_from`` names the run that trained it)."""
-    from ..checkpoint import save_checkpoint
-    from ..tracking import finite
-    from . import models
-
     tracker = suite.tracker
     ckpt = suite.workdir / ".bench" / "checkpoints" / suite.suite_id / spec.name / vname.replace("@", "_at_")
     shared = models.model_key(spec.base, models.training_config(method, spec.cfg), splits.train, splits.val, seed, suite.device, suite.tags,

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Iterator, Mapping
 
 from ..cache import config_hash
+from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..data import PairSet
 
 #: bump when what a stored model means changes
@@ -76,8 +77,6 @@ def locked(workdir: Path, key: str) -> Iterator[None]:
 
 def load_shared(workdir: Path, key: str) -> dict[str, Any] | None:
     """The stored model of ``key`` (``{"state", "summary", "fit_s", "run_id", "suite_id"}``), or None."""
-    from ..checkpoint import CheckpointError, load_checkpoint
-
     path = model_path(workdir, key)
     if not path.exists():
         return None
@@ -93,6 +92,4 @@ def load_shared(workdir: Path, key: str) -> dict[str, Any] | None:
 
 
 def store_shared(workdir: Path, key: str, state: Mapping[str, Any]) -> Path:
-    from ..checkpoint import save_checkpoint
-
     return save_checkpoint(model_path(workdir, key), state, key=key)

@@ -13,6 +13,7 @@ from ..api import BenchError, Method, Trainable
 from ..config import data_config, method_config
 from ..data import Splits
 from ..data import registry as data_registry
+from ..schema import validate
 from .models import training_config
 
 
@@ -142,8 +143,6 @@ def check_model_of(methods: list[MethodSpec]) -> None:
 
 
 def plan(cfg: Mapping[str, Any]) -> Plan:
-    from ..schema import validate
-
     cfg = validate(cfg)  # typed, name lists normalised (a bare name is one name)
     preset = cfg["preset"]["name"]
     method_over = cfg.get("method_overrides") or {}

@@ -7,6 +7,8 @@ from typing import Any, Mapping
 
 from .. import metrics as M
 from ..api import BenchError
+from ..schema import validate
+from ..tracking import Tracker, provenance, resolve_uri
 from .cell import Suite, run_cell
 from .log import log, seed_everything
 from .plan import as_dict, plan
@@ -47,10 +49,6 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
     was running is redone (training continues from its last checkpoint, which lives
     under the suite's id), and the results equal an uninterrupted run's."""
     import signal
-
-    from ..tracking import Tracker, provenance, resolve_uri
-
-    from ..schema import validate
 
     cfg = validate(as_dict(cfg))
     if cfg.get("tables"):
