@@ -17,7 +17,10 @@ from typing import Sequence
 import hydra
 from omegaconf import DictConfig
 
-from .api import BenchError
+from . import registry
+from .api import BenchError, PairBatch, Trainable
+from .config import compose, conf_dir, method_config
+from .factory import create
 
 EXIT_USER = 2
 
@@ -28,22 +31,6 @@ def _err(msg: str) -> int:
 
 
 # ----------------------------------------------------------------------------- run
-
-
-def compose(overrides: Sequence[str]) -> DictConfig:
-    """The suite config with hydra ``overrides`` applied (errors as BenchError)."""
-    from hydra import compose as h_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from .config import conf_dir
-
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-            return h_compose("config", overrides=list(overrides))
-    except Exception as e:  # hydra's override / composition errors
-        raise BenchError(f"bad override: {str(e).splitlines()[0]}") from None
 
 
 def _print_result(result: dict) -> None:
@@ -149,8 +136,6 @@ def describe(name: str, cls: type) -> str:
     import inspect
     import sys as _sys
 
-    from .config import conf_dir
-
     path = conf_dir() / "method" / f"{name}.yaml"
     if path.exists():
         first = path.read_text().splitlines()[:1]
@@ -164,14 +149,12 @@ def describe(name: str, cls: type) -> str:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from . import registry
-
     rows = []
     for name in registry.list_methods():
         try:
             cls = registry.resolve(name)
             try:  # as configured (a peer's preparation depends on its settings); no model is built
-                prepares = registry.create(name).prepares
+                prepares = create(name).prepares
             except Exception:  # noqa: BLE001 - listing never fails on one method's config
                 prepares = cls.prepares
             rows.append({"name": name, "kind": cls.kind, "prepares": prepares, "description": describe(name, cls),
@@ -196,9 +179,6 @@ def cmd_register(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from . import registry
-    from .api import PairBatch, Trainable
-    from .config import method_config
     from .io import read_cloud
 
     src = read_cloud(args.source)

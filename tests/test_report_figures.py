@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import json
+import math
+import re
 import struct
 
 import matplotlib
@@ -14,23 +16,30 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from bench import geometry as G  # noqa: E402
-from bench import registry  # noqa: E402
 from bench.api import PairBatch  # noqa: E402
 from bench.data.synthetic import DEFAULTS, make_split  # noqa: E402
-from bench.report import step_boxes  # noqa: E402
+from bench.factory import create  # noqa: E402
 from bench.report.figures import (  # noqa: E402
     box_groups_figure,
     check_trajectory,
     mse_gt,
     panel_steps,
-    parse_mse,
     plot_box_groups,
     plot_trajectory,
+    step_boxes,
     trajectory_caption,
     trajectory_figure,
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+#: a panel title's MSE^GT, as bench.report.figures.panel_title writes it
+MSE_TITLE = re.compile(r"MSE\$\^\{GT\}\$ = (\S+) m")
+
+
+def parse_mse(title: str) -> float:
+    """The MSE^GT of a panel title (NaN if there is none)."""
+    m = MSE_TITLE.search(title)
+    return float(m.group(1)) if m else math.nan
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +48,7 @@ def traj() -> dict:
     that closes 60% of the remaining gap to the ground truth each step (6 steps), plus jitter."""
     cfg = {**DEFAULTS, "num_points": 40, "rotation_max_deg": 40.0, "noise_std_m": 0.3}
     ps = make_split(cfg, 1, 2, "test")
-    reg = registry.create("p2p_icp").register(PairBatch(src=ps.src, tgt=ps.tgt))
+    reg = create("p2p_icp").register(PairBatch(src=ps.src, tgt=ps.tgt))
     steps = int(reg.steps[0]) if reg.trace_steps is None else int(reg.trace_steps[0])
     src, gt = ps.src[0].double().numpy(), G.apply_transform(ps.T_gt, ps.src)[0].double().numpy()
     rng = np.random.default_rng(0)
