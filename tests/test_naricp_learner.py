@@ -12,7 +12,7 @@ from bench.icp import TeacherConfig, run_icp
 from bench.methods.naricp.decoders import _PointerHead
 from bench.methods.naricp.losses import pointer_loss
 from bench.methods.naricp.model import NARConfig, NARModel
-from bench.registry import create
+from bench.factory import create
 
 torch.set_num_threads(1)
 
