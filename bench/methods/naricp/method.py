@@ -27,6 +27,7 @@ import torch
 
 from ...api import FitContext, PairBatch, Registration
 from ...geometry import ROBUST_KERNELS, procrustes, robust_procrustes
+from ...icp.hints import steps_per_iteration
 from ..learned import TRAIN_KEYS, LearnedMethod
 from .model import NARConfig, NARModel
 
@@ -34,8 +35,6 @@ Tensor = torch.Tensor
 
 TEACHER_METHOD = {"p2p_icp": "p2p_icp", "p2l_icp": "p2l_icp", "g_icp": "g_icp"}
 _MODEL_KEYS = {f.name for f in fields(NARConfig)} - {"feat_dim", "plus", "direction", "max_iterations"}
-#: processor steps per teacher iteration of each hint configuration
-STEPS_PER_ITERATION = {"P2": 1, "P12": 2, "P1I": 5, "P1I2": 6}
 
 
 class NARICP(LearnedMethod):
@@ -89,7 +88,10 @@ class NARICP(LearnedMethod):
             raise ValueError(f"{self.name}: readout_sigma_m must be a positive number of metres, got {readout_sigma_m!r}")
         self.readout, self.readout_sigma_m = str(readout), float(readout_sigma_m)
         self.plus, self.termination = bool(plus), bool(termination)
-        self.max_steps = int(max_steps) if max_steps else STEPS_PER_ITERATION.get(hints, 2) * int(max_iterations) + 1
+        # the inference cap: the longest trajectory the teacher can record (bench.icp.hints; P1I's sub-steps are
+        # the teacher's p1i_chunks, so P1I is 4 steps an iteration at the default, not 5 as this cap once read)
+        per_iteration = steps_per_iteration(hints, self.teacher_config().p1i_chunks)
+        self.max_steps = int(max_steps) if max_steps else per_iteration * int(max_iterations) + 1
         self.teacher_forcing = float(teacher_forcing)
         self.traj_batch_size = int(traj_batch_size)
         self.model_kw = dict(kw)
