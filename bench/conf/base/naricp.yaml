@@ -14,6 +14,17 @@ graph: full               # full (CLRS's triplet_mpnn graph: every node receives
 stop_loss: mask           # stop flag: mask (weighted BCE, the paper's termination paragraph) | categorical (CE)
 use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
+# The learner (issue 25, reports/learner.md): with the settings before them (additive, span, regressed) a quick model
+# copied its input correspondences (every final correspondence the initial nearest neighbour: one ICP step) because
+# its regressed moved source was worse than not moving at all. These three close that:
+pointer_head: clrs        # clrs (CLRS's node-pointer decoder, w.max(p1(h_a), p2(h_b) + p3(e_ab))) | additive (l1(h_a) + l2(h_b) + l3(e_ab): node terms cancel in the softmax)
+pdist_unit: nn            # nn (the current source-target distances over the pair's mean initial nearest-neighbour distance; not in the paper or CLRS) | span (min-max units, as the coordinates)
+hint_positions: procrustes # procrustes (the moved source fitted by weighted SVD through the step's decoded correspondences; not in the paper or CLRS) | regressed (the paper's scalar node probe)
+adj_loss: weighted_bce    # weighted_bce (the paper's mask loss on the pointer) | ce (CLRS's pointer loss)
+hint_repred_mode: detach  # detach | soft (CLRS's default: gradients through the fed-back hints)
+msg_passing_steps: 1      # processor rounds per hint step (CLRS's nb_msg_passing_steps)
+graph_alpha: null         # MSE scale of the error/iteration probes; null: alpha, the paper's one alpha
+zero_init_offsets: false  # regressed positions only: start the offset decoder at zero (no move)
 residual_positions: true
 descriptor_k: 0            # > 0: rotation-invariant shape descriptors (centroid + k-NN distances) as input node probes (not in the paper)
 descriptor_edges: false   # with descriptor_k > 0: their per-edge differences |d_i - d_j| as a static edge probe (not in the paper)
