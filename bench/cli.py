@@ -157,7 +157,9 @@ def cmd_list(args: argparse.Namespace) -> int:
                 prepares = create(name).prepares
             except Exception:  # noqa: BLE001 - listing never fails on one method's config
                 prepares = cls.prepares
-            rows.append({"name": name, "kind": cls.kind, "prepares": prepares, "description": describe(name, cls),
+            why = getattr(cls, "unavailable", lambda: "")()  # an optional extra that is not installed
+            desc = describe(name, cls) + (f" ({why})" if why else "")
+            rows.append({"name": name, "kind": cls.kind, "prepares": prepares, "description": desc,
                          "target": registry.available()[name]})
         except Exception as e:  # a broken plugin is listed, not fatal
             rows.append({"name": name, "kind": "broken", "prepares": "", "description": f"{type(e).__name__}: {e}",

@@ -39,6 +39,8 @@ BUILTIN: dict[str, str] = {
     "naricp_p2l_plus": "bench.methods.naricp:NARICP",
     "naricp_gicp_plus": "bench.methods.naricp:NARICP",
     "nar_clrs": "bench.methods.naricp:NARICP",
+    # CLRS's own learner (dm-clrs's BaselineModel) on the same trajectories: the reference learner (the clrs extra)
+    "nar_clrs_reference": "bench.methods.nar_clrs_reference:NARCLRSReference",
     # the learned baselines of the paper's "Learned Baselines" section, adapted to object centroids
     "dcp": "bench.methods.dcp:DCP",
     "difficp": "bench.methods.difficp:DiffICP",

@@ -412,3 +412,36 @@ def test_padded_nodes_have_no_influence_on_either_graph(processor, graph):
     torch.testing.assert_close(r1["src_final"][sm], r2["src_final"][sm], atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(r1["adj"][em], r2["adj"][em], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(r1["stop_prob"], r2["stop_prob"], atol=1e-5, rtol=1e-5)
+
+
+# ----------------------------------------------------------------------------- the reference learner
+
+
+@needs_clrs
+def test_clrs_reference_learner_trains_on_our_trajectories_and_registers(tmp_path):
+    """nar_clrs_reference: CLRS's own BaselineModel on the project's P2 trajectories (16 + 16 points, 24
+    pairs, 30 steps): the spec and inputs are valid to CLRS, the loss is finite and falls, the outputs
+    have the harness's shapes, and a saved state loads back to the same registrations."""
+    from bench.api import FitContext
+    from bench.data.synthetic import DEFAULTS, make_split
+    from bench.factory import create
+    from bench.methods.nar_clrs_reference.spec import SPEC
+
+    assert {v[0] for v in SPEC.values()} == {"input", "hint", "output"}
+    cfg = dict(DEFAULTS, num_points=16)
+    train, test = make_split(cfg, 24, 1, "train"), make_split(cfg, 4, 2, "test")
+    m = create("nar_clrs_reference", steps=30, log_every=1)
+    losses = []
+    m.fit(train, None, FitContext(seed=0, progress=False, cache_dir=str(tmp_path),
+                                  log=lambda fig, step: losses.append(fig["loss"])))
+    assert len(losses) == 30 and np.isfinite(losses).all()
+    assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5]), losses
+    b = test.batch(slice(0, 4))
+    r = m.register(b)
+    assert r.T_tgt_src.shape == (4, 4, 4) and torch.isfinite(r.T_tgt_src).all()
+    assert r.adj.shape == (4, 16, 16) and (r.adj.sum(1) == 1).all()  # one source per target
+    R = r.T_tgt_src[:, :3, :3]
+    torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3).expand(4, 3, 3), atol=1e-4, rtol=0)
+    again = create("nar_clrs_reference", steps=30)
+    again.load_state_dict(m.state_dict())
+    torch.testing.assert_close(again.register(b).T_tgt_src, r.T_tgt_src)

@@ -40,6 +40,8 @@ def _make(name):
 
 @pytest.mark.parametrize("name", registry.list_methods())
 def test_method_conformance(name, tmp_path):
+    if hasattr(registry.resolve(name), "unavailable"):  # an optional extra's method: its own test runs with the extra
+        pytest.skip(f"{name} needs an optional extra; tests/test_clrs_parity.py checks it where the extra is installed")
     method = _make(name)
     assert method.kind in ("floor", "classical", "teacher", "learned")
     assert isinstance(method.prepares, str) and method.prepares

@@ -34,11 +34,11 @@ TEACHERS = ("p2p_icp", "p2l_icp", "g_icp")
 LEARNED = ("geotransformer_lite", "predator_lite", "difficp", "dgr", "dcp")
 #: every known method in the paper's order (variants of a method follow it)
 ORDER = ("identity", "constant_motion", "descriptor_match", "icp_one_step", "p2p_icp", "naricp_p2pv1", "naricp_p2pv1_plus",
-         "naricp_p2pv2", "naricp_p2pv2_plus", "nar_clrs", "p2l_icp", "naricp_p2l", "naricp_p2l_plus", "g_icp",
+         "naricp_p2pv2", "naricp_p2pv2_plus", "nar_clrs", "nar_clrs_reference", "p2l_icp", "naricp_p2l", "naricp_p2l_plus", "g_icp",
          "naricp_gicp", "naricp_gicp_plus") + LEARNED
 LABELS = {"icp_one_step": "One ICP step", "p2p_icp": "P2P-ICP", "p2l_icp": "P2L-ICP", "g_icp": "G-ICP", "naricp_p2pv1": "NAR-P2Pv1",
           "naricp_p2pv1_plus": "NAR-P2Pv1+", "naricp_p2pv2": "NAR-P2Pv2", "naricp_p2pv2_plus": "NAR-P2Pv2+",
-          "nar_clrs": "NAR-CLRS", "naricp_p2l": "NAR-P2L", "naricp_p2l_plus": "NAR-P2L+", "naricp_gicp": "NAR-GICP",
+          "nar_clrs": "NAR-CLRS", "nar_clrs_reference": "CLRS learner (reference)", "naricp_p2l": "NAR-P2L", "naricp_p2l_plus": "NAR-P2L+", "naricp_gicp": "NAR-GICP",
           "naricp_gicp_plus": "NAR-GICP+", "geotransformer_lite": "GeoTransformer (lite)",
           "predator_lite": "Predator (lite)", "difficp": "DiffICP", "dgr": "DGR", "dcp": "DCP"}
 #: the NAR methods' settings, for rows whose ``method_cfg`` lacks them (bench/conf/method/*.yaml)

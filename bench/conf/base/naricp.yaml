@@ -38,7 +38,9 @@ out_positions: pointer
 # fit; reports/naricp_claim.md). Inference only: a variant that changes just these reuses the trained model.
 readout: procrustes
 readout_sigma_m: 1.0
-alpha: 100.0              # MSE scale (the paper's alpha): scaled coordinates err ~1e-2, so alpha 1 lets the correspondence BCE dominate
+# MSE scale (the paper's alpha, its value unstated; CLRS's plain MSE is 1). 100 before issue 25, when the moved source
+# was regressed; with it fitted through the correspondences, 1 is better at every seed measured (reports/learner.md)
+alpha: 1.0
 teacher_forcing: 0.1       # P_T
 lr: 1.0e-3
 batch_size: 8
