@@ -33,7 +33,6 @@ from .model import NARConfig, NARModel
 
 Tensor = torch.Tensor
 
-TEACHER_METHOD = {"p2p_icp": "p2p_icp", "p2l_icp": "p2l_icp", "g_icp": "g_icp"}
 _MODEL_KEYS = {f.name for f in fields(NARConfig)} - {"feat_dim", "plus", "direction", "max_iterations"}
 
 
@@ -73,7 +72,7 @@ class NARICP(LearnedMethod):
         if unknown:
             raise TypeError(f"unknown config key(s) {sorted(unknown)}")
         super().__init__(use_features=use_features, **train)
-        self.teacher = TEACHER_METHOD.get(algorithm, algorithm)
+        self.teacher = algorithm  # the teacher's registered method has the algorithm's name
         self.teacher_cfg = dict(algorithm=algorithm, hints=hints, max_iterations=int(max_iterations),
                                 tolerance=float(tolerance), direction=direction, k_normals=int(k_normals))
         if p2l_stability is not None:  # only then: the teacher's config (and trajectory cache key) as before
