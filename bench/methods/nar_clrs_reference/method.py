@@ -146,7 +146,7 @@ class NARCLRSReference(Trainable):
         feats, _ = features(b, tr, H, self.teacher_cfg["max_iterations"])
         out, _ = self.model.predict(jax.random.PRNGKey(0), feats)
         N = batch.src.shape[1]
-        ptr = torch.as_tensor(np.asarray(out["corr_out"].data)).long()[:, N:].clamp(0, N - 1)  # (B, M) -> source
+        ptr = torch.from_numpy(np.array(out["corr_out"].data)).long()[:, N:].clamp(0, N - 1)  # (B, M) -> source
         B = batch.batch_size
         src_pts = torch.gather(batch.src, 1, ptr[..., None].expand(B, N, 3))
         T, ok = procrustes(src_pts, batch.tgt)
@@ -159,7 +159,7 @@ class NARCLRSReference(Trainable):
     def state_dict(self) -> dict[str, Any]:
         if self.model is None:
             raise RuntimeError(f"{self.name}: no model yet")
-        params = {f"{mod}/{name}": torch.as_tensor(np.asarray(v)) for mod, d in self.model.params.items()
+        params = {f"{mod}/{name}": torch.from_numpy(np.array(v)) for mod, d in self.model.params.items()
                   for name, v in d.items()}
         return {"params": params, "model_args": {"hparams": self.hparams, "H": self.H,
                                                  "teacher": self.teacher_cfg}}
