@@ -11,7 +11,10 @@ triplet_fts: 8
 use_ln: true
 aggregation: max          # node-message reduction: max (CLRS, the paper) | mean (ablation)
 graph: full               # full (CLRS's triplet_mpnn graph: every node receives from every node, triplets over all) | bipartite (messages across the clouds only; a departure)
-stop_loss: mask           # stop flag: mask (weighted BCE, the paper's termination paragraph) | categorical (CE)
+# stop flag: categorical (CE over stop / go: the paper's probe table, where stop is a 2-class graph probe) | mask
+# (weighted BCE, the paper's termination paragraph: "a separate mask probe"; the default before issue 25, when with
+# the learner's other defaults it stopped early at all three seeds measured, reports/learner.md)
+stop_loss: categorical
 use_pos: false            # CLRS node positions; off: the synthetic builder keeps target order = source order, so index positions would leak the correspondences
 adj_decoder: pointer      # pointer (softmax over sources per target) | mask (sigmoids)
 # The learner (issue 25, reports/learner.md): with the settings before them (additive, span, regressed) a quick model
