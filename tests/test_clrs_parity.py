@@ -417,6 +417,7 @@ def test_padded_nodes_have_no_influence_on_either_graph(processor, graph):
 # ----------------------------------------------------------------------------- the reference learner
 
 
+@pytest.mark.slow  # about 2 minutes (CLRS compiles); .ci/run's clrs stage runs this file whole
 @needs_clrs
 def test_clrs_reference_learner_trains_on_our_trajectories_and_registers(tmp_path):
     """nar_clrs_reference: CLRS's own BaselineModel on the project's P2 trajectories (16 + 16 points, 24

@@ -119,7 +119,7 @@ def test_the_defaults_are_the_behaviour_before_the_options():
                  m.state_dict()[n].shape == p.shape}
         m.load_state_dict(state, strict=False)
         loss, _ = m.training_loss(b, tr, 0.0, None)
-        assert float(loss) != float(ref), k
+        assert float(loss.detach()) != float(ref.detach()), k
 
 
 def test_bad_option_values_are_refused_with_the_field_named():
