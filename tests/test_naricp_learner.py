@@ -140,3 +140,18 @@ def test_icp_one_step_is_the_teachers_first_iteration():
     torch.testing.assert_close(r.T_tgt_src, tr.T_h[:, 1], atol=1e-5, rtol=0)
     with pytest.raises(BenchError, match="icp_one_step.*max_iterations is 1"):
         create("icp_one_step", max_iterations=2)
+
+
+def test_the_reference_learner_is_listed_as_unavailable_with_the_install_command_without_the_extra(monkeypatch):
+    import importlib.util
+
+    from bench.methods.nar_clrs_reference import method as ref
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "clrs" else real(name, *a))
+    why = ref.NARCLRSReference.unavailable()
+    assert "clrs" in why and "pip install -e '.[clrs]'" in why
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object())
+    assert ref.NARCLRSReference.unavailable() == ""
+    with pytest.raises(ValueError, match="P2P-ICP"):
+        ref.NARCLRSReference(hints="P12")
