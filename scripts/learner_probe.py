@@ -82,7 +82,8 @@ COLUMNS = ("acc", "copy_init", "rteT", "rreT", "rteGT", "rreGT", "proc_steps", "
 
 
 def table(paths: list[str]) -> str:
-    """Markdown: one line per distinct setting, mean (min-max) over its seeds, in the order first seen."""
+    """Markdown: one line per row label (``row``, else the settings), mean (min-max) over its seeds, in the
+    order first seen; ``-`` where a row has no such figure."""
     groups: dict[str, list[dict]] = {}
     for p in paths:
         with open(p) as f:
@@ -90,17 +91,21 @@ def table(paths: list[str]) -> str:
         if not lines:
             continue
         d = json.loads(lines[-1])
-        groups.setdefault(json.dumps(d.get("settings", d.get("args", {})), sort_keys=True), []).append(d)
-    out = ["| settings (over the quick preset) | seeds | " + " | ".join(COLUMNS) + " |",
-           "|---|---|" + "---|" * len(COLUMNS)]
+        key = d.get("row") or json.dumps(d.get("settings", {}), sort_keys=True)
+        groups.setdefault(key, []).append(d)
+    out = ["| row | settings | seeds | " + " | ".join(COLUMNS) + " |", "|---|---|---|" + "---|" * len(COLUMNS)]
     for key, rows in groups.items():
         cells = []
         for c in COLUMNS:
-            v = [r[c] for r in rows if c in r]
+            v = [r[c] for r in rows if r.get(c) is not None]
+            if not v:
+                cells.append("-")
+                continue
             m = statistics.mean(v)
             cells.append(f"{m:.3f}" if len(v) == 1 else f"{m:.3f} ({min(v):.3f}-{max(v):.3f})")
         seeds = ",".join(str(r["seed"]) for r in sorted(rows, key=lambda r: r["seed"]))
-        out.append(f"| `{key}` | {seeds} | " + " | ".join(cells) + " |")
+        settings = json.dumps(rows[0].get("settings", {}), sort_keys=True)
+        out.append(f"| {key} | `{settings}` | {seeds} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
