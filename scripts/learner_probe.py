@@ -30,18 +30,13 @@ import time
 import torch
 
 
-def _rte_rre(T, Tref):
-    d = torch.linalg.inv(Tref) @ T
-    c = ((d[:, 0, 0] + d[:, 1, 1] + d[:, 2, 2] - 1) / 2).clamp(-1, 1)
-    return d[:, :3, 3].norm(dim=-1), torch.rad2deg(torch.acos(c))
-
-
 def row(args: dict) -> dict:
     from bench.api import FitContext
     from bench.config import method_config
     from bench.data.synthetic import DEFAULTS, make_split
     from bench.factory import create
     from bench.icp import run_icp
+    from bench.metrics import rre_deg, rte_m
 
     args = dict(args)
     n, seed = int(args.pop("n", 16)), int(args.pop("seed", 0))
@@ -73,7 +68,7 @@ def row(args: dict) -> dict:
         for tag, Tref in (("T", tr.T_final), ("GT", b.T_gt)):
             if key == "teacher_" and tag == "T":
                 continue
-            rte, rre = _rte_rre(T, Tref)
+            rte, rre = rte_m(T, Tref), rre_deg(T, Tref)
             out[f"{key}rte{tag}"], out[f"{key}rre{tag}"] = mean(rte), mean(rre)
     return out
 

@@ -127,7 +127,6 @@ class NARCLRSReference(Trainable):
             losses.append(loss)
             if ctx.log is not None and (step + 1) % self.log_every == 0:
                 ctx.log({"loss": loss}, step + 1)
-        self._rng = rng
         return {"loss": float(np.mean(losses[-5:]))}
 
     def register(self, batch: PairBatch) -> Registration:
