@@ -52,23 +52,23 @@ def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype
     """A whole P2P ICP run per pair (point-to-plane when ``normals (B, R, 3)``, the
     reference cloud's, are given) (``bench.icp.teacher`` semantics for hints P2/P12), on
     contiguous float64 arrays ``src (B, N, 3)``, ``tgt (B, M, 3)``, bool masks. Returns a dict
-    of numpy arrays (``rec_*`` padded to ``1 + S * max_it`` steps)."""
+    of numpy arrays: the recorded step fields (``bench.icp.specs.RECORDED``, padded to ``1 + S * max_it``
+    steps) and the outputs."""
+    from .icp.specs import RECORDED, recorder_layout
+
     B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
     Q = M if t2s else N
     S = int(with_p1) + int(with_p2)
     H = 1 + S * int(max_it)
-    o = {
-        "rec_src": np.empty((B, H, N, 3), dtype=out_dtype), "rec_corr": np.empty((B, H, Q), dtype=np.int64),
-        "rec_dist": np.empty((B, H, Q), dtype=out_dtype), "rec_err": np.empty((B, H), dtype=out_dtype),
-        "rec_iter": np.empty((B, H), dtype=np.int64), "rec_phase": np.empty((B, H), dtype=np.int64),
-        "rec_T": np.empty((B, H, 4, 4), dtype=out_dtype), "rec_deg": np.empty((B, H), dtype=np.bool_),
+    kinds = {"float": out_dtype, "index": np.int64, "bool": np.bool_}
+    o = {name: np.empty((B, H, *shape), dtype=kinds[kind]) for name, (shape, kind) in recorder_layout(N, Q).items()}
+    o |= {
         "src_final": np.empty((B, N, 3), dtype=np.float64), "T_final": np.empty((B, 4, 4), dtype=np.float64),
         "corr_final": np.empty((B, Q), dtype=np.int64), "iterations": np.empty(B, dtype=np.int64),
         "degenerate": np.empty(B, dtype=np.bool_),
     }
     _k().run(src, tgt, sm, tm, bool(t2s), int(max_it), float(tol), float(cut), bool(with_p1), bool(with_p2),
-                o["rec_src"], o["rec_corr"], o["rec_dist"], o["rec_err"], o["rec_iter"], o["rec_phase"],
-                o["rec_T"], o["rec_deg"], o["src_final"], o["T_final"], o["corr_final"], o["iterations"],
+                *(o[k] for k in RECORDED), o["src_final"], o["T_final"], o["corr_final"], o["iterations"],
                 o["degenerate"], normals is not None,
                 normals if normals is not None else np.zeros((1, 1, 3)))
     return o

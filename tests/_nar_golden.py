@@ -1,6 +1,8 @@
 """NAR-*ICP's outputs for fixed seeds, for the spec-table refactor's bit-equality test
-(tests/test_probe_specs.py). `python tests/_nar_golden.py OUT.pt` writes them; the committed
-tests/data/nar_golden.pt was written by the code before the probe table (commit aa999f6)."""
+(tests/test_probe_specs.py): initial weights, the untrained rollout, the first step's gradients, the
+losses and weights of three Adam steps and the trained rollouts, and the teachers' trajectories.
+`python tests/_nar_golden.py OUT.pt` writes them; the committed tests/data/nar_golden.pt was written by
+the code before the probe table (commit aa999f6, with this script)."""
 from __future__ import annotations
 
 import sys
@@ -44,19 +46,25 @@ def outputs() -> dict[str, dict[str, torch.Tensor]]:
         torch.manual_seed(0)
         model = NARModel(NARConfig(hidden=16, max_iterations=4, **opts))
         params0 = [p.detach().clone() for p in model.parameters()]
+        rec = {f"init{i}": p for i, p in enumerate(params0)}
+        model.eval()
+        rec.update({f"pre_roll_{k}": v for k, v in model.rollout(b, 6).items()})
+        model.train()
         opt = torch.optim.Adam(model.parameters(), 1e-2)
         losses = []
         g = torch.Generator().manual_seed(7)
-        for _ in range(3):
+        for step in range(3):
             loss, metrics = model.training_loss(b, traj, tf_prob=0.5, generator=g)
             opt.zero_grad()
             loss.backward()
+            if step == 0:
+                rec.update({f"grad{i}": p.grad.detach().clone() for i, p in enumerate(model.parameters())
+                            if p.grad is not None})
             opt.step()
             losses.append(metrics)
         model.eval()
         r = model.rollout(b, 6)
         r2 = model.rollout(b, n_steps=torch.tensor([1, 2, 3, 4]))
-        rec = {f"init{i}": p for i, p in enumerate(params0)}
         rec.update({f"param{i}": p.detach().clone() for i, p in enumerate(model.parameters())})
         rec.update({f"loss{s}_{k}": torch.tensor(v, dtype=torch.float64) for s, m in enumerate(losses) for k, v in m.items()})
         rec.update({f"roll_{k}": v for k, v in r.items()})

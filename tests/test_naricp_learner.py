@@ -87,7 +87,7 @@ def test_soft_hint_repred_lets_a_later_steps_loss_reach_an_earlier_steps_decoder
     loss, _ = model.training_loss(b, tr, 0.0, torch.Generator().manual_seed(0))
     model.zero_grad()
     loss.backward()
-    g = model.decoders.dist.l3.weight.grad
+    g = model.decoders.heads["dist"].l3.weight.grad
     # the dist decoder is trained directly too, so compare against a run whose dist loss cannot flow back:
     # under "detach" its gradient is the direct term only; under "soft" the fed-back path adds to it
     model2 = NARModel(NARConfig(hidden=8, max_iterations=3, hint_repred_mode="detach"))
@@ -96,7 +96,7 @@ def test_soft_hint_repred_lets_a_later_steps_loss_reach_an_earlier_steps_decoder
     model2.zero_grad()
     loss2.backward()
     torch.testing.assert_close(loss, loss2)  # the same numbers forward
-    assert (not torch.allclose(g, model2.decoders.dist.l3.weight.grad)) == reaches
+    assert (not torch.allclose(g, model2.decoders.heads["dist"].l3.weight.grad)) == reaches
 
 
 def test_the_defaults_are_the_behaviour_before_the_options():

@@ -113,11 +113,11 @@ def test_each_pair_stops_at_its_own_step_and_the_cap_holds():
     model = NARModel(NARConfig(hidden=16, plus=True)).eval()
     # a stop head that fires for everything: one hint step, plus the ground-truth step
     with torch.no_grad():
-        model.decoders.stop.l2.bias.copy_(torch.tensor([-100.0, 100.0]))
+        model.decoders.heads["stop"].l2.bias.copy_(torch.tensor([-100.0, 100.0]))
     r = model.rollout(b, max_steps=9)
     assert r["hint_steps"].tolist() == [1, 1, 1] and r["steps"].tolist() == [2, 2, 2]
     with torch.no_grad():
-        model.decoders.stop.l2.bias.copy_(torch.tensor([100.0, -100.0]))
+        model.decoders.heads["stop"].l2.bias.copy_(torch.tensor([100.0, -100.0]))
     r = model.rollout(b, max_steps=9)
     assert r["hint_steps"].tolist() == [9, 9, 9]
     r = model.rollout(b, n_steps=torch.tensor([2, 5, 3]))  # NAR-CLRS: the teacher's lengths

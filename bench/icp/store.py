@@ -13,13 +13,11 @@ from typing import Any
 import torch
 
 from .. import cache
+from .specs import INDEX_FIELDS
 from .teacher import TeacherConfig, run_icp
 from .trajectory import Trajectory, concat, trim_steps
 
 Tensor = torch.Tensor
-
-#: integer fields stored narrow on disk and widened to long on load
-_INDEX_FIELDS = ("corr", "corr_final", "corr_final_gt", "iter", "phase", "stop", "lengths", "iterations")
 STORE_FORMAT = 1
 
 
@@ -38,7 +36,7 @@ def pairs_fingerprint(pairs: Any) -> str:
 
 def _compact(traj: Trajectory) -> dict[str, Any]:
     d = traj.to_dict()
-    for name in _INDEX_FIELDS:
+    for name in INDEX_FIELDS:
         v = d.get(name)
         if v is not None:
             d[name] = v.to(torch.int16) if (v.numel() == 0 or int(v.abs().max()) < 32767) else v.to(torch.int32)
@@ -50,7 +48,7 @@ def _compact(traj: Trajectory) -> dict[str, Any]:
 
 def _expand(blob: dict[str, Any]) -> Trajectory:
     d = dict(blob["traj"])
-    for name in _INDEX_FIELDS:
+    for name in INDEX_FIELDS:
         if d.get(name) is not None:
             d[name] = d[name].long()
     return Trajectory.from_dict(d)

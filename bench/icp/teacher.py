@@ -76,6 +76,7 @@ from ..geometry import (
 )
 from . import steps
 from .hints import HINT_CONFIGS, steps_per_iteration
+from .specs import RECORDED, recorder_layout
 from .trajectory import DIRECTIONS, Trajectory, concat
 
 Tensor = torch.Tensor
@@ -371,20 +372,17 @@ def _run_compiled(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     iterations = o["iterations"]
     lengths = 1 + S * iterations
     H = int(lengths.max()) if len(lengths) else 1
-    rec = {k: (v[:, :H] if v.shape[1] == H else v[:, :H].contiguous()) for k, v in o.items() if k.startswith("rec_")}
+    rec = {k: (o[k][:, :H] if o[k].shape[1] == H else o[k][:, :H].contiguous()) for k in RECORDED}
     stop = (torch.arange(H)[None] == (lengths - 1)[:, None]).long()
     src_final_gt, corr_final_gt = _gt_fields(batch, src0, tgt, sm, tm, t2s, out_dtype)
     meta = {"teacher": cfg.to_dict(), "steps_per_iteration": S, "step0": "initial", "precision": "float64"}
     return Trajectory(
         src=batch.src, tgt=batch.tgt, src_mask=sm, tgt_mask=tm,
-        src_h=rec["rec_src"], corr=rec["rec_corr"], dist=rec["rec_dist"],
-        error=rec["rec_err"], iter=rec["rec_iter"], phase=rec["rec_phase"], stop=stop,
-        lengths=lengths,
+        **rec, stop=stop, lengths=lengths,
         src_final=o["src_final"].to(out_dtype), tgt_final=batch.tgt, corr_final=o["corr_final"],
         T_final=o["T_final"].to(out_dtype), iterations=iterations, degenerate=o["degenerate"],
         src_final_gt=src_final_gt, corr_final_gt=corr_final_gt,
         direction=cfg.direction, hints=cfg.hints, meta=meta,
-        T_h=rec["rec_T"], degenerate_h=rec["rec_deg"],
     )
 
 
@@ -453,29 +451,25 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     # a pair's last valid step are fixed up to repeat it (the padding rule) at the end
     H_max = 1 + S * int(cfg.max_iterations)
     Q = idx0.shape[1]
-    rec_src = torch.empty(B, H_max, N, 3, dtype=out_dtype, device=dev)
-    rec_corr = torch.empty(B, H_max, Q, dtype=torch.long, device=dev)
-    rec_dist = torch.empty(B, H_max, Q, dtype=out_dtype, device=dev)
-    rec_err = torch.empty(B, H_max, dtype=out_dtype, device=dev)
-    rec_iter = torch.empty(B, H_max, dtype=torch.long, device=dev)
-    rec_phase = torch.empty(B, H_max, dtype=torch.long, device=dev)
-    rec_T = torch.empty(B, H_max, 4, 4, dtype=out_dtype, device=dev)
-    rec_deg = torch.empty(B, H_max, dtype=torch.bool, device=dev)
-    recs = (rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg)
+    kinds = {"float": out_dtype, "index": torch.long, "bool": torch.bool}
+    recs = {name: torch.empty(B, H_max, *shape, dtype=kinds[kind], device=dev)
+            for name, (shape, kind) in recorder_layout(N, Q).items()}
     h_next = 0
 
-    def push(*values: Tensor | int | float | bool) -> None:
-        """Write one step for all pairs (column ``h_next``); a scalar fills the column."""
+    def push(**values: Tensor | int | float | bool) -> None:
+        """Write one step for all pairs (column ``h_next``), every recorded field; a scalar fills the column."""
         nonlocal h_next
-        for rec, v in zip(recs, values):
-            col = rec[:, h_next]
+        if values.keys() != recs.keys():
+            raise AssertionError(f"push needs exactly the recorded fields {tuple(recs)}, got {tuple(values)}")
+        for name, v in values.items():
+            col = recs[name][:, h_next]
             if isinstance(v, Tensor):
                 col.copy_(v)
             else:
                 col.fill_(v)
         h_next += 1
 
-    push(src0, idx0, dist0, float("inf"), 0, 1, T_acc, False)
+    push(src_h=src0, corr=idx0, dist=dist0, error=float("inf"), iter=0, phase=1, T_h=T_acc, degenerate_h=False)
     corr_last = idx0
 
     w_mask = q_mask.to(f64)
@@ -550,11 +544,11 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
         # ---- record this iteration's steps (frozen pairs' values are padding, replaced later)
         if p1i:
             for c_idx, c_dist in partial:
-                push(src_h, c_idx, c_dist, error, k, 0, T_acc, deg)
+                push(src_h=src_h, corr=c_idx, dist=c_dist, error=error, iter=k, phase=0, T_h=T_acc, degenerate_h=deg)
         if with_p1:
-            push(src_h, idx, dist, error, k, 0, T_acc, deg)
+            push(src_h=src_h, corr=idx, dist=dist, error=error, iter=k, phase=0, T_h=T_acc, degenerate_h=deg)
         if with_p2:
-            push(src_new, idx, dist_post, err, k + 1, 1, T_new, deg)
+            push(src_h=src_new, corr=idx, dist=dist_post, error=err, iter=k + 1, phase=1, T_h=T_new, degenerate_h=deg)
 
         # ---- termination (Algorithm 2 line 9)
         stop_now = active & ((err <= cfg.tolerance) | torch.tensor(k + 1 >= cfg.max_iterations, device=dev))
@@ -578,13 +572,12 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     lengths = 1 + S * iterations
     H = h_next
     t_idx = torch.arange(H, device=dev)
-    recs = tuple(r[:, :H] for r in recs)
+    recs = {k: r[:, :H] for k, r in recs.items()}
     if bool((lengths < H).any()):
         last = torch.minimum(t_idx[None], (lengths - 1)[:, None])  # (B, H)
-        recs = tuple(torch.take_along_dim(r, last.reshape(B, H, *([1] * (r.dim() - 2))), 1) for r in recs)
+        recs = {k: torch.take_along_dim(r, last.reshape(B, H, *([1] * (r.dim() - 2))), 1) for k, r in recs.items()}
     elif H < H_max:
-        recs = tuple(r.contiguous() for r in recs)
-    rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg = recs
+        recs = {k: r.contiguous() for k, r in recs.items()}
 
     fl = lambda x: x.to(out_dtype)  # noqa: E731
     stop = (t_idx[None] == (lengths - 1)[:, None]).long()
@@ -595,12 +588,9 @@ def _run(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
             "precision": "float64"}
     return Trajectory(
         src=batch.src, tgt=batch.tgt, src_mask=sm, tgt_mask=tm,
-        src_h=rec_src, corr=rec_corr, dist=rec_dist,
-        error=rec_err, iter=rec_iter, phase=rec_phase, stop=stop,
-        lengths=lengths,
+        **recs, stop=stop, lengths=lengths,
         src_final=fl(src_h), tgt_final=batch.tgt, corr_final=corr_last, T_final=fl(T_acc),
         iterations=iterations, degenerate=deg_any,
         src_final_gt=src_final_gt, corr_final_gt=corr_final_gt,
         direction=cfg.direction, hints=cfg.hints, meta=meta,
-        T_h=rec_T, degenerate_h=rec_deg,
     )

@@ -19,19 +19,27 @@ configuration (``P2``, ``P12``, ``P1I``, ``P1I2``; see ``bench.icp.hints``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import field, fields, make_dataclass
 from typing import Any, Sequence
 
 import torch
+
+from .specs import INDEX_FIELDS, SPECS, STEP_FIELDS  # noqa: F401  (re-exported)
 
 Tensor = torch.Tensor
 
 DIRECTIONS = ("tgt_to_src", "src_to_tgt")
 
+#: the fields that are not probes: (name, type, default or ``...`` for required), after the probes' own
+_EXTRA_REQUIRED = (("lengths", Tensor), ("T_final", Tensor), ("iterations", Tensor), ("degenerate", Tensor))
+_EXTRA_OPTIONAL = (("direction", str, "tgt_to_src"), ("hints", str, "P12"), ("meta", dict, None),
+                   ("T_h", Tensor | None, None), ("degenerate_h", Tensor | None, None))
+#: probe fields that a trajectory may lack (the ground-truth outputs of ``GetGT``, without ``T_gt``)
+_OPTIONAL_PROBE_FIELDS = ("src_final_gt", "corr_final_gt")
 
-@dataclass(frozen=True)
-class Trajectory:
-    """Probes of ``P`` pairs.
+
+class _TrajectoryOps:
+    """Probes of ``P`` pairs; the fields are generated from :data:`bench.icp.specs.SPECS`.
 
     Inputs:
         src ``(P, N, 3)``, tgt ``(P, M, 3)``, src_mask ``(P, N)``, tgt_mask ``(P, M)``.
@@ -56,32 +64,6 @@ class Trajectory:
     Step layout (step 0 = initial state, what each phase's step holds, P1I's sub-steps,
     padding): see ``bench.icp.hints``.
     """
-
-    src: Tensor
-    tgt: Tensor
-    src_mask: Tensor
-    tgt_mask: Tensor
-    src_h: Tensor
-    corr: Tensor
-    dist: Tensor
-    error: Tensor
-    iter: Tensor
-    phase: Tensor
-    stop: Tensor
-    lengths: Tensor
-    src_final: Tensor
-    tgt_final: Tensor
-    corr_final: Tensor
-    T_final: Tensor
-    iterations: Tensor
-    degenerate: Tensor
-    src_final_gt: Tensor | None = None
-    corr_final_gt: Tensor | None = None
-    direction: str = "tgt_to_src"
-    hints: str = "P12"
-    meta: dict[str, Any] = field(default_factory=dict)
-    T_h: Tensor | None = None
-    degenerate_h: Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.src.shape[0])
@@ -127,8 +109,16 @@ class Trajectory:
         return cls(**d)
 
 
-#: per-step fields (axis 1 is the step axis)
-STEP_FIELDS = ("src_h", "corr", "dist", "error", "iter", "phase", "stop", "T_h", "degenerate_h")
+def _trajectory_fields() -> list[tuple]:
+    probe_fields = [f for p in SPECS for f in p.fields]
+    required = [(f, Tensor) for f in probe_fields if f not in _OPTIONAL_PROBE_FIELDS]
+    optional = [(f, Tensor | None, field(default=None)) for f in probe_fields if f in _OPTIONAL_PROBE_FIELDS]
+    extra = [(n, t, field(default_factory=dict) if n == "meta" else field(default=d)) for n, t, d in _EXTRA_OPTIONAL]
+    return required + list(_EXTRA_REQUIRED) + optional + extra
+
+
+Trajectory = make_dataclass("Trajectory", _trajectory_fields(), bases=(_TrajectoryOps,), frozen=True)
+Trajectory.__module__, Trajectory.__doc__ = __name__, _TrajectoryOps.__doc__
 
 
 def pad_steps(traj: Trajectory, H: int) -> Trajectory:

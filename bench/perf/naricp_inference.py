@@ -42,7 +42,7 @@ def main(argv=None) -> None:
         torch.manual_seed(0)
         m._build(0)
         with torch.no_grad():
-            m.model.decoders.stop.l2.bias.copy_(torch.tensor([50.0, -50.0]))
+            m.model.decoders.heads["stop"].l2.bias.copy_(torch.tensor([50.0, -50.0]))
         m.register(test.batch(slice(0, 1)))  # warm-up
         lat, steps = [], []
         for i in range(a.pairs):

@@ -1,5 +1,5 @@
-"""The CLRS spec of P2P-ICP's probes (the spec of issue 25's trial), and the project's trajectories as
-CLRS ``Feedback``.
+"""The CLRS spec of P2P-ICP's probes, generated from the project's probe table (``bench.icp.specs``;
+it is the spec of issue 25's trial), and the project's trajectories as CLRS ``Feedback``.
 
 One graph of ``L = N + M`` nodes, sources first, every node real (CLRS has no node masks, so a batch
 must hold no padding: the synthetic set's ``repeat`` mode). Coordinates in the model's units (the
@@ -36,15 +36,41 @@ INPUT, HINT, OUTPUT = "input", "hint", "output"
 NODE, EDGE, GRAPH = "node", "edge", "graph"
 SCALAR, MASK, POINTER = "scalar", "mask", "pointer"
 
-SPEC: dict[str, tuple[str, str, str]] = {
-    "x": (INPUT, NODE, SCALAR), "y": (INPUT, NODE, SCALAR), "z": (INPUT, NODE, SCALAR),
-    "is_tgt": (INPUT, NODE, MASK), "d0": (INPUT, EDGE, SCALAR),
-    "hx": (HINT, NODE, SCALAR), "hy": (HINT, NODE, SCALAR), "hz": (HINT, NODE, SCALAR),
-    "corr_h": (HINT, NODE, POINTER), "dist_h": (HINT, NODE, SCALAR), "err_h": (HINT, GRAPH, SCALAR),
-    "iter_h": (HINT, GRAPH, SCALAR), "phase_h": (HINT, GRAPH, MASK), "stop_h": (HINT, GRAPH, MASK),
-    "fx": (OUTPUT, NODE, SCALAR), "fy": (OUTPUT, NODE, SCALAR), "fz": (OUTPUT, NODE, SCALAR),
-    "corr_out": (OUTPUT, NODE, POINTER),
+#: CLRS's names of the project's probes (``bench.icp.specs``): one per CLRS probe, three for a 3D node scalar
+CLRS_NAMES: dict[str, tuple[str, ...]] = {
+    "x": ("x", "y", "z"), "kind": ("is_tgt",), "pdist": ("d0",), "src_h": ("hx", "hy", "hz"), "corr": ("corr_h",),
+    "dist": ("dist_h",), "error": ("err_h",), "iter": ("iter_h",), "phase": ("phase_h",), "stop": ("stop_h",),
+    "src_final": ("fx", "fy", "fz"), "corr_final": ("corr_out",),
 }
+
+
+def clrs_spec() -> dict[str, tuple[str, str, str]]:
+    """CLRS's spec, generated from the project's probe table: the probes every model has (the optional ones
+    are off), stage by stage in table order. CLRS has no vector scalars, no per-step inputs and no edge pointers,
+    so a 3D node scalar is three node scalars; a 2-class categorical is a mask; the correspondences (an edge
+    pointer of the targets) are a node pointer (each target at its source, each source at itself), their
+    distances a node scalar; the per-step input ``pdist`` is its initial value, a static edge scalar."""
+    from ...icp.specs import STAGES, SPECS
+
+    out: dict[str, tuple[str, str, str]] = {}
+    for stage in STAGES:
+        for p in SPECS:
+            if p.stage != stage or p.option is not None:
+                continue
+            if p.name not in CLRS_NAMES:
+                raise ValueError(f"probe {p.name!r} has no CLRS name (nar_clrs_reference/spec.py CLRS_NAMES)")
+            if p.location == "edge" and p.stage == INPUT:
+                loc, typ = EDGE, SCALAR
+            elif p.location == "edge":
+                loc, typ = NODE, (POINTER if p.type == "pointer" else SCALAR)
+            else:
+                loc, typ = p.location, (MASK if p.type == "categorical" and p.width == 2 else p.type)
+            for name in CLRS_NAMES[p.name]:
+                out[name] = (stage, loc, typ)
+    return out
+
+
+SPEC: dict[str, tuple[str, str, str]] = clrs_spec()
 
 
 def check_unpadded(batch: PairBatch, who: str) -> None:

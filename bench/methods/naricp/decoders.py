@@ -1,4 +1,5 @@
-"""Decoders per probe type for the next step's graph (CLRS conventions).
+"""Decoders per probe of the spec table (``bench.icp.specs``), by location and type, for the next step's
+graph (CLRS conventions).
 
 Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge features
 ``e_t = [edge_fts, triplet_edges] (B, N, M, H or 2H)``, graph features
@@ -8,14 +9,15 @@ Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge feature
   prediction is an offset added to the current moved source. The output decoder of the
   final moved source may instead be a pointer (``out_positions="pointer"``): every source
   node's softmax over the target nodes, with the logits of the final correspondences
-  (``adj_final``, below), weights the target positions, so the final moved source is read
+  (``corr_final``, below), weights the target positions, so the final moved source is read
   off the predicted final correspondences (and both losses train the same logits).
-* mask edge (correspondences): logits ``l1(h_a) + l2(h_b) + l3(e_ab)`` (``pointer_head="additive"``)
+* pointer edge (correspondences ``corr``, final ``corr_final``): logits ``l1(h_a) + l2(h_b) + l3(e_ab)``
+  (``pointer_head="additive"``)
   or CLRS's node-pointer decoder ``w . max(p1(h_a), p2(h_b) + p3(e_ab))`` (``"clrs"``). Decoded as a
   pointer (``adj_decoder="pointer"``: softmax over source nodes for every target node,
   the paper's direction, each target has exactly one source) or as independent
-  sigmoids (``"mask"``). Either way the loss is the paper's weighted BCE on the
-  resulting probabilities.
+  sigmoids (``"mask"``). The loss (``adj_loss``) is the paper's weighted BCE on the resulting
+  probabilities or CLRS's pointer cross entropy.
 * scalar edge (correspondence distances), scalar graph (error, iterations),
   categorical graph (phase, stop; 2 logits each).
 """
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from ...icp.specs import HINTS, OUTPUTS
 from .graph import HintState
 from .processors import NEG
 
@@ -35,24 +38,24 @@ Tensor = torch.Tensor
 POINTER_HEADS = ("additive", "clrs")
 
 
-@dataclass(frozen=True)
+@dataclass
 class Decoded:
-    """Raw decoder outputs of one step (scaled units, logits where named so)."""
+    """Decoder outputs of one step, keyed by probe name (scaled units): ``values`` as the model feeds them
+    back or reads them out (probabilities for pointers), ``logits`` of the pointer and categorical probes,
+    and ``weights (B, N)`` of the final positions in the transform recovery."""
 
-    src: Tensor  # (B, N, 3)
-    adj_logits: Tensor  # (B, N, M)
-    adj_prob: Tensor  # (B, N, M)
-    dist: Tensor  # (B, N, M)
-    error: Tensor  # (B,)
-    iter: Tensor  # (B,)
-    phase_logits: Tensor  # (B, 2)
-    stop_logits: Tensor  # (B, 2)
+    values: dict[str, Tensor]
+    logits: dict[str, Tensor]
+    weights: Tensor
 
-    def as_state(self) -> HintState:
-        return HintState(
-            src_h=self.src, adj=self.adj_prob, dist=self.dist, error=self.error, iter=self.iter,
-            phase=torch.softmax(self.phase_logits, -1), stop=torch.softmax(self.stop_logits, -1),
-        )
+    def prob(self, name: str) -> Tensor:
+        """A categorical probe's probabilities."""
+        return torch.softmax(self.logits[name], -1)
+
+    def state(self) -> HintState:
+        """The decoded hints as the next step's state (categoricals as probabilities)."""
+        return HintState(**{p.name: self.prob(p.name) if p.type == "categorical" else self.values[p.name]
+                            for p in HINTS})
 
 
 def adj_probabilities(logits: Tensor, src_mask: Tensor, tgt_mask: Tensor, mode: str) -> Tensor:
@@ -109,8 +112,8 @@ class _GraphHead(nn.Module):
 
 
 class Decoders(nn.Module):
-    """Hint decoders for the next step, and output decoders (final moved source and
-    final correspondences) used at the terminal and ground-truth steps."""
+    """One head per hint and output probe of the spec table (``heads``, keyed by probe name, in table
+    order), by location and type; the output heads are used at the terminal and ground-truth steps."""
 
     def __init__(self, hidden: int, edge_dim: int, adj_decoder: str = "pointer",
                  residual_positions: bool = True, out_positions: str = "offset", pointer_head: str = "additive",
@@ -125,67 +128,77 @@ class Decoders(nn.Module):
         nd = 3 * H
         self.adj_decoder = adj_decoder
         self.residual = residual_positions
-        self.src = nn.Linear(nd, 3)
         query = "tgt" if direction == "tgt_to_src" else "src"
 
-        def corr_head() -> nn.Module:
-            return _EdgeHead(nd, edge_dim) if pointer_head == "additive" else _PointerHead(nd, edge_dim, H, query)
+        def head(p) -> nn.Module:
+            if p.location == "node":
+                return nn.Linear(nd, int(p.width))
+            if p.type in ("pointer", "mask"):
+                return _EdgeHead(nd, edge_dim) if pointer_head == "additive" else _PointerHead(nd, edge_dim, H, query)
+            if p.location == "edge":
+                return _EdgeHead(nd, edge_dim)
+            return _GraphHead(nd, H, int(p.width))
 
-        self.adj = corr_head()
-        self.dist = _EdgeHead(nd, edge_dim)
-        self.error = _GraphHead(nd, H, 1)
-        self.iter = _GraphHead(nd, H, 1)
-        self.phase = _GraphHead(nd, H, 2)
-        self.stop = _GraphHead(nd, H, 2)
-        self.out_src = nn.Linear(nd, 3)
-        self.out_adj = corr_head()
+        self.heads = nn.ModuleDict({p.name: head(p) for p in (*HINTS, *OUTPUTS)})
 
     def forward(self, h_t: Tensor, e_t: Tensor, graph_fts: Tensor, cur_src: Tensor,
                 src_mask: Tensor, tgt_mask: Tensor, tgt_s: Tensor | None = None,
-                hard: bool = False) -> tuple[Decoded, Tensor, Tensor, Tensor, Tensor]:
-        """Returns the decoded next hints, and the outputs ``src_final (B, N, 3)``,
-        ``adj_final`` logits and probabilities ``(B, N, M)``, and per source node the
-        weight of its final position in the transform recovery ``(B, N)`` (1 for the offset
-        decoder; the pointer's largest probability for the pointer decoder, 0 on padding).
-        ``tgt_s (B, M, 3)``, the scaled target, is needed by the pointer position decoder;
-        ``hard`` decodes its pointer by argmax (inference) instead of the softmax average (a pair whose
-        argmax names fewer than 3 distinct targets keeps its current moved source instead)."""
+                hard: bool = False) -> Decoded:
+        """The decoded next hints and the outputs: ``src_final (B, N, 3)``, ``corr_final`` logits and
+        probabilities ``(B, N, M)``, and per source node the weight of its final position in the transform
+        recovery ``(B, N)`` (1 for the offset decoder; the pointer's largest probability for the pointer
+        decoder, 0 on padding). ``tgt_s (B, M, 3)``, the scaled target, is needed by the pointer position
+        decoder; ``hard`` decodes its pointer by argmax (inference) instead of the softmax average (a pair
+        whose argmax names fewer than 3 distinct targets keeps its current moved source instead)."""
         N = e_t.shape[1]
         hs, ht = h_t[:, :N], h_t[:, N:]
         mask = torch.cat([src_mask, tgt_mask], 1)
         pooled = h_t.masked_fill(~mask[..., None], NEG).amax(1)
         base = cur_src if self.residual else torch.zeros_like(cur_src)
-        adj_logits = self.adj(hs, ht, e_t)
-        dec = Decoded(
-            src=base + self.src(hs),
-            adj_logits=adj_logits,
-            adj_prob=adj_probabilities(adj_logits, src_mask, tgt_mask, self.adj_decoder),
-            dist=self.dist(hs, ht, e_t),
-            error=self.error(pooled, graph_fts)[:, 0],
-            iter=self.iter(pooled, graph_fts)[:, 0],
-            phase_logits=self.phase(pooled, graph_fts),
-            stop_logits=self.stop(pooled, graph_fts),
-        )
-        out_logits = self.out_adj(hs, ht, e_t)
-        if self.out_positions == "offset":
-            out_src = base + self.out_src(hs)
-            out_w = src_mask.to(out_src.dtype)
-        else:
-            if tgt_s is None:
-                raise ValueError("out_positions='pointer' needs the scaled target positions")
-            q = torch.softmax(out_logits.masked_fill(~tgt_mask[:, None, :], NEG), 2)
-            conf, j = q.max(2)
-            out_w = conf * src_mask
-            if hard:  # CLRS decodes pointers by argmax at evaluation
-                out_src = torch.gather(tgt_s, 1, j[..., None].expand(-1, -1, 3))
-                # ... except where the argmax names fewer than 3 distinct targets (an undertrained model):
-                # those positions leave the transform undetermined, so the pair keeps its current moved
-                # source (the last hint's), uniformly weighted
-                hits = torch.zeros_like(q).scatter_(2, j[..., None], 1.0) * src_mask[..., None]
-                enough = ((hits.amax(1) > 0).sum(1) >= 3)[:, None]
-                out_src = torch.where(enough[..., None], out_src, cur_src)
-                out_w = torch.where(enough, out_w, src_mask.to(out_w.dtype))
-            else:
-                out_src = q @ tgt_s
-        out_prob = adj_probabilities(out_logits, src_mask, tgt_mask, self.adj_decoder)
-        return dec, out_src, out_logits, out_prob, out_w
+        weights = src_mask.to(base.dtype)
+        values: dict[str, Tensor] = {}
+        logits: dict[str, Tensor] = {}
+        for stage in (HINTS, OUTPUTS):
+            # per stage: the pointers' logits first (the pointer position decoder reads the final ones), then
+            # every probe's value in table order; categoricals stay logits (Decoded.state takes the softmax)
+            for p in stage:
+                if p.type in ("pointer", "mask"):
+                    logits[p.name] = self.heads[p.name](hs, ht, e_t)
+            for p in stage:
+                f = self.heads[p.name]
+                if p.type in ("pointer", "mask"):
+                    values[p.name] = adj_probabilities(logits[p.name], src_mask, tgt_mask, self.adj_decoder)
+                elif p.location == "node":
+                    if p.stage == "output" and self.out_positions == "pointer":
+                        values[p.name], weights = self._pointer_positions(logits["corr_final"], cur_src, src_mask,
+                                                                          tgt_mask, tgt_s, hard)
+                    else:
+                        values[p.name] = base + f(hs)
+                elif p.location == "edge":
+                    values[p.name] = f(hs, ht, e_t)
+                elif p.type == "categorical":
+                    logits[p.name] = f(pooled, graph_fts)
+                else:
+                    values[p.name] = f(pooled, graph_fts)[:, 0]
+        return Decoded(values, logits, weights)
+
+    @staticmethod
+    def _pointer_positions(out_logits: Tensor, cur_src: Tensor, src_mask: Tensor, tgt_mask: Tensor,
+                           tgt_s: Tensor | None, hard: bool) -> tuple[Tensor, Tensor]:
+        if tgt_s is None:
+            raise ValueError("out_positions='pointer' needs the scaled target positions")
+        q = torch.softmax(out_logits.masked_fill(~tgt_mask[:, None, :], NEG), 2)
+        conf, j = q.max(2)
+        out_w = conf * src_mask
+        if not hard:
+            return q @ tgt_s, out_w
+        # CLRS decodes pointers by argmax at evaluation ...
+        out_src = torch.gather(tgt_s, 1, j[..., None].expand(-1, -1, 3))
+        # ... except where the argmax names fewer than 3 distinct targets (an undertrained model): those
+        # positions leave the transform undetermined, so the pair keeps its current moved source (the last
+        # hint's), uniformly weighted
+        hits = torch.zeros_like(q).scatter_(2, j[..., None], 1.0) * src_mask[..., None]
+        enough = ((hits.amax(1) > 0).sum(1) >= 3)[:, None]
+        out_src = torch.where(enough[..., None], out_src, cur_src)
+        out_w = torch.where(enough, out_w, src_mask.to(out_w.dtype))
+        return out_src, out_w

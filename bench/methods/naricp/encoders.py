@@ -1,18 +1,20 @@
-"""Linear encoders, one per probe, summed per location (node, edge, graph), as CLRS.
+"""Linear encoders, one per input and hint probe of the spec table (``bench.icp.specs``), summed per
+location (node, edge, graph), as CLRS.
 
-Node probes: input coordinates (3), node type (source/target, 2), node position
-(index / L, 1; CLRS's ``pos``, optional), optional node features (F), and the hint
-coordinates (moved source / fixed target, 3). Edge probes: correspondence mask
-``adj_h`` (1), correspondence distance ``dist`` (1), Euclidean distance between the
-current node positions (1), optionally the shape-descriptor differences of the two ends
-(``k + 1``, static). Graph probes: error (1), iterations (1), phase (2),
-stop (2). Scalar hint encoders get Xavier initialisation (the paper).
+Node probes: input coordinates ``x`` (3), node type ``kind`` (source/target, 2), node position ``pos``
+(index / L, 1; CLRS's, optional), optional node features ``feat`` (F) and shape descriptors, and the hint
+coordinates ``src_h`` (moved source / fixed target, 3). Edge probes: correspondences ``corr`` (1, each
+query's distribution), correspondence distance ``dist`` (1), the current source-target distance ``pdist``
+(1), optionally the shape-descriptor differences of the two ends (``k + 1``, static). Graph probes: error
+(1), iterations (1), phase (2), stop (2). The scalar hint encoders get Xavier initialisation (the paper).
 """
 from __future__ import annotations
 
 import torch
 from torch import nn
 
+from ...icp import specs
+from ...icp.specs import SPECS
 from .graph import HintState, pairwise_dist
 
 Tensor = torch.Tensor
@@ -26,48 +28,56 @@ def _lin(i: int, o: int, xavier: bool = False) -> nn.Linear:
     return lin
 
 
+def _enc_input(p, v: Tensor) -> Tensor:
+    """A probe's value as its encoder reads it: one trailing feature axis."""
+    return v if p.location == "node" or p.type == "categorical" or p.width != 1 else v[..., None]
+
+
 class Encoders(nn.Module):
+    """One ``Linear`` per input and hint probe of the spec table (``probes``, keyed by probe name, in table
+    order; optional probes only where their option is on), summed per location."""
+
     def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True, descriptor_k: int = 0,
                  descriptor_edges: bool = False):
         super().__init__()
-        H = hidden
-        self.descriptor = _lin(descriptor_k + 1, H) if descriptor_k > 0 else None
-        self.desc_edge = _lin(descriptor_k + 1, H, xavier=True) if descriptor_edges else None
-        self.use_pos = use_pos
+        options = {"feat_dim": feat_dim, "use_pos": use_pos, "descriptor_k": descriptor_k,
+                   "descriptor_edges": descriptor_edges}
+        widths = {"F": feat_dim, "k+1": descriptor_k + 1}
         self.feat_dim = feat_dim
-        self.coords_in = _lin(3, H)
-        self.node_type = _lin(2, H)
-        self.pos = _lin(1, H) if use_pos else None
-        self.feat = _lin(feat_dim, H) if feat_dim > 0 else None
-        self.coords_h = _lin(3, H, xavier=True)
-        self.adj = _lin(1, H)
-        self.dist = _lin(1, H, xavier=True)
-        self.pdist = _lin(1, H, xavier=True)
-        self.error = _lin(1, H, xavier=True)
-        self.iter = _lin(1, H, xavier=True)
-        self.phase = _lin(2, H)
-        self.stop = _lin(2, H)
+        self.probes = nn.ModuleDict({
+            p.name: _lin(widths.get(p.width, p.width), hidden, xavier=p.xavier)
+            for p in SPECS if p.stage != "output" and (p.option is None or options[p.option])})
+        self._static = [p for p in specs.probes("input", "node", static=True) if p.name in self.probes]
+        self._nodes = [p for p in specs.probes(location="node", static=False) if p.name in self.probes]
+        self._edges = [p for p in specs.probes(location="edge", static=False) if p.name in self.probes]
+        self._graph = [p for p in specs.probes(location="graph", static=False) if p.name in self.probes]
+
+    def _sum(self, probes, values: dict[str, Tensor]) -> Tensor | None:
+        out = None
+        for p in probes:
+            if values.get(p.name) is None:
+                continue
+            e = self.probes[p.name](_enc_input(p, values[p.name]))
+            out = e if out is None else out + e
+        return out
 
     def static_nodes(self, src_s: Tensor, tgt_s: Tensor, src_feat: Tensor | None,
                      tgt_feat: Tensor | None, descriptors: Tensor | None = None) -> Tensor:
         """Input-probe node embeddings ``(B, L, H)`` (computed once per rollout)."""
         B, N, M = src_s.shape[0], src_s.shape[1], tgt_s.shape[1]
         L = N + M
-        x = self.coords_in(torch.cat([src_s, tgt_s], 1))
         kind = torch.zeros(B, L, 2, dtype=src_s.dtype, device=src_s.device)
         kind[:, :N, 0] = 1
         kind[:, N:, 1] = 1
-        x = x + self.node_type(kind)
-        if self.pos is not None:
+        values = {"x": torch.cat([src_s, tgt_s], 1), "kind": kind, "descriptor": descriptors}
+        if "pos" in self.probes:
             pos = torch.cat([torch.arange(N), torch.arange(M)]).to(src_s) / max(N, M)
-            x = x + self.pos(pos.expand(B, L)[..., None])
-        if self.descriptor is not None and descriptors is not None:
-            x = x + self.descriptor(descriptors)
-        if self.feat is not None:
+            values["pos"] = pos.expand(B, L)[..., None]
+        if "feat" in self.probes:
             if src_feat is None or tgt_feat is None:
                 raise ValueError(f"this model was built for {self.feat_dim} node features; the batch has none")
-            x = x + self.feat(torch.cat([src_feat, tgt_feat], 1).to(src_s))
-        return x
+            values["feat"] = torch.cat([src_feat, tgt_feat], 1).to(src_s)
+        return self._sum(self._static, values)
 
     def descriptor_edges(self, d_src: Tensor, d_tgt: Tensor, edge_mask: Tensor) -> Tensor:
         """Static edge embeddings ``(B, N, M, H)`` of the descriptor differences
@@ -78,21 +88,19 @@ class Encoders(nn.Module):
         em = edge_mask[..., None].to(d_src.dtype)
         diff = (d_src[:, :, None] - d_tgt[:, None, :]).abs() * em
         mean = diff.sum((1, 2), keepdim=True) / em.sum((1, 2), keepdim=True).clamp_min(1)
-        return self.desc_edge(diff / mean.clamp_min(1e-9)) * em
+        return self.probes["descriptor_edges"](diff / mean.clamp_min(1e-9)) * em
 
     def step(self, static: Tensor, state: HintState, tgt_s: Tensor,
              edge_mask: Tensor, static_edges: Tensor | None = None,
              pdist_scale: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """Embeddings of one step: nodes ``(B, L, H)``, edges ``(B, N, M, H)``
         (zero on pairs touching padding), graph ``(B, H)``."""
-        nodes = static + self.coords_h(torch.cat([state.src_h, tgt_s], 1))
+        values = {p: getattr(state, p) for p in state.__dataclass_fields__}
+        values["src_h"] = torch.cat([state.src_h, tgt_s], 1)  # the target nodes: the fixed target
         pd = pairwise_dist(state.src_h, tgt_s)
-        if pdist_scale is not None:
-            pd = pd * pdist_scale[:, None, None]
-        edges = self.adj(state.adj[..., None]) + self.dist(state.dist[..., None]) + self.pdist(pd[..., None])
-        edges = edges * edge_mask[..., None]
+        values["pdist"] = pd if pdist_scale is None else pd * pdist_scale[:, None, None]
+        nodes = static + self._sum(self._nodes, values)
+        edges = self._sum(self._edges, values) * edge_mask[..., None]
         if static_edges is not None:
             edges = edges + static_edges
-        graph = (self.error(state.error[:, None]) + self.iter(state.iter[:, None])
-                 + self.phase(state.phase) + self.stop(state.stop))
-        return nodes, edges, graph
+        return nodes, edges, self._sum(self._graph, values)

@@ -9,21 +9,21 @@ rigid and the transform can be recovered after unscaling. Distances are divided 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, make_dataclass
 
 import torch
 
 from ...api import PairBatch
 from ...geometry import correspondences
+from ...icp.hints import ERROR_C, error_sigmoid as _f_e
+from ...icp.specs import HINTS
 
 Tensor = torch.Tensor
 
 
-def error_sigmoid(error: Tensor, c: float = 5.0) -> Tensor:
+def error_sigmoid(error: Tensor, c: float = ERROR_C) -> Tensor:
     """The paper's error normalisation; ``inf -> 1``, ``0 -> 0``."""
-    from ...icp.hints import error_sigmoid as f
-
-    return f(error, c)
+    return _f_e(error, c)
 
 
 @dataclass(frozen=True)
@@ -50,19 +50,12 @@ class Scale:
         return Scale(lo, span)
 
 
-@dataclass(frozen=True)
-class HintState:
-    """All hint probes of one step, scaled. ``src_h (B, N, 3)``, ``adj (B, N, M)`` in
-    [0, 1], ``dist (B, N, M)`` (correspondence distances, 0 elsewhere), ``error (B,)``
-    (sigmoid space), ``iter (B,)`` (scaled), ``phase (B, 2)``, ``stop (B, 2)`` (probabilities)."""
-
-    src_h: Tensor
-    adj: Tensor
-    dist: Tensor
-    error: Tensor
-    iter: Tensor
-    phase: Tensor
-    stop: Tensor
+class _StateOps:
+    """All hint probes of one step, scaled; the fields are the table's hint probes
+    (:data:`bench.icp.specs.HINTS`): ``src_h (B, N, 3)``, ``corr (B, N, M)`` in [0, 1] (each query's
+    distribution over its candidates), ``dist (B, N, M)`` (correspondence distances, 0 elsewhere),
+    ``error (B,)`` (sigmoid space), ``iter (B,)`` (scaled), ``phase (B, 2)``, ``stop (B, 2)``
+    (probabilities)."""
 
     def detach(self) -> "HintState":
         return HintState(*(getattr(self, f).detach() for f in self.__dataclass_fields__))
@@ -77,25 +70,55 @@ class HintState:
         return HintState(**out)
 
 
+HintState = make_dataclass("HintState", [(p.name, Tensor) for p in HINTS], bases=(_StateOps,), frozen=True)
+HintState.__module__, HintState.__doc__ = __name__, _StateOps.__doc__
+
+
+def _normalised(raw: dict[str, Tensor], adj: Tensor, scale: Scale, max_iterations: int, direction: str,
+                like: Tensor) -> HintState:
+    """The hint state from one step's raw probe values (a trajectory's fields at that step: indices,
+    per-query distances, raw error, ...), each normalised as its spec says; ``adj (B, N, M)`` the step's
+    correspondences, dense."""
+    out = {}
+    for p in HINTS:
+        v = raw[p.name]
+        if p.type == "pointer":
+            out[p.name] = adj.to(like.dtype)
+            continue
+        if p.type == "categorical":
+            out[p.name] = _onehot(v.clamp(0, int(p.width) - 1), like, int(p.width))
+            continue
+        if p.location == "edge":
+            v = _dense_dist(adj, v, direction)
+        if p.norm == "coords":
+            v = scale.fwd(v)
+        elif p.norm == "span":
+            v = v / scale.span[:, None, None]
+        elif p.norm == "error_sigmoid":
+            v = error_sigmoid(v.to(like.dtype))
+        elif p.norm == "iterations":
+            v = v.to(like.dtype) / max(1, max_iterations)
+        else:
+            raise ValueError(f"hint probe {p.name!r}: no normalisation {p.norm!r} in the model")
+        out[p.name] = v
+    return HintState(**out)
+
+
 def initial_state(batch: PairBatch, scale: Scale, direction: str = "tgt_to_src") -> HintState:
-    """Step 0, computed from the inputs only (identically in training and inference):
-    the source where it is, its nearest-neighbour correspondences, error ``inf``
-    (``f_e = 1``), iteration 0, phase 1 (the state a phase 2 leaves; as the teachers'
-    step 0, ``bench.icp.hints``), stop False."""
+    """Step 0, computed from the inputs only (identically in training and inference) as the teachers
+    record it (``bench.icp.hints``): the source where it is, its nearest-neighbour correspondences,
+    error ``inf`` (``f_e = 1``), iteration 0, phase 1 (the state a phase 2 leaves), stop False."""
     sm, tm = batch.masks()
-    _, dist, adj = correspondences(batch.src, batch.tgt, sm, tm, direction)
+    idx, dist, adj = correspondences(batch.src, batch.tgt, sm, tm, direction)
     B = batch.batch_size
-    dist_e = _dense_dist(adj, dist, direction) / scale.span[:, None, None]
-    z = batch.src.new_zeros(B)
-    return HintState(
-        src_h=scale.fwd(batch.src), adj=adj.to(batch.src.dtype), dist=dist_e,
-        error=torch.ones_like(z), iter=z, phase=_onehot(torch.ones(B, dtype=torch.long), z),
-        stop=_onehot(torch.zeros(B, dtype=torch.long), z),
-    )
+    long = torch.zeros(B, dtype=torch.long, device=batch.src.device)
+    raw = {"src_h": batch.src, "corr": idx, "dist": dist, "error": torch.full_like(batch.src[:, 0, 0], float("inf")),
+           "iter": long, "phase": long + 1, "stop": long}
+    return _normalised(raw, adj, scale, 1, direction, batch.src)
 
 
-def _onehot(idx: Tensor, like: Tensor) -> Tensor:
-    return torch.nn.functional.one_hot(idx.long(), 2).to(like.dtype).to(like.device)
+def _onehot(idx: Tensor, like: Tensor, width: int = 2) -> Tensor:
+    return torch.nn.functional.one_hot(idx.long(), width).to(like.dtype).to(like.device)
 
 
 def _dense_dist(adj: Tensor, dist_q: Tensor, direction: str) -> Tensor:
@@ -108,15 +131,8 @@ def _dense_dist(adj: Tensor, dist_q: Tensor, direction: str) -> Tensor:
 def teacher_state(traj, step: int, scale: Scale, max_iterations: int) -> HintState:
     """Hint step ``step`` of a :class:`bench.icp.Trajectory` (already restricted to the
     batch's pairs), scaled like the model's inputs."""
-    adj = traj.adj(step)
-    dist = _dense_dist(adj, traj.dist[:, step], traj.direction) / scale.span[:, None, None]
-    like = traj.src
-    return HintState(
-        src_h=scale.fwd(traj.src_h[:, step]), adj=adj.to(like.dtype), dist=dist,
-        error=error_sigmoid(traj.error[:, step].to(like.dtype)),
-        iter=traj.iter[:, step].to(like.dtype) / max(1, max_iterations),
-        phase=_onehot(traj.phase[:, step].clamp(0, 1), like), stop=_onehot(traj.stop[:, step].clamp(0, 1), like),
-    )
+    raw = {p.name: getattr(traj, p.fields[0])[:, step] for p in HINTS}
+    return _normalised(raw, traj.adj(step), scale, max_iterations, traj.direction, traj.src)
 
 
 def pairwise_dist(src_h: Tensor, tgt: Tensor) -> Tensor:

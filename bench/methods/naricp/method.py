@@ -29,7 +29,7 @@ from ...api import FitContext, PairBatch, Registration
 from ...geometry import ROBUST_KERNELS, procrustes, robust_procrustes
 from ...icp.hints import steps_per_iteration
 from ..learned import TRAIN_KEYS, LearnedMethod
-from .model import NARConfig, NARModel
+from .model import NARConfig, NARModel, upgrade_state_dict
 
 Tensor = torch.Tensor
 
@@ -117,6 +117,7 @@ class NARICP(LearnedMethod):
             state = {"model": state["model"], "model_args": state["nar_config"]}
         if "graph" not in state["model_args"]:  # written before the graph option: the bipartite graph
             state = {**state, "model_args": {**state["model_args"], "graph": "bipartite"}}
+        state = {**state, "model": upgrade_state_dict(state["model"])}  # names before the probe spec table
         super().load_state_dict(state)
 
     def prepare(self, train, val, ctx: FitContext) -> None:

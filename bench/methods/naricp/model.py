@@ -20,14 +20,15 @@ probability exceeds 0.5 (or after ``max_steps``), or after a given number of ste
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from ...api import PairBatch
 from ...geometry import apply_transform, correspondences, procrustes
-from .decoders import Decoders
+from ...icp.specs import HINTS, OUTPUTS
+from .decoders import Decoded, Decoders
 from .encoders import Encoders
 from .graph import HintState, Scale, initial_state, shape_descriptor, teacher_state
 from .losses import categorical_loss, mask_loss, pointer_loss, scalar_loss
@@ -64,6 +65,30 @@ def fitted_positions(prob: Tensor, src_s: Tensor, tgt_s: Tensor, src_mask: Tenso
     return apply_transform(T, src_s)
 
 
+#: parameter prefixes of models written before the probe spec table (one module per probe, each its own name)
+_OLD_PREFIXES = {
+    **{f"encoders.{old}.": f"encoders.probes.{new}." for old, new in (
+        ("descriptor", "descriptor"), ("desc_edge", "descriptor_edges"), ("coords_in", "x"), ("node_type", "kind"),
+        ("pos", "pos"), ("feat", "feat"), ("coords_h", "src_h"), ("adj", "corr"), ("dist", "dist"), ("pdist", "pdist"),
+        ("error", "error"), ("iter", "iter"), ("phase", "phase"), ("stop", "stop"))},
+    **{f"decoders.{old}.": f"decoders.heads.{new}." for old, new in (
+        ("src", "src_h"), ("adj", "corr"), ("dist", "dist"), ("error", "error"), ("iter", "iter"), ("phase", "phase"),
+        ("stop", "stop"), ("out_src", "src_final"), ("out_adj", "corr_final"))},
+}
+
+
+def upgrade_state_dict(state: dict[str, Tensor]) -> dict[str, Tensor]:
+    """A model state dict written before the probe spec table, with today's parameter names (others as they are)."""
+    out = {}
+    for k, v in state.items():
+        for old, new in _OLD_PREFIXES.items():
+            if k.startswith(old):
+                k = new + k[len(old):]
+                break
+        out[k] = v
+    return out
+
+
 class NARModel(nn.Module):
     def __init__(self, cfg: NARConfig):
         super().__init__()
@@ -92,7 +117,7 @@ class NARModel(nn.Module):
         self.decoders = Decoders(H, edge_dim, cfg.adj_decoder, cfg.residual_positions, cfg.out_positions,
                                  cfg.pointer_head, cfg.direction)
         if cfg.zero_init_offsets and cfg.residual_positions:
-            for lin in (self.decoders.src, self.decoders.out_src):
+            for lin in (self.decoders.heads["src_h"], self.decoders.heads["src_final"]):
                 nn.init.zeros_(lin.weight)
                 nn.init.zeros_(lin.bias)
 
@@ -123,16 +148,16 @@ class NARModel(nn.Module):
                                                  ctx.pdist_scale)
         new_hidden = hidden
         for _ in range(self.cfg.msg_passing_steps):  # CLRS's nb_msg_passing_steps: same inputs, hidden refined
-            new_hidden, tri = self.processor(nodes, edges, graph, new_hidden, ctx.src_mask, ctx.tgt_mask, state.adj)
+            new_hidden, tri = self.processor(nodes, edges, graph, new_hidden, ctx.src_mask, ctx.tgt_mask, state.corr)
         h_t = torch.cat([nodes, hidden, new_hidden], -1)
         e_t = edges if tri is None else torch.cat([edges, tri], -1)
-        dec, out_src, out_logits, out_prob, out_w = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask,
-                                                                  ctx.tgt_mask, ctx.tgt_s, hard)
+        dec = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask, ctx.tgt_mask, ctx.tgt_s, hard)
         if self.cfg.hint_positions == "procrustes":
-            moved = fitted_positions(dec.adj_prob, ctx.src_s, ctx.tgt_s, ctx.src_mask, ctx.tgt_mask, self.cfg.direction)
-            p_move = torch.softmax(dec.phase_logits, -1)[:, 1, None, None]
-            dec = replace(dec, src=p_move * moved + (1 - p_move) * state.src_h)
-        return new_hidden, dec, out_src, out_prob, out_w, out_logits
+            moved = fitted_positions(dec.values["corr"], ctx.src_s, ctx.tgt_s, ctx.src_mask, ctx.tgt_mask,
+                                     self.cfg.direction)
+            p_move = dec.prob("phase")[:, 1, None, None]
+            dec.values["src_h"] = p_move * moved + (1 - p_move) * state.src_h
+        return new_hidden, dec
 
     def _init_hidden(self, batch: PairBatch) -> Tensor:
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
@@ -142,7 +167,8 @@ class NARModel(nn.Module):
     def training_loss(self, batch: PairBatch, traj, tf_prob: float = 0.0,
                       generator: torch.Generator | None = None) -> tuple[Tensor, dict[str, float]]:
         """Loss over the whole hint sequence of ``traj`` (the teacher's trajectory of
-        exactly these pairs) plus the outputs, and the ground-truth step for ``plus``."""
+        exactly these pairs) plus the outputs, and the ground-truth step for ``plus``. Each probe's
+        loss is dispatched on its spec's type (:meth:`_probe_loss`); metrics ``loss_<probe>``."""
         cfg = self.cfg
         ctx = self._context(batch)
         lengths = traj.lengths.to(batch.device).long().clamp_min(1)
@@ -150,23 +176,19 @@ class NARModel(nn.Module):
         S = max(1, int(lengths.max()) - 1) + (1 if cfg.plus else 0)
         state = initial_state(batch, ctx.scale, cfg.direction)
         hidden = self._init_hidden(batch)
-        terms = {k: [] for k in ("src", "adj", "dist", "error", "iter", "phase", "stop")}
+        terms: dict[str, list[Tensor]] = {p.name: [] for p in HINTS}
         counts = []
         out_losses = []
         gt_losses = []
-        t_src = ctx.scale.fwd(traj.src_final)
-        t_adj = traj.adj_from_corr(traj.corr_final)
-        gt_src = gt_adj = None
+        targets = {"src_final": ctx.scale.fwd(traj.src_final), "corr_final": traj.adj_from_corr(traj.corr_final)}
+        gt_targets = None
         if cfg.plus:
             if batch.T_gt is None:
                 raise ValueError("a plus model needs T_gt in its training pairs")
             moved = apply_transform(batch.T_gt, batch.src)
-            gt_src = ctx.scale.fwd(moved)
-            if batch.adj_gt is not None:
-                gt_adj = batch.adj_gt
-            else:
-                gt_adj = correspondences(moved, batch.tgt, ctx.src_mask, ctx.tgt_mask, cfg.direction)[2]
-        node_mask = ctx.src_mask[..., None]
+            gt_adj = batch.adj_gt if batch.adj_gt is not None else correspondences(
+                moved, batch.tgt, ctx.src_mask, ctx.tgt_mask, cfg.direction)[2]
+            gt_targets = {"src_final": ctx.scale.fwd(moved), "corr_final": gt_adj}
         prev = None
         stop_p: list[Tensor] = []
         stop_y: list[Tensor] = []
@@ -179,40 +201,31 @@ class NARModel(nn.Module):
             if cfg.grad_checkpoint and torch.is_grad_enabled():
                 from torch.utils.checkpoint import checkpoint
 
-                hidden, dec, out_src, out_prob, _, out_logits = checkpoint(
-                    lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
-                    *(getattr(state, f) for f in HintState.__dataclass_fields__), use_reentrant=False)
+                hidden, dec = checkpoint(lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
+                                         *(getattr(state, f) for f in HintState.__dataclass_fields__),
+                                         use_reentrant=False)
             else:
-                hidden, dec, out_src, out_prob, _, out_logits = self._step(ctx, state, hidden)
-            prev = dec.as_state()
-            out_pl = (out_prob, out_logits)
+                hidden, dec = self._step(ctx, state, hidden)
+            prev = dec.state()
             valid = (s + 1) < lengths
             if valid.any() and s + 1 < Hn:
                 y = teacher_state(traj, s + 1, ctx.scale, cfg.max_iterations)
                 v = valid.to(hidden.dtype)
-                terms["src"].append(scalar_loss(dec.src, y.src_h, node_mask, cfg.alpha) * v)
-                terms["adj"].append(self._adj_loss(dec.adj_prob, dec.adj_logits, y.adj, ctx, valid) * v)
-                terms["dist"].append(scalar_loss(dec.dist, y.dist, ctx.emask, cfg.alpha) * v)
-                g_alpha = cfg.alpha if cfg.graph_alpha is None else cfg.graph_alpha
-                terms["error"].append(g_alpha * (dec.error - y.error).square() * v)
-                terms["iter"].append(g_alpha * (dec.iter - y.iter).square() * v)
-                terms["phase"].append(categorical_loss(dec.phase_logits, y.phase) * v)
-                if cfg.stop_loss == "categorical":
-                    terms["stop"].append(categorical_loss(dec.stop_logits, y.stop) * v)
-                else:
-                    stop_p.append(torch.softmax(dec.stop_logits, -1)[:, 1])
-                    stop_y.append(y.stop[:, 1])
+                for p in HINTS:
+                    if p.name == "stop" and cfg.stop_loss == "mask":  # one mask loss over the sequence, below
+                        stop_p.append(dec.prob("stop")[:, 1])
+                        stop_y.append(y.stop[:, 1])
+                        continue
+                    terms[p.name].append(self._probe_loss(p, dec, getattr(y, p.name), ctx, valid) * v)
                 counts.append(v)
             term = s == (lengths - 2).clamp_min(0)
             if term.any():
-                lo = (scalar_loss(out_src, t_src, node_mask, cfg.alpha)
-                      + self._adj_loss(*out_pl, t_adj, ctx, term))
+                lo = self._outputs_loss(dec, targets, ctx, term)
                 out_losses.append(lo * term.to(lo.dtype))
             if cfg.plus:
                 gstep = s == (lengths - 1)
                 if gstep.any():
-                    lg = (scalar_loss(out_src, gt_src, node_mask, cfg.alpha)
-                          + self._adj_loss(*out_pl, gt_adj, ctx, gstep))
+                    lg = self._outputs_loss(dec, gt_targets, ctx, gstep)
                     gt_losses.append(lg * gstep.to(lg.dtype))
         B = batch.batch_size
         n_valid = torch.stack(counts).sum() if counts else hidden.new_zeros(())
@@ -236,11 +249,32 @@ class NARModel(nn.Module):
             metrics["loss_gt"] = float(gt_loss.detach())
         return loss, metrics
 
-    def _adj_loss(self, prob: Tensor, logits: Tensor | None, target: Tensor, ctx: _Ctx, valid: Tensor) -> Tensor:
-        """Loss of a correspondence pointer probe per pair ``(B,)`` (``adj_loss``)."""
-        if self.cfg.adj_loss == "ce":
-            return pointer_loss(logits, target, ctx.src_mask, ctx.tgt_mask, self.cfg.direction)
-        return mask_loss(prob, target, ctx.emask, valid)
+    def _probe_loss(self, p, dec: Decoded, target: Tensor, ctx: _Ctx, valid: Tensor) -> Tensor:
+        """The loss of probe ``p`` per pair ``(B,)``, by its type and location: scalar ``alpha``-MSE over
+        the real nodes or edges (``graph_alpha`` for graph scalars), the correspondence pointer's
+        ``adj_loss``, cross entropy for categoricals."""
+        cfg = self.cfg
+        if p.type == "categorical":
+            return categorical_loss(dec.logits[p.name], target)
+        pred = dec.values[p.name]
+        if p.type == "pointer":
+            if cfg.adj_loss == "ce":
+                return pointer_loss(dec.logits[p.name], target, ctx.src_mask, ctx.tgt_mask, cfg.direction)
+            return mask_loss(pred, target, ctx.emask, valid)
+        if p.location == "node":
+            return scalar_loss(pred, target, ctx.src_mask[..., None], cfg.alpha)
+        if p.location == "edge":
+            return scalar_loss(pred, target, ctx.emask, cfg.alpha)
+        g_alpha = cfg.alpha if cfg.graph_alpha is None else cfg.graph_alpha
+        return g_alpha * (pred - target).square()
+
+    def _outputs_loss(self, dec: Decoded, targets: dict[str, Tensor], ctx: _Ctx, valid: Tensor) -> Tensor:
+        """The output probes' losses summed, per pair ``(B,)``."""
+        out = None
+        for p in OUTPUTS:
+            lp = self._probe_loss(p, dec, targets[p.name], ctx, valid)
+            out = lp if out is None else out + lp
+        return out
 
     # ----------------------------------------------------------------- inference
     @torch.no_grad()
@@ -275,7 +309,8 @@ class NARModel(nn.Module):
         w_out = batch.src.new_zeros(B, N)
         trace, phase, stop_p = [], [], []
         for s in range(cap + 1):
-            hidden, dec, out_src, out_prob, out_w, _ = self._step(ctx, state, hidden, hard=True)
+            hidden, dec = self._step(ctx, state, hidden, hard=True)
+            out_src, out_prob, out_w = dec.values["src_final"], dec.values["corr_final"], dec.weights
             if cfg.plus and pending.any():
                 src_out[pending] = out_src[pending]
                 adj_out[pending] = out_prob[pending]
@@ -284,9 +319,9 @@ class NARModel(nn.Module):
                 pending = torch.zeros_like(pending)
             if not active.any():
                 break
-            trace.append(dec.src)
-            phase.append(dec.phase_logits.argmax(-1))
-            p = torch.softmax(dec.stop_logits, -1)[:, 1]
+            trace.append(dec.values["src_h"])
+            phase.append(dec.logits["phase"].argmax(-1))
+            p = dec.prob("stop")[:, 1]
             stop_p.append(p)
             if n_steps is not None:
                 fire = active & (n_steps == s + 1)
@@ -303,7 +338,7 @@ class NARModel(nn.Module):
             active = active & ~fire
             if not active.any() and not pending.any():
                 break
-            state = dec.as_state()
+            state = dec.state()
         tr = torch.stack(trace, 1)
         return {
             "src_final": ctx.scale.inv(src_out),
