@@ -15,6 +15,8 @@
 * A method registered by another package (entry point ``bench.methods``) needs no
   file here: ``<name>.yaml`` beside the module that defines its class is used, else
   the constructor's defaults.
+* ``describe: {label, group, order}`` in a method file says how tables show the method
+  (:class:`Description`, :func:`method_description`); it is never a constructor argument.
 
 User overrides on the command line: ``+method_overrides.<name>.<key>=value`` and
 ``+data_overrides.<name>.<key>=value``, merged last.
@@ -24,6 +26,8 @@ The suite itself is composed by hydra (:func:`compose`, what ``bench run`` does 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -90,18 +94,28 @@ def _plugin_config(name: str) -> Path | None:
     return path if path.exists() else None
 
 
+def _method_file(name: str) -> Path | None:
+    """Method ``name``'s config file: ``bench/conf/method/<name>.yaml``, else a plugin's own file
+    (None: a plugin without one, or no such file)."""
+    path = conf_dir() / "method" / f"{name}.yaml"
+    if not path.exists() and name in registry.available() and name not in registry.BUILTIN:
+        return _plugin_config(name)
+    return path if path.exists() else None
+
+
 def _load_group(group: str, name: str, preset: str, overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     path = conf_dir() / group / f"{name}.yaml"
-    if not path.exists() and group == "method":
-        if name in registry.available() and name not in registry.BUILTIN:  # a plugin: its own file, or defaults
-            found = _plugin_config(name)
-            path = found if found is not None else path
-            if found is None:
-                return dict(overrides or {})
+    if group == "method" and not path.exists() and name in registry.available() and name not in registry.BUILTIN:
+        found = _plugin_config(name)  # a plugin: its own file, or its constructor's defaults
+        if found is None:
+            return dict(overrides or {})
+        path = found
     if not path.exists():
         known = sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
         raise BenchError(f"no config {path} for {group} {name!r}; known: {', '.join(known)}")
     cfg = _read(path)
+    if group == "method" and DESCRIBE in cfg:  # how tables show it: not a constructor argument
+        cfg.pop(DESCRIBE)
     presets = cfg.pop("presets", None) if "presets" in cfg else None
     if presets is not None and preset in presets:
         cfg = OmegaConf.merge(cfg, presets[preset])
@@ -118,3 +132,54 @@ def method_config(name: str, preset: str = "quick", overrides: Mapping[str, Any]
 
 def data_config(name: str, preset: str = "quick", overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
     return _load_group("data", name, preset, overrides)
+
+
+#: the key of a method file that says how tables show the method (never a constructor argument)
+DESCRIBE = "describe"
+#: what a method is to the tables: a floor (the references every method must beat, never marked best), a peer
+#: (another implementation of a classical algorithm), a teacher (an algorithm NAR models imitate), a NAR model, a
+#: learned baseline, or a reference learner
+GROUPS = ("floor", "peer", "teacher", "nar", "learned", "reference")
+
+
+@dataclass(frozen=True)
+class Description:
+    """How tables show a method: its ``describe:`` block (``label``: as the paper writes it, empty: its name;
+    ``group``: one of :data:`GROUPS`, empty: not said; ``order``: its place in a table, lower first, None:
+    after every method that has one)."""
+
+    label: str = ""
+    group: str = ""
+    order: float | None = None
+
+
+def method_description(name: str) -> Description:
+    """The ``describe:`` block of method ``name``'s config file, its ``include:`` chain merged (an unknown
+    name, or a file without the block, describes nothing: ``Description()``)."""
+    path = _method_file(name)
+    return Description() if path is None else _describe_file(path, path.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=None)
+def _describe_file(path: Path, stamp: int) -> Description:
+    """:func:`method_description` of one file (cached per file and modification time: a table asks
+    for every row's method)."""
+    block = _read(path).get(DESCRIBE)
+    if block is None:
+        return Description()
+    d = OmegaConf.to_container(block, resolve=True) if OmegaConf.is_config(block) else block
+    if not isinstance(d, dict) or set(d) - {"label", "group", "order"}:
+        raise BenchError(f"config {path}: {DESCRIBE}: expected a mapping of label, group and order, got {d!r}")
+    group = str(d.get("group") or "")
+    if group and group not in GROUPS:
+        raise BenchError(f"config {path}: {DESCRIBE}.group {group!r}: expected one of {', '.join(GROUPS)}")
+    order = d.get("order")
+    return Description(str(d.get("label") or ""), group, None if order is None else float(order))
+
+
+def described(group: str | None = None) -> list[str]:
+    """The registered methods (in ``group``: one of :data:`GROUPS`), in their described order (methods
+    without an order last, by name)."""
+    found = [(n, method_description(n)) for n in registry.list_methods()]
+    found = [(n, d) for n, d in found if group is None or d.group == group]
+    return [n for n, d in sorted(found, key=lambda nd: (nd[1].order is None, nd[1].order or 0.0, nd[0]))]

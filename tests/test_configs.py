@@ -31,6 +31,29 @@ def test_method_config_instantiates(name, preset):
     cls(**cfg)
 
 
+def test_every_method_is_described_and_the_description_is_no_constructor_argument(tmp_path):
+    """Every built-in method file says how tables show it (``describe:``: a group, a place), each
+    place once; the block never reaches the constructor; a bad block is refused."""
+    from bench.api import BenchError
+    from bench.config import GROUPS, _describe_file, described, method_description
+
+    orders = {}
+    for name in registry.BUILTIN:
+        d = method_description(name)
+        assert d.group in GROUPS and d.order is not None, (name, d)
+        orders.setdefault(d.order, []).append(name)
+        assert "describe" not in method_config(name, "paper")
+    assert all(len(v) == 1 for v in orders.values()), orders
+    assert described("teacher") == ["p2p_icp", "p2l_icp", "g_icp"]
+    assert method_description("naricp_p2pv2_plus") == method_description("naricp_p2pv2_plus")  # cached, same
+    assert method_description("naricp_gicp").group == "nar"  # from base/naricp.yaml, the include
+    assert method_description("no_such_method").label == ""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("describe: {group: teachers}\n")
+    with pytest.raises(BenchError, match="teachers"):
+        _describe_file(bad, 0)
+
+
 def test_every_dataset_has_a_config():
     files = {p.stem for p in (conf_dir() / "data").glob("*.yaml")}
     assert files == set(data_registry.BUILTIN)

@@ -1,5 +1,6 @@
 # Shared by every NAR-*ICP variant (bench/conf/method/naricp_*.yaml, nar_clrs.yaml: `include: base/naricp.yaml`).
 # Teacher, model and training keys: see NARICP's docstring (bench/methods/naricp/method.py).
+describe: {group: nar}   # how tables show a method (bench.config.Description); each variant adds its label and order
 max_iterations: 15
 tolerance: 1.0e-10
 direction: tgt_to_src

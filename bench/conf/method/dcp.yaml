@@ -1,5 +1,6 @@
 # DCP (Wang & Solomon 2019), DCP-v2 as the NAR-*ICP paper adapts it (bench/methods/dcp/method.py).
 # Keys marked "not in DCP" are this adaptation's, measured on street_sim@10 (reports/baselines/dcp.md).
+describe: {label: DCP, group: learned, order: 440}
 hidden: 512                  # emb_dims: DGCNN output and Transformer width
 channels: [64, 64, 128, 256] # EdgeConv widths (DCP's DGCNN)
 k: 20                        # neighbours at most; each cloud uses min(k, real points - 1)

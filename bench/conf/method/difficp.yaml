@@ -1,4 +1,5 @@
 # DiffICP (the paper's own small one-shot baseline): see bench/methods/difficp/method.py.
+describe: {label: DiffICP, group: learned, order: 420}
 hidden: 64               # MLP widths hidden / 2*hidden: the paper's 64 / 128
 k: 8                     # neighbours of the k-NN channels
 inputs: xyz+dist+knn+rel # channel groups joined by +: xyz dist knn mean cov rel (bench/methods/difficp/inputs.py)

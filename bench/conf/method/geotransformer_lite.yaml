@@ -1,6 +1,7 @@
 # GeoTransformer-lite (bench/methods/geotransformer_lite): GeoTransformer adapted to object centroids
 # as the paper's "Learned Baselines" says: every point a superpoint, direct point-to-point matching.
 # Base keys = the paper preset's model; `presets.quick` shrinks it to a few CPU minutes.
+describe: {label: 'GeoTransformer (lite)', group: learned, order: 400}
 # model
 backbone_hidden: 64          # 3-layer linear encoder (LN, ReLU, dropout): hidden / output widths (paper: 64/256)
 backbone_out: 256

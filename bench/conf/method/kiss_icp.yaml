@@ -1,4 +1,5 @@
 # KISS-ICP pairwise: target as the local map, source aligned to it from the identity.
+describe: {group: peer, order: 530}
 voxel_size: null          # null: max_range / 100, KISS-ICP's default
 max_range: 100.0
 min_range: 0.0

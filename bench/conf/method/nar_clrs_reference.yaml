@@ -3,6 +3,7 @@
 # Settings equal to NAR-*ICP's where both have them (hidden, steps, batch, lr, clipping, P_T); CLRS's defaults
 # otherwise (hint_repred_mode soft, xavier_on_scalars, one message-passing step). No learned termination: each pair
 # runs its teacher's trajectory length, as NAR-CLRS ("last").
+describe: {label: 'CLRS learner (reference)', group: reference, order: 140}
 algorithm: p2p_icp
 hints: P2
 max_iterations: 10

@@ -1,5 +1,6 @@
 # NAR-GICP+: NAR-GICP with the ground-truth step T+1.
 include: base/naricp.yaml
+describe: {label: 'NAR-GICP+', order: 311}
 algorithm: g_icp
 hints: P12
 plus: true

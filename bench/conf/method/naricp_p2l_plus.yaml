@@ -1,5 +1,6 @@
 # NAR-P2L+: NAR-P2L with the ground-truth step T+1.
 include: base/naricp.yaml
+describe: {label: 'NAR-P2L+', order: 211}
 algorithm: p2l_icp
 p2l_stability: 100.0       # as p2l_icp: point-to-point fallback on clouds unstable under point-to-plane
 hints: P12

@@ -1,5 +1,6 @@
 # NAR-P2Pv1+: NAR-P2Pv1 with the ground-truth step T+1.
 include: base/naricp.yaml
+describe: {label: 'NAR-P2Pv1+', order: 111}
 algorithm: p2p_icp
 hints: P2
 plus: true

@@ -1,5 +1,6 @@
 # NAR-P2Pv2+: NAR-P2Pv2 with the ground-truth step T+1.
 include: base/naricp.yaml
+describe: {label: 'NAR-P2Pv2+', order: 121}
 algorithm: p2p_icp
 hints: P12
 plus: true

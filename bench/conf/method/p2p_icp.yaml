@@ -1,5 +1,6 @@
 # Our teacher: point-to-point ICP (SVD), the paper's P2P-ICP row.
 # Same settings as the hints it generates for NAR-*ICP (bench.icp.TeacherConfig).
+describe: {label: P2P-ICP, group: teacher, order: 100}
 max_iterations: 30
 tolerance: 1.0e-10        # stop once error <= tolerance (the paper's maximum tolerance)
 direction: tgt_to_src     # the paper's: each target point takes its nearest moved source point

@@ -2,6 +2,7 @@
 # subsampling, overlap-attention GNN (self, cross, self), overlap + saliency scores, circle + BCE losses with
 # closest-match labels; inference: overlap*saliency sampling, mutual descriptor matches, weighted Procrustes + IRLS
 # (in place of RANSAC).
+describe: {label: 'Predator (lite)', group: learned, order: 410}
 hidden: 32                 # first KPFCNN width (doubles per stage)
 stages: 2
 blocks: 1                  # resnetb blocks after each "strided" one (original: 2)
