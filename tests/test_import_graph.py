@@ -144,8 +144,9 @@ def _describe(comp: list[str], graph: dict[str, set[str]], lines: dict[tuple[str
 
 def test_resolution_of_relative_and_submodule_imports():
     graph, _ = import_graph()
-    assert "bench.report.paper" in graph["bench.report.paper_page"]  # from .paper import ...
-    assert "bench.report.robustness" in graph["bench.report.paper_page"]  # from . import robustness (a submodule)
+    assert "bench.report.paper" in graph["bench.report.paper.page"]  # from . import paper_tables (a name: the package)
+    assert "bench.report.robustness" in graph["bench.report.paper.page"]  # from .. import robustness (a submodule)
+    assert "bench.report.grid" in graph["bench.report.paper.runtime"]  # from ..grid import ...
     assert "bench.runner.suite" in graph["bench.runner"]  # __init__: from .suite import run (a name: the module)
     assert "bench.metrics" in graph["bench.report.protocol"]  # from .. import metrics as M
     assert "bench.data.semantickitti" in graph["bench.perf.scans"]  # from bench.data import semantickitti (in a function)

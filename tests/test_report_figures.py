@@ -19,20 +19,18 @@ from bench import geometry as G  # noqa: E402
 from bench.api import PairBatch  # noqa: E402
 from bench.data.synthetic import DEFAULTS, make_split  # noqa: E402
 from bench.factory import create  # noqa: E402
-from bench.report.figures import (  # noqa: E402
-    box_groups_figure,
+from bench.report.figures import box_groups_figure, plot_box_groups, step_boxes  # noqa: E402
+from bench.report.trajectory import (  # noqa: E402
     check_trajectory,
     mse_gt,
     panel_steps,
-    plot_box_groups,
     plot_trajectory,
-    step_boxes,
     trajectory_caption,
     trajectory_figure,
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-#: a panel title's MSE^GT, as bench.report.figures.panel_title writes it
+#: a panel title's MSE^GT, as bench.report.trajectory.panel_title writes it
 MSE_TITLE = re.compile(r"MSE\$\^\{GT\}\$ = (\S+) m")
 
 

@@ -9,7 +9,9 @@ import pytest
 
 from bench.report.html import _table
 from bench.report.paper import paper_tables
-from bench.report.tables import _fmt, csv_rows, latex_table, markdown_table, table
+from bench.report.grid import fmt_value
+from bench.report.suite_tables import suite_tables
+from bench.report.text import csv_rows, latex_table, markdown_table
 
 M = "\u2014"
 NAR_CFG = {
@@ -109,7 +111,7 @@ def test_numbers_shown_equal_the_input_rows():
     for parts in t["table"]["body"]:
         m = names[parts[0][0]]
         shown = [s for s, _ in parts[1:]]
-        want = [_fmt(cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
+        want = [fmt_value(cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
         assert shown == want
     assert {id(r) for r in t["rows"]} == {id(r) for r in rows}
 
@@ -130,7 +132,7 @@ def test_y_icp_best_second_and_ties():
     assert labels(t) == ["NAR-P2Pv1", "NAR-P2Pv2", "NAR-P2L", "NAR-GICP"]
     assert [m for _, m in column(t, "synthetic RTE")] == ["best", "second", "best", False]
     assert [m for _, m in column(t, "synthetic RRE")] == ["best", "second", False, False]
-    assert [s for s, _ in column(t, "street_sim @ 11.3 m RTE")] == [_fmt(v + 1) for v in RTE_T.values()]
+    assert [s for s, _ in column(t, "street_sim @ 11.3 m RTE")] == [fmt_value(v + 1) for v in RTE_T.values()]
 
 
 def test_mse_pred_is_times_100_and_scores_in_the_papers_order():
@@ -158,7 +160,7 @@ def test_terminations_pair_nar_clrs_with_naricp_p2pv2():
     t = by_id(paper_tables({"termination": termination_rows()}))["tab:terminations"]
     assert labels(t) == ["NAR-P2Pv2"]  # NAR-P2Pv1 has no last twin here: not shown
     assert t["table"]["header"] == ["Method", "last", "stop"]
-    assert t["table"]["body"][0][1:] == [(_fmt(0.05), False), (_fmt(0.02), "best")]
+    assert t["table"]["body"][0][1:] == [(fmt_value(0.05), False), (fmt_value(0.02), "best")]
     assert "nar_clrs" in t["caption"]
 
 
@@ -288,7 +290,7 @@ def test_ablation_model_rows_are_processors_in_the_papers_order():
     assert t["table"]["groups"] == [("", 1), ("NAR-P2Pv2+", 3), ("NAR-P2Pv2", 3)]
     assert t["table"]["header"] == ["Processor", "MSE^GT", "F1^GT", "A^GT", "MSE^T", "F1^T", "A^T"]
     mpnn = t["table"]["body"][4]  # mpnn came first: i = 0, MSE^GT = mean(0.01, 0.02, 0.03)
-    assert mpnn[1] == (_fmt(0.02), "best") and mpnn[4] == (_fmt(0.01), "best")
+    assert mpnn[1] == (fmt_value(0.02), "best") and mpnn[4] == (fmt_value(0.01), "best")
     assert "second" not in {m for parts in t["table"]["body"] for _, m in parts}  # the paper bolds only
     assert {m for _, m in column(t, "NAR-P2Pv2 F1^T")} == {"best"}  # all tied: all bold, as the paper's ties
     assert all(m == "best" or m is False for _, m in column(t, "NAR-P2Pv2+ A^GT"))
@@ -350,11 +352,15 @@ def test_markdown_latex_html_csv_carry_the_marks():
         {"ablation_hints": ablation_rows("hints", ["P2", "P12"])}))["tab:ablation_hints"]["table"]))
 
 
-def test_the_old_boolean_tables_still_render():
+def test_the_suite_tables_are_built_and_marked_as_the_papers():
+    """The suite page's wide tables go through the same grid: a flat header, the best marked, floors never."""
     rows = [row("identity", gt__rte_m=0.1), row("p2p_icp", gt__rte_m=0.5), row("dcp", gt__rte_m=0.3)]
-    t = table(rows, [("RTE", "gt/rte_m")], True, ["identity", "p2p_icp", "dcp"], ["synthetic"])
-    assert t["body"][2] == [("dcp", False), ("0.300", True)] and t["body"][0][1] == ("0.100", False)
-    assert markdown_table(t)[-1] == "| dcp | **0.300** |"
+    t = next(e for e in suite_tables(rows, ["identity", "p2p_icp", "dcp"]) if e["title"].startswith("Registration "
+                                                                                                      "against"))
+    t = t["table"]
+    assert t["header"] == ["method", "synthetic RTE", "synthetic RRE"] and t["groups"] == []
+    assert t["body"][2][:2] == [("dcp", False), ("0.300", "best")] and t["body"][0][1] == ("0.100", False)
+    assert markdown_table(t)[-1] == "| dcp | **0.300** | n/a |"
     assert '<td class="best">0.300</td>' in _table(t) and "colspan" not in _table(t)
     assert "\\textbf{0.300}" in latex_table(t)
 
@@ -364,3 +370,4 @@ def test_values_are_formatted_as_the_other_tables(value, text):
     t = by_id(paper_tables({"algorithms": [row("p2p_icp", gt__rte_m=value, gt__rre_deg=value),
                                            row("naricp_p2pv2", gt__rte_m=1.0, gt__rre_deg=1.0)]}))["tab:y_good"]
     assert t["table"]["body"][0][1][0] == text
+

@@ -13,7 +13,7 @@ import pytest
 
 from bench.config import compose
 from bench.report import render
-from bench.report.tables import _fmt
+from bench.report.grid import fmt_value
 from bench.runner.tables import run_tables
 from bench.schema import validate
 from bench.tracking import default_uri
@@ -73,11 +73,11 @@ def test_the_numbers_shown_are_the_logged_ones(store):
     assert len(p2p) == 1
     values = set(p2p.iloc[0].tolist())
     for key in ("gt/rte_m", "gt/rre_deg"):
-        assert _fmt(_metric(wd, algorithms, "p2p_icp", key)) in values, (key, values)
+        assert fmt_value(_metric(wd, algorithms, "p2p_icp", key)) in values, (key, values)
     # MSE^T is shown x100 (the paper's x10^-2)
     mse = csv[csv["table"] == "tab:mse_pred"]
     shown = set(mse.iloc[0].tolist())
-    assert _fmt(100 * _metric(wd, algorithms, "naricp_p2pv2", "teacher/mse_x")) in shown
+    assert fmt_value(100 * _metric(wd, algorithms, "naricp_p2pv2", "teacher/mse_x")) in shown
 
 
 def test_figures_come_from_the_runs(store):

@@ -10,8 +10,9 @@ from html import escape
 from pathlib import Path
 from typing import Any, Sequence
 
+from .grid import MISSING
 from .protocol import facts
-from .tables import mark_of
+from .text import mark_of
 
 CSS = """
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2em auto; max-width: 1400px;
@@ -32,9 +33,6 @@ figure { margin: 1em 0 2em; } figure img { max-width: 100%; border: 1px solid #e
 figcaption, p.caption { font-size: .9em; } p.caption { max-width: 1100px; }
 nav ol { columns: 2; font-size: .9em; }
 """
-
-MISSING = "\u2014"  # what a cell with no run shows
-
 
 @dataclass
 class Block:

@@ -9,26 +9,26 @@ tables), ``paper.csv`` (every shown cell), the figures (PNG) and ``index.html``,
 """
 from __future__ import annotations
 
-import io
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from ..api import BenchError
-from ..cache import atomic_write_text
-from ..config import experiment_tables
-from ..tracking import SUITE_TAG, Tracker
-from . import robustness
-from .figures import plot_box_groups, plot_step_mse, plot_trajectory, trajectory_caption
-from .html import MISSING, Block, page
-from .index import manifest
-from .paper import HINT_ORDER, PROCESSORS, is_plus, paper_tables, setting
-from .protocol import line
-from .runs import attach, cell_rows, require_store
-from .select import label_datasets, merge_seeds, suites_of_experiment
-from .tables import csv_rows, latex_table, markdown_table
-from .tables import tex as tex_escape
+from ...api import BenchError
+from ...config import experiment_tables
+from ...tracking import SUITE_TAG, Tracker
+from .. import robustness
+from ..figures import plot_box_groups, plot_step_mse, step_values
+from ..grid import MISSING
+from ..page import Page, Section, output_folder, write
+from ..rows import is_plus, setting
+from ..runs import cell_rows, require_store
+from ..select import label_datasets, merge_seeds, suites_of_experiment
+from ..text import csv_rows, latex_table
+from ..text import tex as tex_escape
+from ..trajectory import plot_trajectory, trajectory_caption
+from . import paper_tables
+from .ablations import HINT_ORDER, PROCESSORS
 
 #: a figure's caption for the per-step box plots (the paper's Fig. "intermediate box plots")
 STEP_CAPTION = ("Per-step MSE^t (m^2) of each NAR model's predicted moved source against its teacher's, over every "
@@ -74,17 +74,6 @@ def _load_json(tracker, run_id: str, path: str) -> dict[str, Any] | None:
         return json.loads(text)
     except ValueError:
         return None
-
-
-def _step_values(tracker, row: dict[str, Any]):
-    import numpy as np
-
-    parts = []
-    for rid in row.get("run_ids", [row["run_id"]]):
-        text = tracker.load_text(rid, "step_mse.txt")
-        if text and text.strip():
-            parts.append(np.loadtxt(io.StringIO(text), ndmin=1))
-    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> list[dict[str, Any]]:
@@ -135,7 +124,7 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
             for r in sorted(rows, key=rank):
                 if r["dataset"] != ds:
                     continue
-                vals = _step_values(tracker, r)
+                vals = step_values(tracker, r)
                 if vals.size:
                     value = setting(r, key)
                     name = {"processor": PROCESSORS.get(value, value), "teacher_forcing": f"P_T = {value}",
@@ -157,12 +146,9 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
     return made
 
 
-def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name: str = "paper") -> list[Path]:
-    """Render the tables experiment ``name``; returns the paths written (``index.html`` last)."""
-    import pandas as pd
-
-    require_store(uri)
-    tracker = Tracker(uri, experiment, fallback=False)
+def paper_page(tracker, uri: str, name: str, out_dir: str | Path) -> tuple[Path, Page, list]:
+    """The output folder, the page of tables experiment ``name`` (its figures drawn into that folder) and
+    the suite runs it reads."""
     names = experiment_tables(name)
     if not names:
         raise BenchError(f"experiment {name} lists no tables")
@@ -171,12 +157,8 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
         raise BenchError(f"bench report --experiment {name}: no finished suite of its tables ({', '.join(names)}) in "
                          f"the store {uri} (run `bench run experiment={name}` first)")
     by_table = {t: table_rows(tracker, runs) for t, runs in suites.items()}
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise BenchError(f"bench report --out {out}: that is a file, not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(out_dir)
     tables = paper_tables(by_table, missing=MISSING)
-    figs = figures(tracker, by_table, out)
     all_runs = [r for runs in suites.values() for r in runs]
     commits = sorted({r.data.tags.get("bench.git_commit", "?")[:12] for r in all_runs})
     presets = sorted({r.data.params.get("preset.name", "?") for r in all_runs})
@@ -188,33 +170,21 @@ def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name:
              f"run shows {MISSING}, a run that did not log the metric n/a. Best in bold, second underlined where the "
              "paper marks both.",
              "Not here: the contrastive-features tables (no contrastive-features method exists in this harness yet)."]
-    md = [f"# The paper's tables and figures ({name})", ""] + [f"- {s}" for s in intro] + [""]
     tex = [f"% bench report --experiment {name}: every table, from the logged runs (commit {', '.join(commits)})"]
-    csv: list[dict[str, Any]] = []
-    blocks = [Block("heading", "Tables")]
     for t in tables:
-        proto = line(t["rows"], t["stat"])
-        md += [f"## {t['title']}", "", f"{t['caption']} (paper label `{t['id']}`)", ""] + markdown_table(t["table"]) + ["", proto, ""]
         tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{tex_escape(t['caption'])}}}",
                 latex_table(t["table"]), f"\\label{{{t['id']}}}", "\\end{table}"]
-        csv += [{"table": t["id"], **r} for r in csv_rows(t["table"])]
-        blocks.append(Block("table", t["title"], t["rows"], t["stat"], table=t["table"], caption=t["caption"]))
-    if figs:
-        blocks.append(Block("heading", "Figures"))
-        md += ["## Figures", ""]
-        for f in figs:
-            blocks.append(Block("figure", f["title"], f["rows"], f["stat"], image=f["path"], caption=f["caption"]))
-            md += [f"### {f['title']}", "", f"![{f['title']}]({Path(f['path']).name})", "", f["caption"], "",
-                   line(f["rows"], f["stat"]), ""]
-    paths = [atomic_write_text(out / "paper.md", "\n".join(md)),
-             atomic_write_text(out / "paper.tex", "\n".join(tex) + "\n"),
-             atomic_write_text(out / "paper.csv", pd.DataFrame(csv).to_csv(index=False))]
-    paths += [Path(f["path"]) for f in figs]
-    paths.append(atomic_write_text(out / "index.html",
-                                   page(f"bench report: the paper's tables ({name})", intro, blocks)))
+    page = Page("paper", f"The paper's tables and figures ({name})", f"bench report: the paper's tables ({name})", intro,
+                [Section("", tables)], f"the paper's tables and figures (experiment={name})",
+                f"bench report --experiment {name}", tex="\n".join(tex) + "\n",
+                csv=[{"table": t["id"], **r} for t in tables for r in csv_rows(t["table"])],
+                figures=figures(tracker, by_table, out))
+    return out, page, all_runs
 
-    paths.insert(-1, manifest(out, f"the paper's tables and figures (experiment={name})", all_runs, paths,
-                              f"bench report --experiment {name}"))
-    attach(tracker, all_runs, paths)
-    return paths
 
+def render_paper(uri: str, out_dir: str | Path, experiment: str = "bench", name: str = "paper") -> list[Path]:
+    """Render the tables experiment ``name``; returns the paths written (``index.html`` last)."""
+    require_store(uri)
+    tracker = Tracker(uri, experiment, fallback=False)
+    out, page, runs = paper_page(tracker, uri, name, out_dir)
+    return write(out, page, tracker, runs)

@@ -1,0 +1,140 @@
+"""The suite page: one suite (or several, or every suite of an experiment) read back from MLflow
+(finished child runs; cells superseded by a resume are left out; several seeds of one cell averaged,
+:mod:`bench.report.select`), its tables (:mod:`bench.report.suite_tables`) and figures, as a
+:class:`~bench.report.page.Page`: ``suite.md``, ``suite.csv`` (every metric of every cell),
+``suite.tex`` (the main table), the figures and ``index.html``."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ..api import BenchError
+from ..tracking import SUITE_TAG, Tracker, resolve_uri
+from . import robustness
+from .figures import STEP_MSE_CAPTION, plot_rte_rre, plot_step_mse
+from .grid import MISSING
+from .page import Page, Section, output_folder, write
+from .runs import cell_rows, require_store
+from .select import label_datasets, merge_seeds, suites_of_experiment
+from .suite_tables import dataset_tables, latex, suite_tables
+
+#: what the paper-style tables' marks and dashes mean
+TABLES_NOTE = ("Best value of each column in bold (floor rows, the references every method must beat, are never "
+               f"marked); {MISSING}: no run of that method on that dataset; n/a: the run did not log that metric. "
+               "Datasets marked simulated in the per-dataset tables below are not real scans.")
+
+
+def load_suites(uri: str | None = None, suites: str = "last", experiment: str = "bench", name: str | None = None):
+    """Several suites as one report: ``suites`` is ``last``, a suite id or ``sweep:<id>`` (every
+    suite of a ``bench run -m`` sweep), or several of them joined by commas; or, with ``name``, the suites
+    that ran ``experiment=<name>`` (the latest of each config and seed). One dataset built with
+    different settings in different suites gets one label per setting; the same cell from
+    several seeds is their mean and std (:mod:`bench.report.select`)."""
+    uri = resolve_uri(uri)
+    require_store(uri)
+    tracker = Tracker(uri, experiment, fallback=False)
+    if name is not None:
+        runs = suites_of_experiment(tracker, name)
+        ids = [r.info.run_id for r in runs]
+    else:
+        ids = []
+        for item in (s.strip() for s in suites.split(",")):
+            if not item:
+                continue
+            if item.startswith("sweep:"):
+                sweep = item.split(":", 1)[1]
+                found = tracker.client.search_runs(
+                    [tracker.experiment_id], order_by=["attributes.start_time ASC"],
+                    filter_string=f"tags.`{SUITE_TAG}` = 'suite' and tags.`bench.sweep` = '{sweep}'")
+                if not found:
+                    raise BenchError(f"bench report --suite {item}: no suite of that sweep in the store {uri}")
+                ids += [r.info.run_id for r in found]
+            else:
+                ids.append(tracker.last_suite("bench report") if item == "last" else item)
+        ids = list(dict.fromkeys(ids))
+        if not ids:
+            raise BenchError(f"bench report --suite {suites!r}: no suite id in it")
+    runs, rows = [], []
+    for sid in ids:
+        run = tracker.get_suite(sid, "bench report --suite ")
+        runs.append(run)
+        rows += [{**r, "suite": sid} for r in cell_rows(tracker, sid)]
+    label_datasets(runs, rows)
+    rows = merge_seeds(rows, explicit=name is None)
+    return tracker, runs, rows
+
+
+def method_order(runs) -> list[str]:
+    """The methods in the order the suites list them."""
+    methods: list[str] = []
+    for r_ in runs:
+        try:
+            methods += [m for m in json.loads(r_.data.params.get("methods", "[]")) if m not in methods]
+        except ValueError:
+            pass
+    return methods
+
+
+def title_of(runs) -> str:
+    return f"Suite {runs[0].info.run_id}" if len(runs) == 1 else f"Suites {', '.join(r_.info.run_id for r_ in runs)}"
+
+
+def suite_lines(runs, rows: list[dict[str, Any]], uri: str) -> list[str]:
+    """One line per suite (what, where, status, seed, preset, commit), then what the columns mean."""
+    params = runs[0].data.params
+    protocol = params.get("rr_protocol", "paper")
+    thr = {"paper": "RTE < 2 m and RRE < 0.6 deg", "geotransformer": "RTE < 2 m and RRE < 5 deg"}.get(protocol, protocol)
+    lines = []
+    for r_ in runs:
+        tags, ps = r_.data.tags, r_.data.params
+        datasets = sorted({row["dataset"] for row in rows
+                           if r_.info.run_id in (row.get("suites") or [row.get("suite", r_.info.run_id)])})
+        lines.append(f"{'suite ' + r_.info.run_id + ' (' + ', '.join(datasets) + '): ' if len(runs) > 1 else ''}"
+                     f"{r_.info.run_name or ''}; store: `{uri}`; status {r_.info.status}; seed {tags.get('bench.seed', '?')}; "
+                     f"preset {ps.get('preset.name', '?')}; commit {tags.get('bench.git_commit', '?')[:12]}")
+    return lines + [
+        f"RR^GT: percentage of test pairs with {thr} ({protocol} protocol).",
+        "Means are over **all** test pairs (a pair a method could not register keeps its error); "
+        "means over registered pairs only are the `*_registered` columns of `suite.csv`.",
+        "^GT: against the dataset's ground truth; ^T: against the teacher (the algorithm a NAR model was trained on, "
+        "on the same pairs); MSE^t: per-step error of a model's trajectory against the teacher's.",
+    ]
+
+
+def figures(tracker, runs, rows: list[dict[str, Any]], out: Path) -> list[dict[str, Any]]:
+    """The suite's figures, drawn into ``out``: ``[{"path", "title", "caption", "rows", "stat"}]``."""
+    made: list[dict[str, Any]] = []
+    done = [r for r in rows if r["status"] == "FINISHED"]
+    p = plot_rte_rre(rows, out / "rte_rre.png")
+    if p is not None:
+        made.append({"path": p, "title": "RTE and RRE per method and dataset", "rows": done,
+                     "stat": "means over all test pairs", "caption": "RTE^GT (m, top) and RRE^GT (deg, bottom), "
+                     "mean over all test pairs, one bar per dataset; log axis."})
+    p, step_rows = plot_step_mse(tracker, rows, out / "step_mse.png")
+    if p is not None:
+        made.append({"path": p, "title": "Per-step error against the teacher, MSE^t", "rows": step_rows,
+                     "stat": "every model step of every test pair", "caption": STEP_MSE_CAPTION})
+    return made + robustness.figures(tracker, rows, out, method_order(runs))
+
+
+def render_suite(uri: str | None = None, suite: str = "last", out_dir: str | Path = "reports",
+                 experiment: str = "bench", name: str | None = None) -> list[Path]:
+    """Render the suites ``suite`` (or those that ran ``experiment=<name>``) into ``out_dir``; returns the
+    paths written (``index.html`` last)."""
+    uri = resolve_uri(uri)
+    tracker, runs, rows = load_suites(uri, suite, experiment, name)
+    if not rows:
+        raise BenchError(f"suite {runs[0].info.run_id} has no cells to report")
+    out = output_folder(out_dir)
+    methods = method_order(runs)
+    title = title_of(runs)
+    page = Page("suite", title, f"bench report: {title}" if len(runs) <= 3 else f"bench report: {len(runs)} suites",
+                suite_lines(runs, rows, uri),
+                [Section("Paper-style tables", suite_tables(rows, methods), TABLES_NOTE),
+                 Section("Per dataset", dataset_tables(rows, methods))],
+                title, "bench report " + (f"--experiment {name}" if name else
+                                          f"--runs {','.join(r.info.run_id for r in runs)}"),
+                tex=latex(rows), csv=[{k: v for k, v in r.items() if k not in ("data_setting", "method_cfg")} for r in rows],
+                figures=figures(tracker, runs, rows, out))
+    return write(out, page, tracker, runs)
