@@ -371,3 +371,71 @@ def test_values_are_formatted_as_the_other_tables(value, text):
                                            row("naricp_p2pv2", gt__rte_m=1.0, gt__rre_deg=1.0)]}))["tab:y_good"]
     assert t["table"]["body"][0][1][0] == text
 
+
+PLUGIN = '''
+from bench.methods.floors.identity import Identity
+
+
+class MyNar(Identity):
+    """A NAR model from outside bench (for the report: only its description matters)."""
+
+
+class MyBaseline(Identity):
+    """A learned baseline from outside bench."""
+
+
+class MyFloor(Identity):
+    """A floor from outside bench; it logs kind "learned", its description says floor."""
+    kind = "learned"
+'''
+DESCRIBED = {"my_nar": "describe: {label: NAR-Mine, group: nar, order: 115}\nalgorithm: p2p_icp\nhints: P12\nplus: false\n",
+             "my_baseline": "describe: {label: Mine (learned), group: learned, order: 405}\n",
+             "my_floor": "describe: {group: floor, order: 35}\n"}
+
+
+@pytest.fixture
+def described_plugins(tmp_path, monkeypatch):
+    """Three plugin methods (entry points), each with a ``describe:`` block in the YAML beside its module."""
+    from bench import registry
+
+    (tmp_path / "described_plugin.py").write_text(PLUGIN)
+    for name, text in DESCRIBED.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "_entry_points", lambda: {"my_nar": "described_plugin:MyNar",
+                                                            "my_baseline": "described_plugin:MyBaseline",
+                                                            "my_floor": "described_plugin:MyFloor"})
+
+
+def test_a_described_plugin_appears_in_its_group_and_place_of_every_table(described_plugins):
+    """No report code names the plugins: their YAML's describe block puts them in place."""
+    mine = row("my_nar", gt__rte_m=0.5, gt__rre_deg=1.0, teacher__rte_m=0.1, teacher__rre_deg=0.2)
+    mine.update(kind="learned", teacher="p2p_icp", method_cfg={})  # its settings: from its YAML
+    tabs = by_id(paper_tables({"algorithms": algorithms() + [mine]}))
+    assert labels(tabs["tab:y_good"]) == ["identity", "constant_motion", "descriptor_match", "P2P-ICP", "NAR-P2Pv1",
+                                          "NAR-Mine", "NAR-P2Pv2", "P2L-ICP", "NAR-P2L", "G-ICP", "NAR-GICP"]
+    assert tabs["tab:y_good"]["table"]["sections"] == [3, 7, 9]  # in P2P-ICP's group
+    assert labels(tabs["tab:y_icp_rte_rre"]) == ["NAR-P2Pv1", "NAR-Mine", "NAR-P2Pv2", "NAR-P2L", "NAR-GICP"]
+    assert column(tabs["tab:y_icp_rte_rre"], "synthetic RTE")[1] == ("0.100", "best")
+
+    floor = row("my_floor", "street_sim@10", gt__rte_m=0.001, gt__rre_deg=0.001, gt__rr=100.0)
+    floor["kind"] = "learned"  # as it logs it; its description wins
+    base = row("my_baseline", "street_sim@10", gt__rte_m=0.2, gt__rre_deg=0.3, gt__rr=99.0, time__s_per_pair=0.05,
+               model__params=1e4)
+    base["kind"] = "learned"
+    bench = by_id(paper_tables({"benchmarks": benchmark_rows() + [floor, base]}))
+    t = bench["tab:benchmarks"]
+    assert labels(t) == ["identity", "my_floor", "P2P-ICP", "GeoTransformer (lite)", "Mine (learned)",
+                         "Predator (lite)", "DiffICP", "DGR", "DCP", "NAR-P2Pv2+", "NAR-GICP+"]
+    assert t["table"]["sections"] == [2, 3, 9]
+    assert column(t, "street_sim @ 10 m RTE")[1] == ("0.001", False)  # a floor: never marked, though lowest
+    r = bench["tab:learned_runtime_params_transposed"]
+    assert r["table"]["groups"] == [("", 1), ("Learned baselines", 6), ("NAR-*ICP", 2)]
+    assert r["table"]["header"][2] == "Mine (learned)" and r["table"]["body"][1][2] == ("10,000", "best")
+    md = "\n".join(markdown_table(t["table"]))
+    assert "| my_floor | 0.001 |" in md and "| Mine (learned) | 0.200 |" in md
+
+    suite = next(e for e in suite_tables([floor, base, row("p2p_icp", "street_sim@10", gt__rte_m=0.5)],
+                                         ["my_floor", "my_baseline", "p2p_icp"]) if e["title"].startswith("Registration against"))
+    assert suite["table"]["body"][0][1] == ("0.001", False)  # the suite page's floor rule is the same one
+    assert suite["table"]["body"][1][1] == ("0.200", "best")
