@@ -30,13 +30,16 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from ..config import described
+
 #: the paper's Table I teacher rows: (RTE m, RRE deg) per column
 PAPER: dict[str, dict[str, tuple[float, float]]] = {
     "p2p_icp": {"synthetic": (0.859, 1.654), "1.6": (0.402, 0.800), "11.3": (1.003, 2.007), "24": (0.934, 1.912)},
     "p2l_icp": {"synthetic": (0.986, 2.092), "1.6": (0.446, 0.993), "11.3": (1.147, 2.043), "24": (1.032, 2.050)},
     "g_icp": {"synthetic": (0.901, 2.063), "1.6": (0.518, 1.232), "11.3": (1.022, 2.168), "24": (0.944, 1.981)},
 }
-TEACHERS = ("p2p_icp", "p2l_icp", "g_icp")
+#: the registry's teachers (as their config files describe them) that the paper has a Table I row of
+TEACHERS = tuple(t for t in described("teacher") if t in PAPER)
 #: the stability limit the calibrated point-to-plane teacher uses
 P2L_STABILITY = 100.0
 #: the teacher settings of the calibrated paper regime on object centroids (reports/calibration.md): a 6 m

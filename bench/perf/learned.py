@@ -23,8 +23,13 @@ import json
 import os
 import time
 
-LEARNED = ("naricp_p2pv1_plus", "naricp_p2pv2_plus", "naricp_p2l_plus", "naricp_gicp_plus",
-           "dcp", "difficp", "dgr", "geotransformer_lite", "predator_lite")
+
+def learned_methods() -> list[str]:
+    """The NAR models trained with the ground-truth step (the paper's runtime rows) and the learned
+    baselines, as their config files describe them (``describe: {group: ...}``)."""
+    from bench.config import described, method_config
+
+    return [m for m in described("nar") if method_config(m).get("plus")] + described("learned")
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -34,7 +39,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--batch", type=int, default=1, help="pairs per register call (the paper: one)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--methods", nargs="*", default=list(LEARNED))
+    ap.add_argument("--methods", nargs="*", default=learned_methods())
     ap.add_argument("--profile", type=int, default=5, metavar="K",
                     help="for each NAR model, the K operators that take most of one register call (0: off)")
     a = ap.parse_args(argv)
