@@ -9,7 +9,9 @@ import pytest
 
 from bench.report.html import _table
 from bench.report.paper import paper_tables
-from bench.report.tables import _fmt, csv_rows, latex_table, markdown_table, table
+from bench.report.grid import fmt_value
+from bench.report.suite_tables import suite_tables
+from bench.report.text import csv_rows, latex_table, markdown_table
 
 M = "\u2014"
 NAR_CFG = {
@@ -109,7 +111,7 @@ def test_numbers_shown_equal_the_input_rows():
     for parts in t["table"]["body"]:
         m = names[parts[0][0]]
         shown = [s for s, _ in parts[1:]]
-        want = [_fmt(cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
+        want = [fmt_value(cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
         assert shown == want
     assert {id(r) for r in t["rows"]} == {id(r) for r in rows}
 
@@ -130,7 +132,7 @@ def test_y_icp_best_second_and_ties():
     assert labels(t) == ["NAR-P2Pv1", "NAR-P2Pv2", "NAR-P2L", "NAR-GICP"]
     assert [m for _, m in column(t, "synthetic RTE")] == ["best", "second", "best", False]
     assert [m for _, m in column(t, "synthetic RRE")] == ["best", "second", False, False]
-    assert [s for s, _ in column(t, "street_sim @ 11.3 m RTE")] == [_fmt(v + 1) for v in RTE_T.values()]
+    assert [s for s, _ in column(t, "street_sim @ 11.3 m RTE")] == [fmt_value(v + 1) for v in RTE_T.values()]
 
 
 def test_mse_pred_is_times_100_and_scores_in_the_papers_order():
@@ -158,7 +160,7 @@ def test_terminations_pair_nar_clrs_with_naricp_p2pv2():
     t = by_id(paper_tables({"termination": termination_rows()}))["tab:terminations"]
     assert labels(t) == ["NAR-P2Pv2"]  # NAR-P2Pv1 has no last twin here: not shown
     assert t["table"]["header"] == ["Method", "last", "stop"]
-    assert t["table"]["body"][0][1:] == [(_fmt(0.05), False), (_fmt(0.02), "best")]
+    assert t["table"]["body"][0][1:] == [(fmt_value(0.05), False), (fmt_value(0.02), "best")]
     assert "nar_clrs" in t["caption"]
 
 
@@ -288,7 +290,7 @@ def test_ablation_model_rows_are_processors_in_the_papers_order():
     assert t["table"]["groups"] == [("", 1), ("NAR-P2Pv2+", 3), ("NAR-P2Pv2", 3)]
     assert t["table"]["header"] == ["Processor", "MSE^GT", "F1^GT", "A^GT", "MSE^T", "F1^T", "A^T"]
     mpnn = t["table"]["body"][4]  # mpnn came first: i = 0, MSE^GT = mean(0.01, 0.02, 0.03)
-    assert mpnn[1] == (_fmt(0.02), "best") and mpnn[4] == (_fmt(0.01), "best")
+    assert mpnn[1] == (fmt_value(0.02), "best") and mpnn[4] == (fmt_value(0.01), "best")
     assert "second" not in {m for parts in t["table"]["body"] for _, m in parts}  # the paper bolds only
     assert {m for _, m in column(t, "NAR-P2Pv2 F1^T")} == {"best"}  # all tied: all bold, as the paper's ties
     assert all(m == "best" or m is False for _, m in column(t, "NAR-P2Pv2+ A^GT"))
@@ -350,11 +352,15 @@ def test_markdown_latex_html_csv_carry_the_marks():
         {"ablation_hints": ablation_rows("hints", ["P2", "P12"])}))["tab:ablation_hints"]["table"]))
 
 
-def test_the_old_boolean_tables_still_render():
+def test_the_suite_tables_are_built_and_marked_as_the_papers():
+    """The suite page's wide tables go through the same grid: a flat header, the best marked, floors never."""
     rows = [row("identity", gt__rte_m=0.1), row("p2p_icp", gt__rte_m=0.5), row("dcp", gt__rte_m=0.3)]
-    t = table(rows, [("RTE", "gt/rte_m")], True, ["identity", "p2p_icp", "dcp"], ["synthetic"])
-    assert t["body"][2] == [("dcp", False), ("0.300", True)] and t["body"][0][1] == ("0.100", False)
-    assert markdown_table(t)[-1] == "| dcp | **0.300** |"
+    t = next(e for e in suite_tables(rows, ["identity", "p2p_icp", "dcp"]) if e["title"].startswith("Registration "
+                                                                                                      "against"))
+    t = t["table"]
+    assert t["header"] == ["method", "synthetic RTE", "synthetic RRE"] and t["groups"] == []
+    assert t["body"][2][:2] == [("dcp", False), ("0.300", "best")] and t["body"][0][1] == ("0.100", False)
+    assert markdown_table(t)[-1] == "| dcp | **0.300** | n/a |"
     assert '<td class="best">0.300</td>' in _table(t) and "colspan" not in _table(t)
     assert "\\textbf{0.300}" in latex_table(t)
 
@@ -364,3 +370,72 @@ def test_values_are_formatted_as_the_other_tables(value, text):
     t = by_id(paper_tables({"algorithms": [row("p2p_icp", gt__rte_m=value, gt__rre_deg=value),
                                            row("naricp_p2pv2", gt__rte_m=1.0, gt__rre_deg=1.0)]}))["tab:y_good"]
     assert t["table"]["body"][0][1][0] == text
+
+
+PLUGIN = '''
+from bench.methods.floors.identity import Identity
+
+
+class MyNar(Identity):
+    """A NAR model from outside bench (for the report: only its description matters)."""
+
+
+class MyBaseline(Identity):
+    """A learned baseline from outside bench."""
+
+
+class MyFloor(Identity):
+    """A floor from outside bench; it logs kind "learned", its description says floor."""
+    kind = "learned"
+'''
+DESCRIBED = {"my_nar": "describe: {label: NAR-Mine, group: nar, order: 115}\nalgorithm: p2p_icp\nhints: P12\nplus: false\n",
+             "my_baseline": "describe: {label: Mine (learned), group: learned, order: 405}\n",
+             "my_floor": "describe: {group: floor, order: 35}\n"}
+
+
+@pytest.fixture
+def described_plugins(tmp_path, monkeypatch):
+    """Three plugin methods (entry points), each with a ``describe:`` block in the YAML beside its module."""
+    from bench import registry
+
+    (tmp_path / "described_plugin.py").write_text(PLUGIN)
+    for name, text in DESCRIBED.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "_entry_points", lambda: {"my_nar": "described_plugin:MyNar",
+                                                            "my_baseline": "described_plugin:MyBaseline",
+                                                            "my_floor": "described_plugin:MyFloor"})
+
+
+def test_a_described_plugin_appears_in_its_group_and_place_of_every_table(described_plugins):
+    """No report code names the plugins: their YAML's describe block puts them in place."""
+    mine = row("my_nar", gt__rte_m=0.5, gt__rre_deg=1.0, teacher__rte_m=0.1, teacher__rre_deg=0.2)
+    mine.update(kind="learned", teacher="p2p_icp", method_cfg={})  # its settings: from its YAML
+    tabs = by_id(paper_tables({"algorithms": algorithms() + [mine]}))
+    assert labels(tabs["tab:y_good"]) == ["identity", "constant_motion", "descriptor_match", "P2P-ICP", "NAR-P2Pv1",
+                                          "NAR-Mine", "NAR-P2Pv2", "P2L-ICP", "NAR-P2L", "G-ICP", "NAR-GICP"]
+    assert tabs["tab:y_good"]["table"]["sections"] == [3, 7, 9]  # in P2P-ICP's group
+    assert labels(tabs["tab:y_icp_rte_rre"]) == ["NAR-P2Pv1", "NAR-Mine", "NAR-P2Pv2", "NAR-P2L", "NAR-GICP"]
+    assert column(tabs["tab:y_icp_rte_rre"], "synthetic RTE")[1] == ("0.100", "best")
+
+    floor = row("my_floor", "street_sim@10", gt__rte_m=0.001, gt__rre_deg=0.001, gt__rr=100.0)
+    floor["kind"] = "learned"  # as it logs it; its description wins
+    base = row("my_baseline", "street_sim@10", gt__rte_m=0.2, gt__rre_deg=0.3, gt__rr=99.0, time__s_per_pair=0.05,
+               model__params=1e4)
+    base["kind"] = "learned"
+    bench = by_id(paper_tables({"benchmarks": benchmark_rows() + [floor, base]}))
+    t = bench["tab:benchmarks"]
+    assert labels(t) == ["identity", "my_floor", "P2P-ICP", "GeoTransformer (lite)", "Mine (learned)",
+                         "Predator (lite)", "DiffICP", "DGR", "DCP", "NAR-P2Pv2+", "NAR-GICP+"]
+    assert t["table"]["sections"] == [2, 3, 9]
+    assert column(t, "street_sim @ 10 m RTE")[1] == ("0.001", False)  # a floor: never marked, though lowest
+    r = bench["tab:learned_runtime_params_transposed"]
+    assert r["table"]["groups"] == [("", 1), ("Learned baselines", 6), ("NAR-*ICP", 2)]
+    assert r["table"]["header"][2] == "Mine (learned)" and r["table"]["body"][1][2] == ("10,000", "best")
+    md = "\n".join(markdown_table(t["table"]))
+    assert "| my_floor | 0.001 |" in md and "| Mine (learned) | 0.200 |" in md
+
+    suite = next(e for e in suite_tables([floor, base, row("p2p_icp", "street_sim@10", gt__rte_m=0.5)],
+                                         ["my_floor", "my_baseline", "p2p_icp"]) if e["title"].startswith("Registration against"))
+    assert suite["table"]["body"][0][1] == ("0.001", False)  # the suite page's floor rule is the same one
+    assert suite["table"]["body"][1][1] == ("0.200", "best")
