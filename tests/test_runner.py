@@ -92,6 +92,30 @@ def test_failing_pair_and_crashing_method(tmp_path, monkeypatch):
     assert "RUNNING" not in statuses
 
 
+class _NeedsExtra(Method):
+    kind = "classical"
+    name = "needs_extra"
+
+    @staticmethod
+    def unavailable() -> str:
+        return "unavailable: frob not installed (pip install -e '.[frob]')"
+
+    def register(self, batch):  # pragma: no cover - never reached
+        raise AssertionError("an unavailable method must not run")
+
+
+def test_an_unavailable_method_fails_its_cells_with_the_install_line_and_the_suite_goes_on(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, "needs_extra", f"{__name__}:_NeedsExtra")
+    import bench.config as C
+
+    real = C._load_group
+    monkeypatch.setattr(C, "_load_group", lambda g, n, p, o: {} if n == "needs_extra" else real(g, n, p, o))
+    out = run(_cfg(tmp_path, "methods=[needs_extra,identity]"))
+    err = out["results"]["needs_extra"]["synthetic"]["error"]
+    assert "frob not installed" in err and "pip install" in err and "AssertionError" not in err
+    assert "gt/rte_m" in out["results"]["identity"]["synthetic"]
+
+
 def test_user_mistakes_write_nothing(tmp_path):
     with pytest.raises(BenchError, match="did you mean|Did you mean"):
         run(_cfg(tmp_path, "methods=[o3d_gcip]"))

@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 from .. import metrics as M
 from .. import registry
-from ..api import FitContext, Registration, Trainable
+from ..api import BenchError, FitContext, Registration, Trainable
 from ..checkpoint import save_checkpoint
 from ..config import method_config
 from ..data import PairSet, Splits
@@ -92,6 +92,9 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                                  "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
                                 params)
     try:
+        why = getattr(spec.cls, "unavailable", lambda: "")()  # an optional extra that is not installed
+        if why:
+            raise BenchError(f"method {spec.name!r}: {why}")
         method = registry.build(spec.base, spec.cfg)
         method.name = spec.name
         tracker.set_tags(run_id, {"bench.prepares": method.prepares})
