@@ -129,7 +129,9 @@ class Registration:
         trace: optional per-step moved source, ``(B, T, N, 3)``: after each ICP
             iteration (teachers) or each transform-phase processor step (NAR models).
         trace_steps: ``(B,)`` valid length of ``trace`` per pair (None: ``steps``).
-        seconds: wall-clock seconds the method spent on the whole batch.
+        seconds: wall-clock seconds of the whole batch, measured by the runner around
+            ``register`` (:func:`bench.runner.evaluate.evaluate`), one clock for every
+            method; a method leaves it None.
         pair_seconds: ``(B,)`` optional seconds per pair, where a method times pairs one
             by one (the runner otherwise divides the batch's time by its size).
         info: free-form diagnostics (never used by metrics).

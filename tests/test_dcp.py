@@ -249,7 +249,6 @@ def test_bad_pairs_give_identity_not_ok_and_leave_the_others(trained):
     assert out.ok.tolist() == [bool(ref.ok[0]), False, False]
     assert torch.equal(out.T_tgt_src[1:], torch.eye(4).expand(2, 4, 4))
     assert torch.allclose(out.T_tgt_src[0], ref.T_tgt_src[0], atol=1e-6)
-    assert out.seconds is not None and out.seconds >= 0
     R = out.T_tgt_src[:, :3, :3]
     assert torch.allclose(torch.det(R), torch.ones(3), atol=1e-5)
 

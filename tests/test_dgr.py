@@ -200,7 +200,6 @@ def test_bad_pairs_give_identity_and_ok_false_without_touching_the_others():
     assert reg.ok.tolist()[1:3] == [False, False] and torch.isfinite(reg.T_tgt_src).all() and _proper(reg.T_tgt_src)
     assert torch.equal(reg.T_tgt_src[1], torch.eye(4)) and torch.equal(reg.T_tgt_src[2], torch.eye(4))
     assert torch.allclose(reg.T_tgt_src[[0, 3]], ref.T_tgt_src, atol=1e-6)
-    assert reg.seconds is not None and reg.seconds > 0
 
 
 def test_paper_preset_builds_a_larger_model():

@@ -194,7 +194,6 @@ def test_a_bad_pair_gets_the_identity_and_the_others_are_registered():
     assert reg.ok.tolist() == [False, False, True]
     assert torch.equal(reg.T_tgt_src[:2], torch.eye(4).expand(2, 4, 4))
     assert torch.allclose(reg.T_tgt_src[2], T[2], atol=1e-5)
-    assert reg.seconds is not None and reg.seconds >= 0
 
 
 def test_paper_preset_is_about_25k_parameters():

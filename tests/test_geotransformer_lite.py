@@ -162,7 +162,7 @@ def test_a_bad_pair_gets_the_identity_and_the_others_are_registered(overfit):
     src[2] = 5.0  # degenerate: one point repeated
     reg = m.register(b.replace(src=src))
     T = reg.T_tgt_src
-    assert torch.isfinite(T).all() and reg.seconds is not None and reg.seconds > 0
+    assert torch.isfinite(T).all()
     assert not reg.ok[1] and torch.equal(T[1], torch.eye(4))
     assert reg.ok[0] and reg.ok[3] and float(M.rte_m(T[[0, 3]], b.T_gt[[0, 3]]).max()) < 0.01
     assert torch.allclose(torch.det(T[:, :3, :3]), torch.ones(4), atol=1e-5)

@@ -142,7 +142,6 @@ def test_overfits_four_pairs_and_recovers_their_transforms():
     reg = m.register(pairs.batch(slice(0, 4)))
     rte, rre = _errors(reg.T_tgt_src, pairs.T_gt)
     assert bool(reg.ok.all()) and float(rte.max()) < 0.01 and float(rre.max()) < 0.1, (rte, rre)
-    assert reg.seconds is not None and reg.seconds > 0
 
 
 @pytest.fixture(scope="module")

@@ -48,6 +48,35 @@ def test_same_seed_same_metrics(tmp_path):
     assert strip(a) != strip(c)
 
 
+def test_the_runner_owns_the_clock():
+    """Methods leave ``Registration.seconds`` None; ``evaluate`` times each batch around ``register``
+    and gives each pair its share, or the method's own per-pair times where it measured them."""
+    import time
+
+    import torch
+
+    from bench import geometry as G
+    from bench.data.synthetic import DEFAULTS, make_split
+    from bench.runner.evaluate import evaluate
+
+    class Slow(Method):
+        def register(self, batch):
+            time.sleep(0.02)
+            return Registration(T_tgt_src=G.identity(batch.batch_size))
+
+    class PerPair(Slow):
+        def register(self, batch):
+            return Registration(T_tgt_src=G.identity(batch.batch_size),
+                                pair_seconds=torch.full((batch.batch_size,), 5.0, dtype=torch.float64))
+
+    test = make_split(dict(DEFAULTS, num_points=8), 6, 0, "test")
+    ev = evaluate(Slow(), test, batch_size=3, progress=False)
+    assert ev.seconds >= 0.04 and ev.pair_seconds.shape == (6,) and bool((ev.pair_seconds >= 0.02 / 3).all())
+    assert ev.info["timing"] == ["batch / size"] * 6
+    ev = evaluate(PerPair(), test, batch_size=3, progress=False)
+    assert ev.pair_seconds.tolist() == [5.0] * 6 and ev.info["timing"] == ["per pair"] * 6
+
+
 class _Flaky(Method):
     """Raises on the pair with id ending 00002, returns NaN on 00003, else the truth."""
 

@@ -51,7 +51,6 @@ class PairwiseMethod(Method):
         raise NotImplementedError
 
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         sm, tm = batch.masks()
         B = batch.batch_size
         T = np.tile(np.eye(4), (B, 1, 1))
@@ -66,5 +65,5 @@ class PairwiseMethod(Method):
                 ok[b] = False
             each[b] = time.perf_counter() - t_b
         return Registration(T_tgt_src=torch.as_tensor(T, dtype=batch.src.dtype, device=batch.device),
-                            ok=torch.as_tensor(ok, device=batch.device), seconds=time.perf_counter() - t0,
+                            ok=torch.as_tensor(ok, device=batch.device),
                             pair_seconds=torch.as_tensor(each))

@@ -18,7 +18,6 @@ training augmentation (``augment_*``) and a weight on the loss's rotation term
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -178,7 +177,6 @@ class DCP(LearnedMethod):
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         model = self.require_model()
         b = self.prepare_batch(batch)
         dtype = next(model.parameters()).dtype
@@ -194,4 +192,4 @@ class DCP(LearnedMethod):
         sm = b.masks()[0]
         moved = G.apply_transform(T, torch.where(sm[..., None], torch.nan_to_num(b.src), torch.zeros_like(b.src)))
         return Registration(T_tgt_src=T, ok=ok, src_final=moved,
-                            steps=steps, seconds=time.perf_counter() - t0)
+                            steps=steps)

@@ -25,7 +25,6 @@ downsampling, exact duplicates counted once; the transform is returned in metres
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -224,7 +223,6 @@ class DGR(LearnedMethod):
 
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         model = self.require_model()
         b = self.prepare_batch(batch)
         dtype = batch.src.dtype if batch.src.is_floating_point() else torch.float32
@@ -242,5 +240,5 @@ class DGR(LearnedMethod):
                 oks.append(oki)
             T, ok, info = torch.cat(Ts), torch.cat(oks), {"errors": errors}
         adj = info.pop("adj", None)
-        return Registration(T_tgt_src=T.to(dtype), ok=ok, adj=adj, seconds=time.perf_counter() - t0, info=info)
+        return Registration(T_tgt_src=T.to(dtype), ok=ok, adj=adj, info=info)
 

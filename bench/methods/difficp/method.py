@@ -41,7 +41,6 @@ Adapted (the paper only says "normalised input point clouds"):
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -226,7 +225,6 @@ class DiffICP(LearnedMethod):
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         model = self.require_model()
         model.eval()
         b = self.prepare_batch(batch)
@@ -236,5 +234,5 @@ class DiffICP(LearnedMethod):
                       tgt_feat=None if b.tgt_feat is None else b.tgt_feat.to(dtype))
         out = self.forward(model, b)
         P = out["log_p"].exp() * out["conf"][..., None]
-        return Registration(T_tgt_src=out["T"], ok=out["ok"], adj=P, seconds=time.perf_counter() - t0,
+        return Registration(T_tgt_src=out["T"], ok=out["ok"], adj=P,
                             info={"temperature": float(model.temperature())})

@@ -5,7 +5,6 @@ dataset's motion prior alone explains (a sensor driving forward moves about the 
 way between scans)."""
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -44,10 +43,8 @@ class ConstantMotion(Trainable):
     def register(self, batch: PairBatch) -> Registration:
         if self.T is None:
             raise RuntimeError(f"{self.name}: register before fit/load_state_dict")
-        t0 = time.perf_counter()
         T = self.T.to(batch.src.dtype).to(batch.device).expand(batch.batch_size, 4, 4).clone()
-        return Registration(T_tgt_src=T, steps=torch.zeros(batch.batch_size, dtype=torch.long),
-                            seconds=time.perf_counter() - t0)
+        return Registration(T_tgt_src=T, steps=torch.zeros(batch.batch_size, dtype=torch.long))
 
     def num_parameters(self) -> int:
         """The fitted numbers: the 3x4 ``[R | t]`` of the mean motion."""

@@ -6,7 +6,6 @@ then one weighted Procrustes over all matches. Beside a NAR model trained with t
 options it says what the descriptors give with no learning at all."""
 from __future__ import annotations
 
-import time
 
 import torch
 
@@ -28,7 +27,6 @@ class DescriptorMatch(Method):
     def register(self, batch: PairBatch) -> Registration:
         from ..naricp.graph import shape_descriptor
 
-        t0 = time.perf_counter()
         sm, tm = batch.masks()
         src, tgt = torch.nan_to_num(batch.src), torch.nan_to_num(batch.tgt)
         one = torch.ones(batch.batch_size, dtype=src.dtype, device=src.device)
@@ -38,5 +36,4 @@ class DescriptorMatch(Method):
         matched = torch.gather(tgt, 1, j[..., None].expand(-1, -1, 3))
         T, ok = procrustes(src, matched, sm.to(src.dtype))
         finite = torch.isfinite(batch.src).flatten(1).all(1) & torch.isfinite(batch.tgt).flatten(1).all(1)
-        return Registration(T_tgt_src=T, ok=ok & finite, steps=torch.zeros(batch.batch_size, dtype=torch.long),
-                            seconds=time.perf_counter() - t0)
+        return Registration(T_tgt_src=T, ok=ok & finite, steps=torch.zeros(batch.batch_size, dtype=torch.long))

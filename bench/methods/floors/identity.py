@@ -1,8 +1,6 @@
 """The floor row: every method must beat the identity transform."""
 from __future__ import annotations
 
-import time
-
 from ... import geometry as G
 from ...api import Method, PairBatch, Registration
 
@@ -13,7 +11,5 @@ class Identity(Method):
     prepares = "nothing to prepare: returns the identity"
 
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         T = G.identity(batch.batch_size, batch.src.dtype, batch.device)
-        return Registration(T_tgt_src=T, steps=batch.src.new_zeros(batch.batch_size).long(),
-                            seconds=time.perf_counter() - t0)
+        return Registration(T_tgt_src=T, steps=batch.src.new_zeros(batch.batch_size).long())

@@ -23,7 +23,6 @@ Units: ``sigma_d`` is in units of the cloud's RMS radius when ``embed_units: nor
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -172,7 +171,6 @@ class GeoTransformerLite(LearnedMethod):
 
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         model = self.require_model()
         model.eval()
         b = self.prepare_batch(batch)
@@ -209,5 +207,5 @@ class GeoTransformerLite(LearnedMethod):
         T = torch.where(use_fb[:, None, None], T_fb, T)
         ok = torch.where(use_fb, ok_fb, ok) & proper_rotation(T) & good
         T = torch.where(ok[:, None, None], T, G.identity(B, dtype=T.dtype, device=T.device))
-        return Registration(T_tgt_src=T.to(dtype), ok=ok, adj=plan.to(dtype), seconds=time.perf_counter() - t0,
+        return Registration(T_tgt_src=T.to(dtype), ok=ok, adj=plan.to(dtype),
                             info={"matches": n_conf, "fallback": use_fb, "forward_failed": failed})

@@ -22,7 +22,6 @@ optimiser, SGD with momentum 0.98, cosine decay.
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import torch
@@ -241,7 +240,6 @@ class PredatorLite(LearnedMethod):
 
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         model = self.require_model()
         model.eval()
         batch = self.prepare_batch(batch)
@@ -259,7 +257,7 @@ class PredatorLite(LearnedMethod):
                     o, n = torch.zeros(1, dtype=torch.bool, device=batch.device), torch.zeros(1, dtype=torch.long)
                 Ts.append(t), oks.append(o), ns.append(n.to(batch.device))
             T, ok, n_corr = torch.cat(Ts), torch.cat(oks), torch.cat(ns)
-        return Registration(T_tgt_src=T, ok=ok, seconds=time.perf_counter() - t0,
+        return Registration(T_tgt_src=T, ok=ok,
                             info={"correspondences": n_corr.tolist(), "estimator": "weighted Procrustes + IRLS",
                                   "pair_by_pair_fallback": fallback})
 

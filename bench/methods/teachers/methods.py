@@ -13,7 +13,6 @@ tree (:data:`bench.geometry.KDTREE_ABOVE`). Object-level pairs run exactly as be
 """
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -71,13 +70,12 @@ class TeacherMethod(Method):
         return tr.T_final[0], not bool(tr.degenerate[0]), int(tr.iterations[0])
 
     def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
         out_dev, dtype = batch.device, batch.src.dtype
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
         sm_all, tm_all = batch.masks()
         large = [b for b in range(B) if self.prep.is_large(int(sm_all[b].sum()), int(tm_all[b].sum()))]
         if large:
-            return self._register_scans(batch, large, t0)
+            return self._register_scans(batch, large)
         bad = sorted({b for b, _ in batch_problems(batch)})
         good = [b for b in range(B) if b not in set(bad)]
         T = torch.eye(4, dtype=dtype, device=out_dev).repeat(B, 1, 1)
@@ -105,10 +103,9 @@ class TeacherMethod(Method):
             if moved.shape[1] < H - 1:
                 trace[idx, moved.shape[1]:] = moved[:, -1:]
         return Registration(T_tgt_src=T, ok=ok, src_final=src_final, adj=adj, steps=steps, trace=trace,
-                            seconds=time.perf_counter() - t0,
                             info={"teacher": self.cfg.to_dict(), "skipped_pairs": bad})
 
-    def _register_scans(self, batch: PairBatch, large: list[int], t0: float) -> Registration:
+    def _register_scans(self, batch: PairBatch, large: list[int]) -> Registration:
         """A batch holding scans: pair by pair (large pairs prepared, the others as given), with
         no dense correspondences or per-point trace (a scan's would not fit in memory)."""
         from ...api import InputError
@@ -138,7 +135,6 @@ class TeacherMethod(Method):
         dev = batch.device
         T = T.to(dev)
         return Registration(T_tgt_src=T, ok=ok.to(dev), src_final=apply_transform(T, batch.src), steps=steps.to(dev),
-                            seconds=time.perf_counter() - t0,
                             info={"teacher": self.cfg.to_dict(), "skipped_pairs": sorted(bad), "prepared_pairs": large})
 
 
