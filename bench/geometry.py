@@ -210,6 +210,34 @@ def robust_procrustes(
     return T, ok
 
 
+def regularized_procrustes(src: Tensor, tgt: Tensor, weights: Tensor, reg: float) -> tuple[Tensor, Tensor]:
+    """:func:`procrustes` of ``src``/``tgt (B, K, 3)`` with weights ``weights (B, K)`` and a Tikhonov term
+    ``reg * (weighted mean squared radius of src / 3) * I`` added to the weighted cross-covariance ``H``,
+    through six virtual pairs ``mu_s +- a e_k -> mu_t +- a e_k`` of total weight ``3 reg`` times the
+    weight sum (the weighted centroids stay where they are). Near-degenerate matches (a line) then
+    still give a proper, finite rotation."""
+    wsum = weights.sum(1, keepdim=True)
+    wn = weights / wsum.clamp_min(1e-12)
+    mu_s = (wn[..., None] * src).sum(1, keepdim=True)  # (B, 1, 3)
+    mu_t = (wn[..., None] * tgt).sum(1, keepdim=True)
+    a = ((wn * (src - mu_s).square().sum(-1)).sum(1) / 3).sqrt()[:, None, None]  # (B, 1, 1)
+    eye = torch.eye(3, dtype=src.dtype, device=src.device)
+    offs = torch.cat([eye, -eye])[None] * a  # (B, 6, 3)
+    vs, vt = mu_s + offs, mu_t + offs
+    wv = (reg * wsum / 2).expand(-1, 6)
+    return procrustes(torch.cat([src, vs], 1), torch.cat([tgt, vt], 1), torch.cat([weights, wv], 1))
+
+
+def is_proper_rotation(T: Tensor, tol: float = 1e-3) -> Tensor:
+    """``(B,)`` True where ``T (B, 4, 4)`` is finite and its rotation block orthonormal with det +1
+    (both to ``tol``)."""
+    R = T[:, :3, :3]
+    finite = torch.isfinite(T).flatten(1).all(1)
+    Rs = torch.nan_to_num(R)
+    ortho = (Rs @ Rs.transpose(1, 2) - torch.eye(3, dtype=R.dtype, device=R.device)).abs().flatten(1).amax(1) < tol
+    return finite & ortho & ((torch.det(Rs) - 1).abs() < tol)
+
+
 # ----------------------------------------------------------------------------- neighbours
 
 

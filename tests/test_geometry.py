@@ -55,6 +55,53 @@ def test_procrustes_degenerate_is_flagged_not_nan():
     assert not ok.any() and torch.allclose(T, G.identity(2, torch.float64))
 
 
+def test_regularized_procrustes_is_exact_on_clean_matches_and_proper_on_a_line():
+    g = torch.Generator().manual_seed(2)
+    src = torch.randn(2, 10, 3, generator=g, dtype=torch.float64) * 10
+    T = G.make_transform(G.random_rotation(2, 40.0, generator=g, dtype=torch.float64), torch.ones(2, 3) * 3.0)
+    est, ok = G.regularized_procrustes(src, G.apply_transform(T, src), torch.ones(2, 10, dtype=torch.float64), 1e-6)
+    assert ok.all() and (est - T).abs().max() < 1e-4
+    line = torch.linspace(0, 1, 10, dtype=torch.float64)[None, :, None] * torch.tensor([1.0, 2.0, 3.0])
+    est, _ = G.regularized_procrustes(line, line + 1.0, torch.ones(1, 10, dtype=torch.float64), 1e-6)
+    R = est[0, :3, :3]
+    assert torch.isfinite(est).all() and abs(float(torch.det(R)) - 1) < 1e-9
+
+
+def test_regularized_procrustes_is_kabsch_of_the_regularised_cross_covariance():
+    """Known answer: the six virtual pairs add ``reg * a^2 * I`` to the weighted cross-covariance
+    (``a^2`` = the weighted mean squared radius / 3) and move neither centroid; the SVD of that
+    matrix, written out here, gives the same transform. A large ``reg`` so that it matters."""
+    x, T = _pairs(B=4, N=30, seed=3)
+    g = torch.Generator().manual_seed(4)
+    y = G.apply_transform(T, x) + 2.0 * torch.randn(x.shape, generator=g, dtype=x.dtype)
+    w = torch.rand(4, 30, generator=g, dtype=x.dtype)
+    reg = 0.5
+    wn = w / w.sum(1, keepdim=True)
+    mu_s, mu_t = (wn[..., None] * x).sum(1), (wn[..., None] * y).sum(1)
+    xs, xt = x - mu_s[:, None], y - mu_t[:, None]
+    a2 = (wn * xs.square().sum(-1)).sum(1) / 3
+    H = (xs * wn[..., None]).transpose(1, 2) @ xt + reg * a2[:, None, None] * torch.eye(3, dtype=x.dtype)
+    U, _, Vh = torch.linalg.svd(H)
+    d = torch.sign(torch.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
+    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
+    R = Vh.transpose(1, 2) @ D @ U.transpose(1, 2)
+    expected = G.make_transform(R, mu_t - (R @ mu_s[..., None])[..., 0])
+    est, ok = G.regularized_procrustes(x, y, w, reg)
+    assert ok.all() and (est - expected).abs().max() < 1e-9
+    plain, _ = G.procrustes(x, y, w)
+    assert (plain - expected).abs().max() > 1e-3  # the regulariser changed the answer
+
+
+def test_is_proper_rotation_rejects_reflections_scalings_and_nan():
+    _, T = _pairs(B=4, seed=5)
+    assert G.is_proper_rotation(T).all()
+    bad = T.clone()
+    bad[0, :3, 0] *= -1  # a reflection: orthonormal, det -1
+    bad[1, :3, :3] *= 1.01  # not orthonormal
+    bad[2, 0, 3] = float("nan")
+    assert G.is_proper_rotation(bad).tolist() == [False, False, False, True]
+
+
 def _with_outliers(seed=0, frac=0.4, noise=0.0):
     x, T = _pairs(B=4, N=60, seed=seed)
     g = torch.Generator().manual_seed(seed + 1)

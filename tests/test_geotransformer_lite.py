@@ -14,7 +14,6 @@ from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.methods.geotransformer_lite.embedding import GeometricStructureEmbedding
 from bench.methods.geotransformer_lite.matching import log_sinkhorn
-from bench.methods.geotransformer_lite.method import regularised_procrustes
 
 torch.set_num_threads(1)
 
@@ -83,18 +82,6 @@ def test_sinkhorn_with_dustbin_meets_its_marginals_and_padding_carries_no_mass()
     assert (cols[:, :M_] - tm.double()).abs().max() < 1e-4
     assert (rows[:, N] - n_c).abs().max() < 1e-4 and (cols[:, M_] - n_r).abs().max() < 1e-4
     assert plan[:, :N][~sm].abs().max() == 0 and plan.transpose(1, 2)[:, :M_][~tm].abs().max() == 0
-
-
-def test_regularised_procrustes_is_exact_on_clean_matches_and_proper_on_a_line():
-    g = torch.Generator().manual_seed(2)
-    src = torch.randn(2, 10, 3, generator=g, dtype=torch.float64) * 10
-    T = G.make_transform(G.random_rotation(2, 40.0, generator=g, dtype=torch.float64), torch.ones(2, 3) * 3.0)
-    est, ok = regularised_procrustes(src, G.apply_transform(T, src), torch.ones(2, 10, dtype=torch.float64), 1e-6)
-    assert ok.all() and (est - T).abs().max() < 1e-4
-    line = torch.linspace(0, 1, 10, dtype=torch.float64)[None, :, None] * torch.tensor([1.0, 2.0, 3.0])
-    est, _ = regularised_procrustes(line, line + 1.0, torch.ones(1, 10, dtype=torch.float64), 1e-6)
-    R = est[0, :3, :3]
-    assert torch.isfinite(est).all() and abs(float(torch.det(R)) - 1) < 1e-9
 
 
 def test_paper_preset_has_about_a_million_parameters():

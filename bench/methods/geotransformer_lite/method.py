@@ -11,7 +11,7 @@ Adapted, as the paper says: every point is a superpoint and points are matched d
 coarse-to-fine, no patches); a 3-layer linear encoder (LN, ReLU, dropout) replaces KPConv-FPN;
 each cloud is normalised on its own (centroid, RMS radius) before the network, while the
 transform is solved on the input coordinates, so it is in metres without undoing anything;
-Procrustes (:func:`bench.geometry.procrustes`) gets a Tikhonov regulariser ``svd_reg`` on its
+Procrustes (:func:`bench.geometry.regularized_procrustes`) gets a Tikhonov regulariser ``svd_reg`` on its
 input matrix (six symmetric virtual pairs about the weighted centroids add ``~svd_reg * I`` to
 ``H`` and move neither centroid), every rotation is validated (finite, orthonormal, det +1),
 and with fewer than ``min_matches`` confident matches a geometric-proximity fallback (centroid
@@ -41,31 +41,6 @@ MODEL_KEYS = ("backbone_hidden", "backbone_out", "hidden", "out_dim", "num_heads
               "angle_k", "embed_units", "dropout", "sinkhorn_iterations")
 LOSS_KEYS = ("circle_weight", "matching_weight", "positive_radius_m", "negative_radius_m", "pos_margin",
              "neg_margin", "log_scale")
-
-
-def regularised_procrustes(src: Tensor, tgt: Tensor, w: Tensor, reg: float) -> tuple[Tensor, Tensor]:
-    """:func:`bench.geometry.procrustes` of ``src``/``tgt (B, K, 3)`` with weights ``w (B, K)`` and
-    ``reg * (weighted mean squared radius / 3) * I`` added to its cross-covariance, through six
-    virtual pairs ``mu_s +- a e_k -> mu_t +- a e_k`` (the centroids stay where they are)."""
-    wsum = w.sum(1, keepdim=True)
-    wn = w / wsum.clamp_min(1e-12)
-    mu_s = (wn[..., None] * src).sum(1, keepdim=True)  # (B, 1, 3)
-    mu_t = (wn[..., None] * tgt).sum(1, keepdim=True)
-    a = ((wn * (src - mu_s).square().sum(-1)).sum(1) / 3).sqrt()[:, None, None]  # (B, 1, 1)
-    eye = torch.eye(3, dtype=src.dtype, device=src.device)
-    offs = torch.cat([eye, -eye])[None] * a  # (B, 6, 3)
-    vs, vt = mu_s + offs, mu_t + offs
-    wv = (reg * wsum / 2).expand(-1, 6)
-    return G.procrustes(torch.cat([src, vs], 1), torch.cat([tgt, vt], 1), torch.cat([w, wv], 1))
-
-
-def proper_rotation(T: Tensor, tol: float = 1e-3) -> Tensor:
-    """``(B,)`` True where ``T (B, 4, 4)`` is finite with an orthonormal, det +1 rotation."""
-    R = T[:, :3, :3]
-    finite = torch.isfinite(T).flatten(1).all(1)
-    Rs = torch.nan_to_num(R)
-    ortho = (Rs @ Rs.transpose(1, 2) - torch.eye(3, dtype=R.dtype, device=R.device)).abs().flatten(1).amax(1) < tol
-    return finite & ortho & ((torch.det(Rs) - 1).abs() < tol)
 
 
 class GeoTransformerLite(LearnedMethod):
@@ -139,8 +114,8 @@ class GeoTransformerLite(LearnedMethod):
 
     # ------------------------------------------------------------------ inference
     def _solve(self, src: Tensor, tgt: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
-        T, ok = regularised_procrustes(src, tgt, w, self.svd_reg)
-        return T, ok & proper_rotation(T)
+        T, ok = G.regularized_procrustes(src, tgt, w, self.svd_reg)
+        return T, ok & G.is_proper_rotation(T)
 
     def _proximity(self, src: Tensor, tgt: Tensor, sm: Tensor, tm: Tensor) -> tuple[Tensor, Tensor]:
         """Geometric-proximity fallback: centroids aligned, then nearest-neighbour Procrustes steps."""
@@ -203,9 +178,9 @@ class GeoTransformerLite(LearnedMethod):
             take = ok_new & ((w_in > 0).sum(1) >= self.min_matches)
             T = torch.where(take[:, None, None], T_new, T)
         T_fb, ok_fb = self._proximity(src, tgt, sm, tm)
-        use_fb = (n_conf < self.min_matches) | ~ok | ~proper_rotation(T) | failed
+        use_fb = (n_conf < self.min_matches) | ~ok | ~G.is_proper_rotation(T) | failed
         T = torch.where(use_fb[:, None, None], T_fb, T)
-        ok = torch.where(use_fb, ok_fb, ok) & proper_rotation(T) & good
+        ok = torch.where(use_fb, ok_fb, ok) & G.is_proper_rotation(T) & good
         T = torch.where(ok[:, None, None], T, G.identity(B, dtype=T.dtype, device=T.device))
         return Registration(T_tgt_src=T.to(dtype), ok=ok, adj=plan.to(dtype),
                             info={"matches": n_conf, "fallback": use_fb, "forward_failed": failed})
