@@ -202,20 +202,6 @@ def test_confidence_weights_are_the_procrustes_weights(monkeypatch):
     assert not torch.allclose(Ts[0], everything, atol=1e-3)  # the weights did change the answer
 
 
-def test_augmentation_keeps_the_ground_truth_consistent():
-    b = _padded_batch()
-    m = DCP(**{**TINY, "augment_mirror": True, "augment_yaw_deg": 180.0, "augment_rotation_deg": 30.0,
-               "augment_drop": 0.5})
-    a = m.augment(b, torch.Generator().manual_seed(0))
-    assert torch.allclose(torch.det(a.T_gt[:, :3, :3]), torch.ones(3), atol=1e-5)
-    moved = G.apply_transform(a.T_gt, a.src)
-    for i in range(3):
-        assert (a.src_mask[i] <= b.src_mask[i]).all() and a.src_mask[i].sum() >= 3
-        d = torch.cdist(moved[i][a.src_mask[i]], a.tgt[i][b.tgt_mask[i]]).min(-1).values
-        assert d.max() < 1e-4
-    assert m.augment(b, None) is b  # validation: no augmentation
-
-
 def test_checkpoint_round_trip_gives_identical_predictions(trained):
     m, _ = trained
     buf = io.BytesIO()

@@ -50,8 +50,8 @@ def _built(train=None, **over) -> DiffICP:
 
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = _pairs(n=4)
-    m = _method(hidden=32, steps=700, lr=1e-2, batch_size=4, aug_rot_deg=0.0, aug_drop=0.0, val_every=10**6,
-                checkpoint_every=10**6, log_every=1)
+    m = _method(hidden=32, steps=700, lr=1e-2, batch_size=4, augment_rotation_deg=0.0, augment_drop=0.0,
+                val_every=10**6, checkpoint_every=10**6, log_every=1)
     curve = []
     m.fit(pairs, None, FitContext(seed=0, progress=False, log=lambda d, s: curve.append(d["loss"]) if "loss" in d else None))
     assert len(curve) == 700

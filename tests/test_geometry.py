@@ -102,6 +102,18 @@ def test_is_proper_rotation_rejects_reflections_scalings_and_nan():
     assert G.is_proper_rotation(bad).tolist() == [False, False, False, True]
 
 
+def test_nn_spacing_is_the_median_gap_to_the_nearest_distinct_real_point():
+    """Known answer: points on a line 2 m apart (the ends' gaps too), one repeated, one padded far away."""
+    x = torch.tensor([[[0.0, 0, 0], [2, 0, 0], [4, 0, 0], [4, 0, 0], [10, 0, 0], [100, 0, 0]]])
+    mask = torch.tensor([[True, True, True, True, True, False]])
+    # gaps to the nearest distinct real point: 2, 2, 2, 2, 6 -> median 2 (the repeat is not its own neighbour)
+    assert float(G.nn_spacing(x, mask)[0]) == 2.0
+    assert torch.isnan(G.nn_spacing(x, torch.zeros_like(mask))).all()
+    v = torch.tensor([[3.0, 1.0, 2.0, 9.0], [5.0, 0.0, 0.0, 0.0]])
+    valid = torch.tensor([[True, True, True, False], [True, False, False, False]])
+    assert G.masked_median(v, valid).tolist() == [2.0, 5.0]
+
+
 def _with_outliers(seed=0, frac=0.4, noise=0.0):
     x, T = _pairs(B=4, N=60, seed=seed)
     g = torch.Generator().manual_seed(seed + 1)

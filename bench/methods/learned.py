@@ -37,8 +37,10 @@ features (``PairBatch.src_feat``/``tgt_feat``, the semantic one-hot) or drop the
 """
 from __future__ import annotations
 
+import types
+import typing
 from dataclasses import fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, TypeVar
 
 import torch
 
@@ -52,6 +54,34 @@ Tensor = torch.Tensor
 TRAIN_KEYS = tuple(f.name for f in fields(TrainConfig) if f.name not in ("seed", "progress", "key", "num_pairs"))
 #: training keys that do not change what is learned (left out of the checkpoint key)
 _NOT_IN_KEY = ("log_every", "keep_checkpoints", "debug")
+
+C = TypeVar("C")
+
+
+def take(cls: type[C], cfg: dict[str, Any], prefix: str = "") -> C:
+    """The typed config ``cls`` (a dataclass) out of a method's flat config ``cfg``: each key
+    ``prefix + field`` is popped from ``cfg`` (what is left belongs to another group) and cast to its
+    field's declared type where that is ``bool``, ``int``, ``float``, ``str`` (YAML writes ``20`` for
+    ``20.0``), optional or a tuple (YAML writes lists). The YAML stays flat, so every key keeps its
+    override path (``+method_overrides.dcp.hidden=32``)."""
+    hints = typing.get_type_hints(cls)
+    return cls(**{f.name: _cast(hints[f.name], cfg.pop(prefix + f.name))
+                  for f in fields(cls) if prefix + f.name in cfg})
+
+
+def _cast(tp: Any, value: Any) -> Any:
+    if value is None:
+        return value
+    if tp in (bool, int, float, str):
+        return tp(value)
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        return _cast(rest[0], value) if len(rest) == 1 else value
+    if origin is tuple:
+        item = args[0] if len(args) == 2 and args[1] is Ellipsis else None
+        return tuple(value) if item is None else tuple(_cast(item, v) for v in value)
+    return value
 
 
 class LearnedMethod(Trainable):

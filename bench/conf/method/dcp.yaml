@@ -14,7 +14,7 @@ norm: pair                   # not in DCP: per-pair statistics | instance: per c
 augment_mirror: false        # not in DCP: training pairs mirrored (y -> -y) half the time (measured: no gain)
 augment_yaw_deg: 0.0         # not in DCP: training pairs turned about z by up to this
 augment_rotation_deg: 0.0    # not in DCP: training sources turned alone by up to this
-augment_drop: 0.0            # not in DCP: training drops up to this fraction of each cloud's real points (measured: no gain)
+augment_drop: 0.0            # not in DCP: training drops each real point with this probability (measured: no gain)
 rotation_weight: 4.0         # not in DCP (1): the loss's rotation term weighted 4x (identity: rotation term ~16x smaller)
 use_features: false
 lr: 2.0e-3

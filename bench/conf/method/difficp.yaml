@@ -8,8 +8,8 @@ learn_temperature: true
 consistency_sigma: 0.1   # pairwise-length consistency as confidence evidence (pair-scale units); 0: off
 bce_weight: 0.05         # loss = MSE(moved source, normalised units) + bce_weight * BCE(correspondences)
 corr_gate_m: 1.0         # ground-truth correspondences further apart than this after T_gt are dropped; null: keep all
-aug_rot_deg: 10.0        # training: target turned by a random rotation up to this angle
-aug_drop: 0.1            # training: each real point masked out with this probability
+augment_rotation_deg: 10.0  # training: the source turned about its centroid by up to this angle
+augment_drop: 0.1       # training: each real point masked out with this probability
 use_features: false
 optimizer: adam
 lr: 1.0e-3

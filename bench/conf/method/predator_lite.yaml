@@ -25,8 +25,8 @@ neg_margin: 1.4
 pos_optimal: 0.1
 neg_optimal: 1.4
 safe_ratio: 0.25           # negatives lie beyond the closest match + safe_ratio x spacing
-augment_deg: 20.0          # training: the source rotated by up to this angle (Predator's rotation augmentation)
-augment_axis: any          # any | z
+augment_rotation_deg: 20.0  # training: the source turned about its centroid by up to this (Predator's augmentation)
+augment_rotation_axis: any  # any | z
 augment_noise: 0.0         # training jitter, x the point spacing
 augment_drop: 0.15         # training: each real point masked out with this probability (missed detections)
 num_samples: 256           # points sampled by overlap*saliency; clouds with fewer keep every point

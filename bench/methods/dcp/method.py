@@ -13,18 +13,20 @@ the final transform in metres. Beyond the paper, all measured on street_sim (see
 statistics in DGCNN's norms (``norm``), a learned per-point confidence as each source point's
 Procrustes weight (``weighting: confidence``; DCP weighs every point alike, which partial
 overlap punishes), a learned per-pass proximity term in the match logits (``proximity``),
-training augmentation (``augment_*``) and a weight on the loss's rotation term
-(``rotation_weight``, 1 as in DCP).
+training augmentation (``augment_*``, :mod:`bench.methods.augment`) and a weight on the loss's
+rotation term (``rotation_weight``, 1 as in DCP).
 """
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
 
 from bench import geometry as G
 from bench.api import PairBatch, Registration
-from bench.methods.learned import LearnedMethod
+from bench.methods.augment import PREFIX, Augmentation, augment
+from bench.methods.learned import LearnedMethod, take
 
 from .model import DCPNet, normalise, to_metres, to_normalised
 
@@ -53,9 +55,8 @@ class DCP(LearnedMethod):
             ``layers.py``.
         proximity: not in DCP: add ``-beta_k |x_i - y_j|^2`` to pass ``k``'s match logits
             (``beta_k`` learned, normalised units), so nearer targets score higher.
-        augment_mirror, augment_yaw_deg, augment_rotation_deg, augment_drop: training
-            augmentation (see :meth:`augment`; DCP draws fresh random transforms of ModelNet
-            shapes instead); all off by default.
+        augment_*: training augmentation (:mod:`bench.methods.augment`; DCP draws fresh random
+            transforms of ModelNet shapes instead); all off by default.
         rotation_weight: weight of the loss's rotation term (DCP: 1, the default).
         **train: ``use_features`` and :class:`bench.train.TrainConfig` keys.
     """
@@ -69,13 +70,10 @@ class DCP(LearnedMethod):
     def __init__(self, hidden: int = 512, channels=(64, 64, 128, 256), k: int = 20, n_blocks: int = 1,
                  n_heads: int = 4, ff_dims: int = 1024, iterations: int = 5, detach: bool = False,
                  weighting: str = "confidence", norm: str = "pair", proximity: bool = False,
-                 augment_mirror: bool = False,
-                 augment_yaw_deg: float = 0.0, augment_rotation_deg: float = 0.0, augment_drop: float = 0.0,
                  rotation_weight: float = 1.0, **train: Any):
+        self.augmentation = take(Augmentation, train, PREFIX)
         super().__init__(**train)
         self.rotation_weight = float(rotation_weight)
-        self.augment_rotation_deg, self.augment_drop = float(augment_rotation_deg), float(augment_drop)
-        self.augment_mirror, self.augment_yaw_deg = bool(augment_mirror), float(augment_yaw_deg)
         heads = int(n_heads)
         while int(hidden) % heads:  # a tiny width (e.g. conformance's hidden=8) keeps a divisor head count
             heads -= 1
@@ -85,9 +83,7 @@ class DCP(LearnedMethod):
                         "weighting": str(weighting), "norm": str(norm), "proximity": bool(proximity)}
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "augment_rotation_deg": self.augment_rotation_deg, "augment_drop": self.augment_drop,
-                "augment_mirror": self.augment_mirror, "augment_yaw_deg": self.augment_yaw_deg,
-                "rotation_weight": self.rotation_weight}
+        return {**self.hparams, "augment": asdict(self.augmentation), "rotation_weight": self.rotation_weight}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         return DCPNet(**args)
@@ -114,50 +110,8 @@ class DCP(LearnedMethod):
         return src_n, tgt_n, sm, tm, sf, tf, frame, good
 
     # ------------------------------------------------------------------ training
-    def augment(self, b: PairBatch, gen: torch.Generator | None) -> PairBatch:
-        """Training augmentation (DCP draws fresh transforms of its shapes every epoch).
-
-        * ``augment_mirror``: with probability 1/2 the whole pair is mirrored (``y -> -y``):
-          ``F src``, ``F tgt``, ``T_gt -> F T_gt F`` (still a proper rigid transform);
-        * ``augment_yaw_deg``: the whole pair is turned about ``z`` by up to that angle
-          (``Q src``, ``Q tgt``, ``T_gt -> Q T_gt Q^T``): the same relative motion seen in
-          another frame;
-        * ``augment_rotation_deg``: the source alone turned (uniform axis, up to that
-          angle), ``T_gt -> T_gt A^-1``: larger relative rotations;
-        * ``augment_drop``: up to that fraction of each cloud's real points masked out.
-
-        ``gen``: the step's generator (None, as in validation: no augmentation)."""
-        if gen is None:
-            return b
-        B, dtype, dev = b.batch_size, b.src.dtype, b.device
-        src, tgt, T_gt = b.src, b.tgt, b.T_gt
-        sm, tm = b.masks()
-        zero = torch.zeros(B, 3, dtype=dtype, device=dev)
-        if self.augment_mirror or self.augment_yaw_deg > 0:
-            Q = torch.eye(3, dtype=dtype).repeat(B, 1, 1)
-            if self.augment_mirror:
-                Q[:, 1, 1] = torch.where(torch.rand(B, generator=gen) < 0.5, -1.0, 1.0).to(dtype)
-            if self.augment_yaw_deg > 0:
-                a = torch.deg2rad((torch.rand(B, generator=gen) * 2 - 1) * self.augment_yaw_deg).to(dtype)
-                Z = G.axis_angle_to_matrix(torch.tensor([0.0, 0.0, 1.0], dtype=dtype).expand(B, 3), a)
-                Q = Z @ Q
-            A = G.make_transform(Q.to(dev), zero)  # det -1 where mirrored: A T A^-1 stays proper
-            A_inv = G.make_transform(A[:, :3, :3].transpose(1, 2), zero)
-            src, tgt, T_gt = G.apply_transform(A, src), G.apply_transform(A, tgt), A @ T_gt @ A_inv
-        if self.augment_rotation_deg > 0:
-            R = G.random_rotation(B, self.augment_rotation_deg, generator=gen, dtype=dtype).to(dev)
-            A = G.make_transform(R, zero)
-            src, T_gt = G.apply_transform(A, src), T_gt @ G.invert(A)
-        if self.augment_drop > 0:
-            def drop(m: Tensor) -> Tensor:
-                frac = torch.rand(B, 1, generator=gen) * self.augment_drop
-                keep = (torch.rand(m.shape, generator=gen) >= frac).to(m.device) & m
-                return torch.where(keep.sum(-1, keepdim=True) >= 3, keep, m)
-            sm, tm = drop(sm), drop(tm)
-        return b.replace(src=src, tgt=tgt, T_gt=T_gt, src_mask=sm, tgt_mask=tm)
-
     def loss(self, model, b: PairBatch, gen):
-        b = self.augment(b, gen)
+        b = augment(b, self.augmentation, gen)
         src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
         Ts, _, _ = model(src, tgt, sm, tm, sf, tf)
         gt = to_normalised(b.T_gt.to(src.dtype), frame)

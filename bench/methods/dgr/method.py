@@ -25,6 +25,7 @@ downsampling, exact duplicates counted once; the transform is returned in metres
 """
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
@@ -32,7 +33,8 @@ import torch.nn.functional as F
 
 from ... import geometry as G
 from ...api import PairBatch, Registration
-from ..learned import LearnedMethod
+from ..augment import PREFIX, Augmentation, augment
+from ..learned import LearnedMethod, take
 from .inputs import Prepared, normalised_gt, prepare, to_metric
 from .matching import mutual_matches, registration_weights, weighted_registration
 from .model import DGRNet
@@ -67,7 +69,8 @@ class DGR(LearnedMethod):
     losses ``pos_radius``/``neg_radius`` (normalised units), ``pos_margin``/``neg_margin``
     (FCGF's 0.1/1.4), ``hn_samples`` (hardest-negative candidates, 0 = all),
     ``inlier_threshold`` (normalised units), ``feature_weight``/``inlier_weight``/
-    ``transform_weight``, ``augment_rotation_deg`` (extra random source rotation in training);
+    ``transform_weight``, ``augment_*`` (training augmentation, :mod:`bench.methods.augment`: FCGF/DGR
+    train with an extra random rotation of the source, ``augment_rotation_deg``);
     registration ``min_matches``/``min_fraction``, ``few_matches``/``fallback_confidence``,
     ``clip_weight``, ``weight_floor``, ``safeguard_wsum``; plus the training keys of
     :class:`bench.train.TrainConfig` and ``use_features``.
@@ -84,10 +87,11 @@ class DGR(LearnedMethod):
                  inlier_hidden: int = 64, inlier_blocks: int = 2, inlier_k: int = 8,
                  pos_radius: float = 0.05, neg_radius: float = 0.1, pos_margin: float = 0.1, neg_margin: float = 1.4,
                  hn_samples: int = 0, inlier_threshold: float = 0.05, feature_weight: float = 1.0,
-                 inlier_weight: float = 1.0, transform_weight: float = 0.0, augment_rotation_deg: float = 0.0,
+                 inlier_weight: float = 1.0, transform_weight: float = 0.0,
                  min_matches: int = 10, min_fraction: float = 0.1, few_matches: int = 10,
                  fallback_confidence: float = 0.5, clip_weight: float = 0.05, weight_floor: float = 1e-3,
                  safeguard_wsum: float = 2.0, use_features: bool = False, **train: Any):
+        self.augmentation = take(Augmentation, train, PREFIX)
         super().__init__(use_features=use_features, **train)
         self.hparams = {"hidden": int(hidden), "blocks": int(blocks), "feat_out": int(feat_out), "k": int(k),
                         "inlier_hidden": int(inlier_hidden), "inlier_blocks": int(inlier_blocks),
@@ -96,8 +100,7 @@ class DGR(LearnedMethod):
                          "pos_margin": float(pos_margin), "neg_margin": float(neg_margin),
                          "hn_samples": int(hn_samples), "inlier_threshold": float(inlier_threshold),
                          "feature_weight": float(feature_weight), "inlier_weight": float(inlier_weight),
-                         "transform_weight": float(transform_weight),
-                         "augment_rotation_deg": float(augment_rotation_deg)}
+                         "transform_weight": float(transform_weight)}
         self.reg_cfg = {"min_matches": int(min_matches), "min_fraction": float(min_fraction),
                         "few_matches": int(few_matches), "fallback_confidence": float(fallback_confidence),
                         "clip_weight": float(clip_weight), "weight_floor": float(weight_floor),
@@ -111,7 +114,7 @@ class DGR(LearnedMethod):
         return DGRNet(**{k: int(args[k]) for k in (*_MODEL_KEYS, "feat_dim")})
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, **self.loss_cfg, **self.reg_cfg}
+        return {**self.hparams, **self.loss_cfg, **self.reg_cfg, "augment": asdict(self.augmentation)}
 
     # ------------------------------------------------------------------ stages
     def _dtype(self, model: torch.nn.Module) -> torch.dtype:
@@ -130,15 +133,6 @@ class DGR(LearnedMethod):
         return m, matched, logits
 
     # ------------------------------------------------------------------ training
-    def _augment(self, batch: PairBatch, gen: torch.Generator) -> PairBatch:
-        """Rotate each source cloud about its origin by a random extra rotation (T_gt follows)."""
-        B = batch.batch_size
-        R = G.random_rotation(B, self.loss_cfg["augment_rotation_deg"], generator=gen, dtype=torch.float64)
-        A = G.make_transform(R, torch.zeros(B, 3, dtype=torch.float64)).to(batch.src.device)
-        src = G.apply_transform(A, batch.src.double()).to(batch.src.dtype)
-        T_gt = (batch.T_gt.double() @ G.invert(A)).to(batch.T_gt.dtype)
-        return batch.replace(src=src, T_gt=T_gt)
-
     def _feature_loss(self, f_s: Tensor, f_t: Tensor, gt_src: Tensor, p: Prepared,
                       gen: torch.Generator | None) -> Tensor:
         """FCGF's hardest-contrastive loss: GT pairs pulled within ``pos_margin``, the hardest
@@ -167,8 +161,7 @@ class DGR(LearnedMethod):
     def loss(self, model: DGRNet, batch: PairBatch, gen: torch.Generator | None):
         if batch.T_gt is None:
             raise ValueError("dgr: training pairs need T_gt")
-        if gen is not None and self.loss_cfg["augment_rotation_deg"] > 0:
-            batch = self._augment(batch, gen)
+        batch = augment(batch, self.augmentation, gen)
         c = self.loss_cfg
         p = prepare(batch, self._dtype(model))
         T_n = normalised_gt(batch.T_gt, p).to(p.xs.dtype)

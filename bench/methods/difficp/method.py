@@ -33,21 +33,24 @@ Adapted (the paper only says "normalised input point clouds"):
   target of each source point moved by ``T_gt`` (:func:`bench.geometry.nearest_neighbor`);
   pairs further apart than ``corr_gate_m`` after the GT motion are dropped (``adj_gt`` has no
   radius: on partial views it also pairs objects seen in one cloud only).
-* Training augmentation: the target turned by up to ``aug_rot_deg`` and points dropped with
-  probability ``aug_drop`` (200 training pairs per street band otherwise overfit).
+* Training augmentation (:mod:`bench.methods.augment`): the source turned about its centroid by
+  up to ``augment_rotation_deg`` and points dropped with probability ``augment_drop`` (200
+  training pairs per street band otherwise overfit).
 * Procrustes' SVD has no finite gradient where the soft targets collapse (e.g. uniform matches
   at initialisation): non-finite gradients into its inputs are zeroed (:func:`_finite_grad`).
   The transform is solved on metre coordinates.
 """
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
 
 from bench import geometry as G
 from bench.api import PairBatch, Registration
-from bench.methods.learned import LearnedMethod
+from bench.methods.augment import PREFIX, Augmentation, augment
+from bench.methods.learned import LearnedMethod, take
 
 from . import inputs as I
 from .model import DiffICPNet
@@ -117,8 +120,8 @@ class DiffICP(LearnedMethod):
     ``temperature`` (initial softmax temperature), ``learn_temperature``, ``consistency_sigma``
     (length-consistency evidence of the confidence, pair-scale units; 0: off), ``bce_weight``
     (BCE vs MSE balance), ``corr_gate_m`` (radius of the ground-truth correspondences; null: all),
-    ``aug_rot_deg`` / ``aug_drop`` (training augmentation), ``use_features`` and the training keys
-    of ``TrainConfig``.
+    ``augment_*`` (training augmentation, :mod:`bench.methods.augment`), ``use_features`` and the
+    training keys of ``TrainConfig``.
     """
 
     name = "difficp"
@@ -129,8 +132,8 @@ class DiffICP(LearnedMethod):
 
     def __init__(self, hidden: int = 64, k: int = 8, inputs: str = "xyz+dist+knn+rel", global_feat: bool = False,
                  temperature: float = 0.1, learn_temperature: bool = True, consistency_sigma: float = 0.1,
-                 bce_weight: float = 0.05, corr_gate_m: float | None = 1.0, aug_rot_deg: float = 10.0,
-                 aug_drop: float = 0.1, **train: Any):
+                 bce_weight: float = 0.05, corr_gate_m: float | None = 1.0, **train: Any):
+        self.augmentation = take(Augmentation, train, PREFIX)
         super().__init__(**train)
         I.channels(inputs, int(k))  # validates
         self.hparams = {"hidden": int(hidden), "k": int(k), "inputs": str(inputs), "global_feat": bool(global_feat),
@@ -138,27 +141,10 @@ class DiffICP(LearnedMethod):
                         "consistency_sigma": float(consistency_sigma)}
         self.bce_weight = float(bce_weight)
         self.corr_gate_m = None if corr_gate_m is None else float(corr_gate_m)
-        self.aug_rot_deg, self.aug_drop = float(aug_rot_deg), float(aug_drop)
 
     def key_parts(self) -> Mapping[str, Any]:
         return {**self.hparams, "bce_weight": self.bce_weight, "corr_gate_m": self.corr_gate_m,
-                "aug_rot_deg": self.aug_rot_deg, "aug_drop": self.aug_drop}
-
-    def augment(self, batch: PairBatch, gen: torch.Generator) -> PairBatch:
-        """Training-time augmentation from the step's generator: the target turned by a random
-        rotation of up to ``aug_rot_deg`` (``T_gt`` follows; correspondences do not change) and
-        each real point dropped (masked out) with probability ``aug_drop``."""
-        B, dtype = batch.src.shape[0], batch.src.dtype
-        if self.aug_rot_deg > 0:
-            R = G.random_rotation(B, self.aug_rot_deg, generator=gen, dtype=dtype).to(batch.device)
-            A = G.make_transform(R, torch.zeros(B, 3, dtype=dtype, device=batch.device))
-            batch = batch.replace(tgt=G.apply_transform(A, batch.tgt), T_gt=G.compose(A, batch.T_gt.to(dtype)))
-        if self.aug_drop > 0:
-            sm, tm = batch.masks()
-            keep_s = torch.rand(sm.shape, generator=gen).to(batch.device) >= self.aug_drop
-            keep_t = torch.rand(tm.shape, generator=gen).to(batch.device) >= self.aug_drop
-            batch = batch.replace(src_mask=sm & keep_s, tgt_mask=tm & keep_t)
-        return batch
+                "augment": asdict(self.augmentation)}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         in_dim = I.channels(args["inputs"], args["k"]) + int(args.get("feat_dim", 0))
@@ -202,8 +188,7 @@ class DiffICP(LearnedMethod):
 
     # ------------------------------------------------------------------ training
     def loss(self, model: torch.nn.Module, batch: PairBatch, gen: torch.Generator | None):
-        if gen is not None:  # training (validation passes no generator)
-            batch = self.augment(batch, gen)
+        batch = augment(batch, self.augmentation, gen)  # training only (validation passes no generator)
         out = self.forward(model, batch)
         vs, vt = out["valid_src"], out["valid_tgt"]
         keep = ~out["bad"]

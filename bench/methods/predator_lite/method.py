@@ -2,8 +2,9 @@
 
 Kept: the KPFCNN encoder (rigid KPConv, simple/resnetb blocks), the overlap-attention GNN
 (self/cross/self), per-point overlap and saliency scores, the cross-overlap score, the
-decoder with skips, circle loss + overlap BCE + saliency BCE, rotation augmentation, and
-at inference points sampled by ``overlap * saliency`` and matched by descriptor.
+decoder with skips, circle loss + overlap BCE + saliency BCE, rotation augmentation (the
+source turned about its centroid, :mod:`bench.methods.augment`), and at inference points
+sampled by ``overlap * saliency`` and matched by descriptor.
 
 Adapted (see each module's docstring): no subsampling (tens of points); masked norms
 (padding never in a statistic); repeated points counted once; closest-match labels instead
@@ -22,15 +23,17 @@ optimiser, SGD with momentum 0.98, cosine decay.
 """
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
 
 from ... import geometry as G
 from ...api import PairBatch, Registration
-from ..learned import LearnedMethod
+from ..augment import PREFIX, Augmentation, augment
+from ..learned import LearnedMethod, take
 from .losses import balanced_bce, circle_loss, closest_match_labels, descriptor_distance, saliency_labels
-from .model import PredatorNet, masked_median, nn_spacing, normalise_pair
+from .model import PredatorNet, normalise_pair
 
 Tensor = torch.Tensor
 
@@ -73,13 +76,11 @@ class PredatorLite(LearnedMethod):
                  radius_growth: float = 2.0, norm: str = "batch", w_circle: float = 1.0, w_overlap: float = 1.0,
                  w_saliency: float = 1.0,
                  log_scale: float = 24.0, pos_margin: float = 0.1, neg_margin: float = 1.4, pos_optimal: float = 0.1,
-                 neg_optimal: float = 1.4, safe_ratio: float = 0.25, augment_deg: float = 0.0,
-                 augment_axis: str = "any", augment_noise: float = 0.0, augment_drop: float = 0.0,
+                 neg_optimal: float = 1.4, safe_ratio: float = 0.25,
                  num_samples: int = 256, matching: str = "mutual", score_power: float = 0.5, robust_iters: int = 5,
                  robust_min_ratio: float = 0.05, use_features: bool = False, **train: Any):
+        self.augmentation = take(Augmentation, train, PREFIX)
         super().__init__(use_features=use_features, **train)
-        if augment_axis not in ("any", "z"):
-            raise ValueError(f"predator_lite: augment_axis must be 'any' or 'z', got {augment_axis!r}")
         if matching not in ("mutual", "both"):
             raise ValueError(f"predator_lite: matching must be 'mutual' or 'both', got {matching!r}")
         self.hparams = {
@@ -90,14 +91,15 @@ class PredatorLite(LearnedMethod):
             "w_circle": float(w_circle), "w_overlap": float(w_overlap), "w_saliency": float(w_saliency),
             "log_scale": float(log_scale), "pos_margin": float(pos_margin), "neg_margin": float(neg_margin),
             "pos_optimal": float(pos_optimal), "neg_optimal": float(neg_optimal), "safe_ratio": float(safe_ratio),
-            "augment_deg": float(augment_deg), "augment_axis": augment_axis, "augment_noise": float(augment_noise),
-            "augment_drop": float(augment_drop),
         }
         self.num_samples = int(num_samples)
         self.matching = matching
         self.score_power = float(score_power)
         self.robust_iters = int(robust_iters)
         self.robust_min_ratio = float(robust_min_ratio)
+
+    def key_parts(self) -> Mapping[str, Any]:
+        return {**self.hparams, "augment": asdict(self.augmentation)}
 
     # ------------------------------------------------------------------ model
     def model_args(self, train) -> dict[str, Any]:
@@ -121,46 +123,9 @@ class PredatorLite(LearnedMethod):
         return out, spacing * scale
 
     # ------------------------------------------------------------------ training
-    def _augment(self, b: PairBatch, gen: torch.Generator) -> PairBatch:
-        """Predator's training augmentation: the source rotated about its centroid by a random
-        angle up to ``augment_deg`` (axis random, or ``z`` for upright scenes), ``T_gt`` updated so
-        that ``tgt = T_gt' src'`` still holds; Gaussian jitter of ``augment_noise`` x the point
-        spacing on both clouds (labels are computed after it); each real point dropped (masked out)
-        with probability ``augment_drop`` (missed detections; at least 3 points stay)."""
-        hp = self.hparams
-        B, dt, dev = b.batch_size, b.src.dtype, b.device
-        sm, tm = b.masks()
-        src, tgt, T_gt = b.src, b.tgt, b.T_gt
-        if hp["augment_deg"] > 0:
-            if hp["augment_axis"] == "z":
-                ang = (torch.rand(B, generator=gen, dtype=torch.float64) * 2 - 1) * torch.pi * hp["augment_deg"] / 180
-                axis = torch.zeros(B, 3, dtype=torch.float64)
-                axis[:, 2] = 1.0
-                A = G.axis_angle_to_matrix(axis, ang).to(dev, dt)
-            else:
-                A = G.random_rotation(B, hp["augment_deg"], generator=gen, dtype=dt).to(dev)
-            mu = (torch.where(sm[..., None], src, torch.zeros_like(src)).sum(1)
-                  / sm.sum(1).clamp_min(1)[:, None].to(dt))
-            TA = G.make_transform(A, mu - (A @ mu[..., None])[..., 0])  # rotation about the centroid
-            src, T_gt = G.apply_transform(TA, src), G.compose(T_gt, G.invert(TA))
-        if hp["augment_noise"] > 0:
-            spacing = torch.nan_to_num(nn_spacing(torch.where(sm[..., None], src, torch.zeros_like(src)), sm), nan=1.0)
-            sig = (hp["augment_noise"] * spacing)[:, None, None].to(dt)
-            src = src + sig * torch.randn(src.shape, generator=gen, dtype=dt).to(dev)
-            tgt = tgt + sig * torch.randn(tgt.shape, generator=gen, dtype=dt).to(dev)
-        if hp["augment_drop"] > 0:
-            def drop(m):
-                d = m & (torch.rand(m.shape, generator=gen).to(dev) < hp["augment_drop"])
-                keep = m & ~d
-                return torch.where((keep.sum(-1) >= 3)[:, None], keep, m)
-
-            sm, tm = drop(sm), drop(tm)
-        return b.replace(src=src, tgt=tgt, T_gt=T_gt, src_mask=sm, tgt_mask=tm)
-
     def loss(self, model, b: PairBatch, gen):
         hp = self.hparams
-        if gen is not None and (hp["augment_deg"] > 0 or hp["augment_noise"] > 0 or hp["augment_drop"] > 0):
-            b = self._augment(b, gen)
+        b = augment(b, self.augmentation, gen)
         sm, tm = b.masks()
         src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
         tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
@@ -264,5 +229,5 @@ class PredatorLite(LearnedMethod):
 
 def masked_median_residual(r: Tensor, valid: Tensor) -> Tensor:
     """Median of ``r (B, K)`` over ``valid``; 1.0 where nothing is valid."""
-    med = masked_median(r, valid)
+    med = G.masked_median(r, valid)
     return torch.where(torch.isfinite(med), med, torch.ones_like(med))
