@@ -20,10 +20,15 @@ A learned method is a model, a loss and a YAML::
             ...
             return loss, {"loss": float(loss.detach())}
 
-        @torch.no_grad()
-        def register(self, batch):
-            batch = self.prepare_batch(batch)
+        def infer(self, model, batch):         # the model in eval mode, the batch prepared, no grad
             ...
+            return Registration(T_tgt_src=T, ok=ok)
+
+``register`` is the base's: the trained model (an error before ``fit``/``load_state_dict``) in
+eval mode, under ``torch.no_grad``, the batch on the method's device with its node features
+dropped unless used (:meth:`prepare_batch`), then :meth:`infer`. :meth:`registrable` is the
+input check the methods share (finite real points and features, at least 3 points a cloud),
+:meth:`in_model_dtype` the conversion to the network's precision. Timing is the runner's.
 
 Optional hooks: :meth:`prepare` (derived data before the model is built, e.g. the
 teacher's trajectories), :meth:`training_item` (what :meth:`loss` receives),
@@ -44,7 +49,7 @@ from typing import Any, Mapping, TypeVar
 
 import torch
 
-from ..api import FitContext, PairBatch, Trainable
+from ..api import FitContext, PairBatch, Registration, Trainable
 from ..cache import config_hash
 from ..train import TrainConfig
 
@@ -142,6 +147,41 @@ class LearnedMethod(Trainable):
     def key_parts(self) -> Mapping[str, Any]:
         """What distinguishes this method's checkpoints from another config's."""
         return self.hparams
+
+    def infer(self, model: torch.nn.Module, batch: PairBatch) -> Registration:
+        """Register ``batch`` (prepared, see :meth:`register`) with ``model`` (in eval mode)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement infer(model, batch) or register(batch)")
+
+    # ------------------------------------------------------------------ register, once
+    @torch.no_grad()
+    def register(self, batch: PairBatch) -> Registration:
+        model = self.require_model()
+        model.eval()
+        return self.infer(model, self.prepare_batch(batch))
+
+    @staticmethod
+    def registrable(batch: PairBatch) -> Tensor:
+        """``(B,)`` True for the pairs that can be registered: every real point finite, and every real
+        point's node features where the batch has them; at least 3 real points in each cloud."""
+        sm, tm = batch.masks()
+
+        def finite(x: Tensor, m: Tensor) -> Tensor:
+            return torch.isfinite(x).all(-1).logical_or(~m).all(1)
+
+        good = finite(batch.src, sm) & finite(batch.tgt, tm) & (sm.sum(1) >= 3) & (tm.sum(1) >= 3)
+        for f, m in ((batch.src_feat, sm), (batch.tgt_feat, tm)):
+            if f is not None:
+                good &= finite(f, m)
+        return good
+
+    @staticmethod
+    def in_model_dtype(batch: PairBatch, model: torch.nn.Module) -> PairBatch:
+        """``batch`` with its coordinates and node features in the precision of ``model``'s parameters."""
+        dtype = next(model.parameters()).dtype
+        cast = {k: (None if v is None else v.to(dtype))
+                for k, v in (("src", batch.src), ("tgt", batch.tgt), ("src_feat", batch.src_feat),
+                             ("tgt_feat", batch.tgt_feat))}
+        return batch.replace(**cast)
 
     # ------------------------------------------------------------------ helpers
     def feature_dim(self, pairs) -> int:

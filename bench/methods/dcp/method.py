@@ -93,15 +93,13 @@ class DCP(LearnedMethod):
         """Padding zeroed, bad pairs (non-finite real input, < 3 real points) blanked out,
         clouds normalised. Returns ``(src, tgt, sm, tm, sf, tf, frame, good (B,))``."""
         sm, tm = b.masks()
+        good = self.registrable(b)
         src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
         tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
-        good = torch.isfinite(src).all(-1).all(-1) & torch.isfinite(tgt).all(-1).all(-1)
-        good &= (sm.sum(-1) >= 3) & (tm.sum(-1) >= 3)
         sf = tf = None
         if b.src_feat is not None and b.tgt_feat is not None:
             sf = torch.where(sm[..., None], b.src_feat, torch.zeros_like(b.src_feat)).to(src.dtype)
             tf = torch.where(tm[..., None], b.tgt_feat, torch.zeros_like(b.tgt_feat)).to(src.dtype)
-            good &= torch.isfinite(sf).all(-1).all(-1) & torch.isfinite(tf).all(-1).all(-1)
             sf = torch.where(good[:, None, None], sf, torch.zeros_like(sf))
             tf = torch.where(good[:, None, None], tf, torch.zeros_like(tf))
         src = torch.where(good[:, None, None], src, torch.zeros_like(src))
@@ -129,12 +127,8 @@ class DCP(LearnedMethod):
         return total, {"loss": float(total.detach()), **figures}
 
     # ------------------------------------------------------------------ inference
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        model = self.require_model()
-        b = self.prepare_batch(batch)
-        dtype = next(model.parameters()).dtype
-        b = b.replace(src=b.src.to(dtype), tgt=b.tgt.to(dtype))
+    def infer(self, model: DCPNet, b: PairBatch) -> Registration:
+        b = self.in_model_dtype(b, model)
         src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
         Ts, ok, _ = model(src, tgt, sm, tm, sf, tf)
         T = to_metres(Ts[-1], frame)

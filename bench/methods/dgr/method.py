@@ -214,11 +214,8 @@ class DGR(LearnedMethod):
                 "mutual": m.mutual.sum(-1), "selected": m.selected.sum(-1), "adj": adj}
         return T, ok & good, info
 
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        model = self.require_model()
-        b = self.prepare_batch(batch)
-        dtype = batch.src.dtype if batch.src.is_floating_point() else torch.float32
+    def infer(self, model: DGRNet, b: PairBatch) -> Registration:
+        dtype = b.src.dtype if b.src.is_floating_point() else torch.float32
         try:
             T, ok, info = self._register_batch(model, b)
         except Exception as e:  # noqa: BLE001 - one bad pair must not fail the batch: retry pair by pair

@@ -208,16 +208,8 @@ class DiffICP(LearnedMethod):
                        "temperature": float(model.temperature().detach())}
 
     # ------------------------------------------------------------------ inference
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        model = self.require_model()
-        model.eval()
-        b = self.prepare_batch(batch)
-        dtype = next(model.parameters()).dtype
-        b = b.replace(src=b.src.to(dtype), tgt=b.tgt.to(dtype),
-                      src_feat=None if b.src_feat is None else b.src_feat.to(dtype),
-                      tgt_feat=None if b.tgt_feat is None else b.tgt_feat.to(dtype))
-        out = self.forward(model, b)
+    def infer(self, model: torch.nn.Module, batch: PairBatch) -> Registration:
+        out = self.forward(model, self.in_model_dtype(batch, model))
         P = out["log_p"].exp() * out["conf"][..., None]
         return Registration(T_tgt_src=out["T"], ok=out["ok"], adj=P,
                             info={"temperature": float(model.temperature())})

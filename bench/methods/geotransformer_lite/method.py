@@ -132,26 +132,10 @@ class GeoTransformerLite(LearnedMethod):
             ok = ok_new
         return T, ok
 
-    @staticmethod
-    def _good_pairs(b: PairBatch, sm: Tensor, tm: Tensor) -> Tensor:
-        """``(B,)`` False for pairs that cannot be registered: non-finite real points or features,
-        fewer than 3 real points in a cloud."""
-        def fin(x, m):
-            return torch.isfinite(x).all(-1).logical_or(~m).all(1)
-        good = fin(b.src, sm) & fin(b.tgt, tm) & (sm.sum(1) >= 3) & (tm.sum(1) >= 3)
-        for f, m in ((b.src_feat, sm), (b.tgt_feat, tm)):
-            if f is not None:
-                good &= fin(f, m)
-        return good
-
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        model = self.require_model()
-        model.eval()
-        b = self.prepare_batch(batch)
+    def infer(self, model: GeoTransformerLiteNet, b: PairBatch) -> Registration:
         sm, tm = b.masks()
         B, dtype = b.batch_size, b.src.dtype
-        good = self._good_pairs(b, sm, tm)
+        good = self.registrable(b)
         # bad pairs are sanitised (NaN -> 0) so that they run with the rest, then get the identity
         b = b.replace(src=sanitise(b.src, sm), tgt=sanitise(b.tgt, tm),
                       src_feat=None if b.src_feat is None else sanitise(b.src_feat, sm),

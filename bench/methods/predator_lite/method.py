@@ -190,9 +190,8 @@ class PredatorLite(LearnedMethod):
     @torch.no_grad()
     def _register(self, model, batch: PairBatch) -> tuple[Tensor, Tensor, Tensor]:
         sm, tm = batch.masks()
-        fin_s, fin_t = torch.isfinite(batch.src).all(-1), torch.isfinite(batch.tgt).all(-1)
-        bad = ((sm & ~fin_s).any(-1) | (tm & ~fin_t).any(-1) | (sm.sum(-1) < 3) | (tm.sum(-1) < 3))
-        sm, tm = sm & fin_s, tm & fin_t
+        bad = ~self.registrable(batch)
+        sm, tm = sm & torch.isfinite(batch.src).all(-1), tm & torch.isfinite(batch.tgt).all(-1)
         src = torch.where(sm[..., None], batch.src, torch.zeros_like(batch.src))
         tgt = torch.where(tm[..., None], batch.tgt, torch.zeros_like(batch.tgt))
         net = next(model.parameters()).dtype  # the network in its own precision, the geometry in the input's
@@ -203,11 +202,7 @@ class PredatorLite(LearnedMethod):
         eye = G.identity(T.shape[0], dtype=T.dtype, device=T.device)
         return torch.where(good[:, None, None], T, eye), good, n_corr
 
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        model = self.require_model()
-        model.eval()
-        batch = self.prepare_batch(batch)
+    def infer(self, model: PredatorNet, batch: PairBatch) -> Registration:
         fallback = False
         try:
             T, ok, n_corr = self._register(model, batch)
