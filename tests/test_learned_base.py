@@ -109,3 +109,55 @@ def test_the_schedule_reaches_the_optimiser():
                       log_every=1, progress=False, val_every=100, checkpoint_every=100),
           lambda d, s: seen.append(d["lr"]), None)
     assert seen == [1.0, 1.0, 0.5, 0.5]
+
+
+# ----------------------------------------------------------------------------- typed configs
+
+
+def test_take_pops_its_fields_and_casts_them_to_their_declared_types():
+    from dataclasses import dataclass
+
+    from bench.methods.learned import take
+
+    @dataclass(frozen=True)
+    class Net:
+        width: float = 1.0
+        k: int = 4
+        gate: float | None = 1.0
+        layers: tuple[str, ...] = ("a",)
+        on: bool = False
+
+    cfg = {"width": 2, "k": 3.0, "gate": None, "layers": ["x", "y"], "x_on": True, "steps": 5}
+    net = take(Net, cfg)
+    assert net == Net(width=2.0, k=3, gate=None, layers=("x", "y")) and type(net.width) is float
+    assert cfg == {"x_on": True, "steps": 5}  # what is not the group's stays for the next one
+    assert take(Net, cfg, prefix="x_") == Net(on=True) and cfg == {"steps": 5}
+
+
+LEARNED = ["dcp", "predator_lite", "difficp", "dgr", "geotransformer_lite"]
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_every_yaml_key_lands_in_exactly_one_typed_group(name):
+    """A learned baseline's flat YAML is dealt out to its typed groups (and TrainConfig) without a key
+    in two groups or in none, each with the YAML's value; an unknown key is refused."""
+    import dataclasses
+
+    from bench.methods.augment import PREFIX, Augmentation
+
+    cfg = method_config(name, "quick")
+    m = create(name)
+    found: dict[str, object] = {}
+    for group in vars(m).values():
+        if dataclasses.is_dataclass(group) and not isinstance(group, type):
+            prefix = PREFIX if isinstance(group, Augmentation) else ""
+            for f in dataclasses.fields(group):
+                key = prefix + f.name
+                assert key not in found, f"{key} in two groups"
+                found[key] = getattr(group, f.name)
+    found["use_features"] = m.use_features
+    for key, value in cfg.items():
+        assert key in found, key
+        assert found[key] == (tuple(value) if isinstance(value, list) else value), key
+    with pytest.raises(BenchError, match="hiden"):
+        create(name, hiden=3)

@@ -3,15 +3,20 @@
 
 A learned method is a model, a loss and a YAML::
 
+    @dataclass(frozen=True)
+    class MyNetConfig:                         # one typed group of the method's settings
+        hidden: int = 32
+
     class MyMethod(LearnedMethod):
         name = "mymethod"
 
-        def __init__(self, hidden: int = 32, **train):
-            super().__init__(**train)          # steps, lr, optimizer, schedule, ...: TrainConfig's keys
-            self.hparams = {"hidden": hidden}  # what the model is made of (part of the checkpoint key)
+        def __init__(self, **cfg):             # the YAML's keys, flat
+            self.net = take(MyNetConfig, cfg)  # its fields' keys (augment_*: take(Augmentation, cfg, PREFIX))
+            super().__init__(**cfg)            # the rest: use_features and TrainConfig's keys (steps, lr, ...)
+            self.hparams = asdict(self.net)    # what the model is made of (part of the checkpoint key)
 
         def model_args(self, train):           # JSON-able; stored with the weights
-            return {"hidden": self.hparams["hidden"], "feat_dim": self.feature_dim(train)}
+            return {"hidden": self.net.hidden, "feat_dim": self.feature_dim(train)}
 
         def make_model(self, args):
             return MyNet(**args)
@@ -35,6 +40,9 @@ teacher's trajectories), :meth:`training_item` (what :meth:`loss` receives),
 :meth:`validate` (default: the mean loss over the validation split) and
 :meth:`key_parts` (default: ``hparams``).
 
+The YAML stays flat, so that every key keeps its override path (``+method_overrides.dcp.hidden=32``,
+``...dcp.steps=300``); :func:`take` deals the keys out to the method's typed groups (the
+learned baselines' ``config.py``: network, loss, inference; :class:`bench.methods.augment.Augmentation`).
 The constructor's training keys are those of :class:`bench.train.TrainConfig`
 (``steps`` or ``epochs``, ``batch_size``, ``lr``, ``optimizer``, ``weight_decay``,
 ``schedule``, ``grad_clip``, ...) plus ``use_features``: encode the dataset's node

@@ -28,38 +28,17 @@ from bench.api import PairBatch, Registration
 from bench.methods.augment import PREFIX, Augmentation, augment
 from bench.methods.learned import LearnedMethod, take
 
+from .config import DCPLoss, DCPNetConfig
 from .model import DCPNet, normalise, to_metres, to_normalised
 
 Tensor = torch.Tensor
 
 
 class DCP(LearnedMethod):
-    """Deep Closest Point, adapted.
-
-    Args:
-        hidden: ``emb_dims``, the DGCNN output and Transformer width (DCP-v2: 512).
-        channels: the four EdgeConv widths (DCP: 64, 64, 128, 256).
-        k: neighbours per point at most (DCP: 20); each cloud uses ``min(k, real - 1)``.
-        n_blocks, n_heads, ff_dims: Transformer layers, heads, feed-forward width (1, 4, 1024).
-        iterations: circular passes (the paper: 5).
-        detach: stop gradients through the previous iterations' estimate (not in DCP, whose
-            passes are this adaptation's; default False: gradients flow through every pass).
-        weighting: each source point's Procrustes weight: ``mask`` (DCP: every real source
-            point alike), ``slack`` (not in DCP: a learned "no match" logit joins each source
-            point's softmax; its match is the normalised mix of targets and its weight the mass
-            on real targets; measured ineffective once trained, see ``model.py``) or
-            ``confidence`` (not in DCP, the default: DCP's soft match, weighted by a learned
-            sigmoid of the point's feature, its residual to the match and the match's peak).
-        norm: DGCNN's norm: ``pair`` (not in DCP, the default: statistics per pair),
-            ``instance`` (not in DCP: per cloud) or ``batch`` (DCP's batch norm, masked); see
-            ``layers.py``.
-        proximity: not in DCP: add ``-beta_k |x_i - y_j|^2`` to pass ``k``'s match logits
-            (``beta_k`` learned, normalised units), so nearer targets score higher.
-        augment_*: training augmentation (:mod:`bench.methods.augment`; DCP draws fresh random
-            transforms of ModelNet shapes instead); all off by default.
-        rotation_weight: weight of the loss's rotation term (DCP: 1, the default).
-        **train: ``use_features`` and :class:`bench.train.TrainConfig` keys.
-    """
+    """Deep Closest Point, adapted. Config: :class:`~.config.DCPNetConfig` (the network),
+    :class:`~.config.DCPLoss`, ``augment_*`` (:class:`bench.methods.augment.Augmentation`; DCP draws
+    fresh random transforms of ModelNet shapes instead; all off by default), ``use_features`` and
+    the keys of :class:`bench.train.TrainConfig`, all flat in ``bench/conf/method/dcp.yaml``."""
 
     name = "dcp"
     kind = "learned"
@@ -67,23 +46,17 @@ class DCP(LearnedMethod):
     prepares = ("each pair normalised: each cloud centred on its own centroid, one shared scale; "
                 "fixed node count (the dataset's padding/masking)")
 
-    def __init__(self, hidden: int = 512, channels=(64, 64, 128, 256), k: int = 20, n_blocks: int = 1,
-                 n_heads: int = 4, ff_dims: int = 1024, iterations: int = 5, detach: bool = False,
-                 weighting: str = "confidence", norm: str = "pair", proximity: bool = False,
-                 rotation_weight: float = 1.0, **train: Any):
-        self.augmentation = take(Augmentation, train, PREFIX)
-        super().__init__(**train)
-        self.rotation_weight = float(rotation_weight)
-        heads = int(n_heads)
-        while int(hidden) % heads:  # a tiny width (e.g. conformance's hidden=8) keeps a divisor head count
-            heads -= 1
-        self.hparams = {"emb_dims": int(hidden), "channels": [int(c) for c in channels], "k": int(k),
-                        "n_blocks": int(n_blocks), "n_heads": heads, "ff_dims": int(ff_dims),
-                        "iterations": int(iterations), "detach": bool(detach),
-                        "weighting": str(weighting), "norm": str(norm), "proximity": bool(proximity)}
+    def __init__(self, **cfg: Any):
+        self.net = take(DCPNetConfig, cfg)
+        self.objective = take(DCPLoss, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
+
+    def model_args(self, train) -> dict[str, Any]:
+        return self.net.model_args(self.feature_dim(train))
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "augment": asdict(self.augmentation), "rotation_weight": self.rotation_weight}
+        return {**asdict(self.net), **asdict(self.objective), "augment": asdict(self.augmentation)}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         return DCPNet(**args)
@@ -121,7 +94,7 @@ class DCP(LearnedMethod):
         for i, T in enumerate(Ts):
             rot = (T[:, :3, :3].transpose(1, 2) @ R_gt - eye).square().sum((-1, -2))
             tr = (T[:, :3, 3] - t_gt).square().sum(-1)
-            total = total + ((self.rotation_weight * rot + tr) * w).sum()
+            total = total + ((self.objective.rotation_weight * rot + tr) * w).sum()
             if i == len(Ts) - 1:
                 figures = {"loss_rot": float((rot * w).sum().detach()), "loss_trans": float((tr * w).sum().detach())}
         return total, {"loss": float(total.detach()), **figures}

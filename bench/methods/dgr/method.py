@@ -25,7 +25,7 @@ downsampling, exact duplicates counted once; the transform is returned in metres
 """
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from typing import Any, Mapping
 
 import torch
@@ -35,13 +35,12 @@ from ... import geometry as G
 from ...api import PairBatch, Registration
 from ..augment import PREFIX, Augmentation, augment
 from ..learned import LearnedMethod, take
+from .config import DGRLoss, DGRNetConfig, DGRRegistration
 from .inputs import Prepared, normalised_gt, prepare, to_metric
 from .matching import mutual_matches, registration_weights, weighted_registration
 from .model import DGRNet
 
 Tensor = torch.Tensor
-
-_MODEL_KEYS = ("hidden", "blocks", "feat_out", "k", "inlier_hidden", "inlier_blocks", "inlier_k")
 
 
 def _nan_to_zero_grad(g: Tensor) -> Tensor:
@@ -64,16 +63,10 @@ class DGR(LearnedMethod):
     confidence for few matches; the safeguard is an unweighted Procrustes over all
     matches with radius filtering disabled (the original: RANSAC).
 
-    Config keys: model ``hidden``/``blocks``/``k`` (feature net width, residual blocks,
-    neighbours), ``feat_out`` (32, FCGF's), ``inlier_hidden``/``inlier_blocks``/``inlier_k``;
-    losses ``pos_radius``/``neg_radius`` (normalised units), ``pos_margin``/``neg_margin``
-    (FCGF's 0.1/1.4), ``hn_samples`` (hardest-negative candidates, 0 = all),
-    ``inlier_threshold`` (normalised units), ``feature_weight``/``inlier_weight``/
-    ``transform_weight``, ``augment_*`` (training augmentation, :mod:`bench.methods.augment`: FCGF/DGR
-    train with an extra random rotation of the source, ``augment_rotation_deg``);
-    registration ``min_matches``/``min_fraction``, ``few_matches``/``fallback_confidence``,
-    ``clip_weight``, ``weight_floor``, ``safeguard_wsum``; plus the training keys of
-    :class:`bench.train.TrainConfig` and ``use_features``.
+    Config: :class:`~.config.DGRNetConfig`, :class:`~.config.DGRLoss`, :class:`~.config.DGRRegistration`,
+    ``augment_*`` (:class:`bench.methods.augment.Augmentation`; FCGF/DGR train with an extra random
+    rotation of the source, ``augment_rotation_deg``), ``use_features`` and the keys of
+    :class:`bench.train.TrainConfig`, all flat in the YAML.
     """
 
     name = "dgr"
@@ -83,38 +76,21 @@ class DGR(LearnedMethod):
                 "downsampling; padding masked and exact duplicate points counted once; fixed node count; "
                 "point-based k-NN features stand in for FCGF's sparse convolutions (MinkowskiEngine unavailable)")
 
-    def __init__(self, hidden: int = 32, blocks: int = 2, feat_out: int = 32, k: int = 16,
-                 inlier_hidden: int = 64, inlier_blocks: int = 2, inlier_k: int = 8,
-                 pos_radius: float = 0.05, neg_radius: float = 0.1, pos_margin: float = 0.1, neg_margin: float = 1.4,
-                 hn_samples: int = 0, inlier_threshold: float = 0.05, feature_weight: float = 1.0,
-                 inlier_weight: float = 1.0, transform_weight: float = 0.0,
-                 min_matches: int = 10, min_fraction: float = 0.1, few_matches: int = 10,
-                 fallback_confidence: float = 0.5, clip_weight: float = 0.05, weight_floor: float = 1e-3,
-                 safeguard_wsum: float = 2.0, use_features: bool = False, **train: Any):
-        self.augmentation = take(Augmentation, train, PREFIX)
-        super().__init__(use_features=use_features, **train)
-        self.hparams = {"hidden": int(hidden), "blocks": int(blocks), "feat_out": int(feat_out), "k": int(k),
-                        "inlier_hidden": int(inlier_hidden), "inlier_blocks": int(inlier_blocks),
-                        "inlier_k": int(inlier_k)}
-        self.loss_cfg = {"pos_radius": float(pos_radius), "neg_radius": float(neg_radius),
-                         "pos_margin": float(pos_margin), "neg_margin": float(neg_margin),
-                         "hn_samples": int(hn_samples), "inlier_threshold": float(inlier_threshold),
-                         "feature_weight": float(feature_weight), "inlier_weight": float(inlier_weight),
-                         "transform_weight": float(transform_weight)}
-        self.reg_cfg = {"min_matches": int(min_matches), "min_fraction": float(min_fraction),
-                        "few_matches": int(few_matches), "fallback_confidence": float(fallback_confidence),
-                        "clip_weight": float(clip_weight), "weight_floor": float(weight_floor),
-                        "safeguard_wsum": float(safeguard_wsum)}
+    def __init__(self, **cfg: Any):
+        self.net = take(DGRNetConfig, cfg)
+        self.objective = take(DGRLoss, cfg)
+        self.registration = take(DGRRegistration, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
+        self.hparams = asdict(self.net)
 
     # ------------------------------------------------------------------ hooks
-    def model_args(self, train) -> dict[str, Any]:
-        return {**self.hparams, "feat_dim": self.feature_dim(train)}
-
     def make_model(self, args: Mapping[str, Any]) -> DGRNet:
-        return DGRNet(**{k: int(args[k]) for k in (*_MODEL_KEYS, "feat_dim")})
+        return DGRNet(**{k: int(args[k]) for k in (*(f.name for f in fields(DGRNetConfig)), "feat_dim")})
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, **self.loss_cfg, **self.reg_cfg, "augment": asdict(self.augmentation)}
+        return {**self.hparams, **asdict(self.objective), **asdict(self.registration),
+                "augment": asdict(self.augmentation)}
 
     # ------------------------------------------------------------------ stages
     def _dtype(self, model: torch.nn.Module) -> torch.dtype:
@@ -126,8 +102,8 @@ class DGR(LearnedMethod):
 
     def _inliers(self, model: DGRNet, p: Prepared, f_s: Tensor, f_t: Tensor):
         """Mutual matches (+ top-up) and the inlier logits of the selected ones ``(B, N)``."""
-        m = mutual_matches(f_s.detach(), f_t.detach(), p.vs, p.vt, self.reg_cfg["min_matches"],
-                           self.reg_cfg["min_fraction"])
+        m = mutual_matches(f_s.detach(), f_t.detach(), p.vs, p.vt, self.registration.min_matches,
+                           self.registration.min_fraction)
         matched = G.gather_points(p.xt, m.idx)  # (B, N, 3)
         logits = model.inlier(torch.cat([p.xs, matched], -1), m.selected)
         return m, matched, logits
@@ -137,32 +113,32 @@ class DGR(LearnedMethod):
                       gen: torch.Generator | None) -> Tensor:
         """FCGF's hardest-contrastive loss: GT pairs pulled within ``pos_margin``, the hardest
         negative of each anchor (both directions) pushed beyond ``neg_margin``."""
-        c = self.loss_cfg
+        c = self.objective
         d2, j = G.nearest_neighbor(gt_src, p.xt, p.vt)
-        pos = p.vs & (d2.clamp_min(0).sqrt() < c["pos_radius"])
+        pos = p.vs & (d2.clamp_min(0).sqrt() < c.pos_radius)
         fd = (2.0 - 2.0 * (f_s @ f_t.transpose(1, 2))).clamp_min(1e-7).sqrt()  # (B, N, M) unit features
         d_pos = torch.gather(fd, 2, j[..., None])[..., 0]
         n_pos = pos.sum().clamp_min(1)
-        l_pos = (F.relu(d_pos - c["pos_margin"]).square() * pos).sum() / n_pos
+        l_pos = (F.relu(d_pos - c.pos_margin).square() * pos).sum() / n_pos
         geo = torch.cdist(gt_src, p.xt)  # where each source point truly lies vs every target
-        neg_ok = (geo > c["neg_radius"]) & p.vs[:, :, None] & p.vt[:, None, :]
-        if c["hn_samples"] > 0 and gen is not None and fd.shape[2] > c["hn_samples"]:
+        neg_ok = (geo > c.neg_radius) & p.vs[:, :, None] & p.vt[:, None, :]
+        if c.hn_samples > 0 and gen is not None and fd.shape[2] > c.hn_samples:
             keep = torch.zeros(fd.shape[2], dtype=torch.bool)
-            keep[torch.randperm(fd.shape[2], generator=gen)[: c["hn_samples"]]] = True
+            keep[torch.randperm(fd.shape[2], generator=gen)[: c.hn_samples]] = True
             neg_ok = neg_ok & keep.to(fd.device)[None, None, :]
         far = fd.masked_fill(~neg_ok, float("inf"))
         hard_s = far.min(2).values  # each source anchor's hardest target negative
         t_pos = (torch.zeros(p.vt.shape, dtype=torch.long, device=j.device).scatter_add_(1, j, pos.long()) > 0) & p.vt
         hard_t = far.min(1).values  # each target anchor's hardest source negative
-        l_s = (F.relu(c["neg_margin"] - hard_s).square() * pos).sum() / n_pos
-        l_t = (F.relu(c["neg_margin"] - hard_t).square() * t_pos).sum() / t_pos.sum().clamp_min(1)
+        l_s = (F.relu(c.neg_margin - hard_s).square() * pos).sum() / n_pos
+        l_t = (F.relu(c.neg_margin - hard_t).square() * t_pos).sum() / t_pos.sum().clamp_min(1)
         return l_pos + 0.5 * (l_s + l_t)
 
     def loss(self, model: DGRNet, batch: PairBatch, gen: torch.Generator | None):
         if batch.T_gt is None:
             raise ValueError("dgr: training pairs need T_gt")
         batch = augment(batch, self.augmentation, gen)
-        c = self.loss_cfg
+        c = self.objective
         p = prepare(batch, self._dtype(model))
         T_n = normalised_gt(batch.T_gt, p).to(p.xs.dtype)
         gt_src = G.apply_transform(T_n, p.xs)  # (B, N, 3) the source where it truly lies
@@ -170,20 +146,20 @@ class DGR(LearnedMethod):
         l_feat = self._feature_loss(f_s, f_t, gt_src, p, gen)
 
         m, matched, logits = self._inliers(model, p, f_s, f_t)
-        label = ((gt_src - matched).norm(dim=-1) < c["inlier_threshold"]).to(logits.dtype)
+        label = ((gt_src - matched).norm(dim=-1) < c.inlier_threshold).to(logits.dtype)
         sel = m.selected.to(logits.dtype)
         n_pos, n_neg = (label * sel).sum(), ((1 - label) * sel).sum()
         w = sel * torch.where(label > 0, 1.0 / n_pos.clamp_min(1.0), 1.0 / n_neg.clamp_min(1.0))
         bce = F.binary_cross_entropy_with_logits(logits, label, reduction="none")
         l_bce = (w * bce).sum() / w.sum().clamp_min(1e-12)
 
-        total = c["feature_weight"] * l_feat + c["inlier_weight"] * l_bce
+        total = c.feature_weight * l_feat + c.inlier_weight * l_bce
         figures = {"feature": float(l_feat.detach()), "bce": float(l_bce.detach()),
                    "inlier_ratio": float((n_pos / sel.sum().clamp_min(1)).detach())}
-        if c["transform_weight"] > 0:
-            r = self.reg_cfg
-            wts, _, _ = registration_weights(torch.sigmoid(logits), m.selected, 0.0, r["weight_floor"],
-                                             r["few_matches"], r["fallback_confidence"])
+        if c.transform_weight > 0:
+            r = self.registration
+            wts, _, _ = registration_weights(torch.sigmoid(logits), m.selected, 0.0, r.weight_floor,
+                                             r.few_matches, r.fallback_confidence)
             if wts.requires_grad:
                 wts.register_hook(_nan_to_zero_grad)  # SVD backward on near-degenerate pairs
             T_p, ok = G.procrustes(p.xs, matched, wts)
@@ -191,7 +167,7 @@ class DGR(LearnedMethod):
             err = (G.apply_transform(T_p, p.xs) - gt_src).square().sum(-1)
             err = (err * p.vs).sum(-1) / p.vs.sum(-1).clamp_min(1)
             l_T = (torch.nan_to_num(err, nan=0.0).clamp_max(1.0) * use).sum() / use.sum().clamp_min(1.0)
-            total = total + c["transform_weight"] * l_T
+            total = total + c.transform_weight * l_T
             figures["transform"] = float(l_T.detach())
         figures["loss"] = float(total.detach())
         return total, figures
@@ -202,7 +178,7 @@ class DGR(LearnedMethod):
         f_s, f_t = self._features(model, p)
         m, matched, logits = self._inliers(model, p, f_s, f_t)
         probs = torch.sigmoid(logits).double()
-        r = {k: v for k, v in self.reg_cfg.items() if k not in ("min_matches", "min_fraction")}
+        r = {k: v for k, v in asdict(self.registration).items() if k not in ("min_matches", "min_fraction")}
         T_n, ok, info = weighted_registration(p.xs.double(), matched.double(), probs, m.selected, m.available, **r)
         T = to_metric(T_n, p)
         good = ~p.bad & torch.isfinite(T).flatten(1).all(-1)

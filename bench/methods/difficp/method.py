@@ -53,6 +53,7 @@ from bench.methods.augment import PREFIX, Augmentation, augment
 from bench.methods.learned import LearnedMethod, take
 
 from . import inputs as I
+from .config import DiffICPLoss, DiffICPNetConfig
 from .model import DiffICPNet
 
 Tensor = torch.Tensor
@@ -113,16 +114,9 @@ def correspondence_bce(log_p: Tensor, conf: Tensor, y: Tensor, valid_src: Tensor
 
 
 class DiffICP(LearnedMethod):
-    """One-shot differentiable ICP (see the module docstring).
-
-    Config: ``hidden`` (64: MLP widths 64/128), ``k`` (neighbours of the k-NN channels),
-    ``inputs`` (channel groups, :mod:`.inputs`), ``global_feat`` (max-pooled cloud context),
-    ``temperature`` (initial softmax temperature), ``learn_temperature``, ``consistency_sigma``
-    (length-consistency evidence of the confidence, pair-scale units; 0: off), ``bce_weight``
-    (BCE vs MSE balance), ``corr_gate_m`` (radius of the ground-truth correspondences; null: all),
-    ``augment_*`` (training augmentation, :mod:`bench.methods.augment`), ``use_features`` and the
-    training keys of ``TrainConfig``.
-    """
+    """One-shot differentiable ICP (see the module docstring). Config: :class:`~.config.DiffICPNetConfig`,
+    :class:`~.config.DiffICPLoss`, ``augment_*`` (:class:`bench.methods.augment.Augmentation`),
+    ``use_features`` and the keys of :class:`bench.train.TrainConfig`, all flat in the YAML."""
 
     name = "difficp"
     kind = "learned"
@@ -130,21 +124,15 @@ class DiffICP(LearnedMethod):
     prepares = ("fixed node count (padding masked; repeated nodes count once); each cloud centred on its own "
                 "centroid, both scaled by the pair's mean RMS radius; transform solved in metres")
 
-    def __init__(self, hidden: int = 64, k: int = 8, inputs: str = "xyz+dist+knn+rel", global_feat: bool = False,
-                 temperature: float = 0.1, learn_temperature: bool = True, consistency_sigma: float = 0.1,
-                 bce_weight: float = 0.05, corr_gate_m: float | None = 1.0, **train: Any):
-        self.augmentation = take(Augmentation, train, PREFIX)
-        super().__init__(**train)
-        I.channels(inputs, int(k))  # validates
-        self.hparams = {"hidden": int(hidden), "k": int(k), "inputs": str(inputs), "global_feat": bool(global_feat),
-                        "temperature": float(temperature), "learn_temperature": bool(learn_temperature),
-                        "consistency_sigma": float(consistency_sigma)}
-        self.bce_weight = float(bce_weight)
-        self.corr_gate_m = None if corr_gate_m is None else float(corr_gate_m)
+    def __init__(self, **cfg: Any):
+        self.net = take(DiffICPNetConfig, cfg)
+        self.objective = take(DiffICPLoss, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
+        self.hparams = asdict(self.net)
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "bce_weight": self.bce_weight, "corr_gate_m": self.corr_gate_m,
-                "augment": asdict(self.augmentation)}
+        return {**self.hparams, **asdict(self.objective), "augment": asdict(self.augmentation)}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         in_dim = I.channels(args["inputs"], args["k"]) + int(args.get("feat_dim", 0))
@@ -156,7 +144,7 @@ class DiffICP(LearnedMethod):
         """One pass. Returns ``T (B, 4, 4)``, ``ok``/``bad (B,)``, ``log_p (B, N, M)``, ``conf (B, N)``,
         the masks ``valid_src (B, N)``, ``valid_tgt (B, M)``, ``rep_src``, ``rep_tgt``, ``scale (B,)``."""
         args = self.model_args_ or {}
-        k, inputs = int(args.get("k", self.hparams["k"])), args.get("inputs", self.hparams["inputs"])
+        k, inputs = int(args.get("k", self.net.k)), args.get("inputs", self.net.inputs)
         sm, tm = batch.masks()
         src, bad_s = I.sanitize(batch.src, sm)
         tgt, bad_t = I.sanitize(batch.tgt, tm)
@@ -199,11 +187,11 @@ class DiffICP(LearnedMethod):
         err = (G.apply_transform(out["T"], out["src"]) - G.apply_transform(T_gt, out["src"])).square().sum(-1)
         mse = ((err * ws).sum(-1) / n_s / out["scale"].square())
         y = correspondence_target(batch.replace(src=out["src"]), vs, vt, out["rep_src"], out["rep_tgt"],
-                                  self.corr_gate_m)
+                                  self.objective.corr_gate_m)
         bce = correspondence_bce(out["log_p"], out["conf"], y, vs & keep[:, None], vt)
         n = keep.sum().clamp_min(1)
         mse, bce = (mse * keep).sum() / n, (bce * keep).sum() / n
-        total = mse + self.bce_weight * bce
+        total = mse + self.objective.bce_weight * bce
         return total, {"loss": float(total.detach()), "mse": float(mse.detach()), "bce": float(bce.detach()),
                        "temperature": float(model.temperature().detach())}
 

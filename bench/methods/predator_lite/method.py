@@ -32,15 +32,11 @@ from ... import geometry as G
 from ...api import PairBatch, Registration
 from ..augment import PREFIX, Augmentation, augment
 from ..learned import LearnedMethod, take
+from .config import PredatorInference, PredatorLoss, PredatorNetConfig
 from .losses import balanced_bce, circle_loss, closest_match_labels, descriptor_distance, saliency_labels
 from .model import PredatorNet, normalise_pair
 
 Tensor = torch.Tensor
-
-#: the constructor keys that build the network (the rest are loss / inference settings)
-NET_KEYS = ("hidden", "stages", "blocks", "gnn_dim", "out_dim", "gnn_layers", "gnn_k", "heads", "num_kernel",
-            "kp_ratio", "sigma_ratio", "radius_growth", "norm")
-
 
 def sample_keep(score: Tensor, mask: Tensor, n: int) -> Tensor:
     """Which points to keep, ``(B, N)`` bool: every real point where a cloud has at most ``n``
@@ -62,7 +58,10 @@ def sample_keep(score: Tensor, mask: Tensor, n: int) -> Tensor:
 
 
 class PredatorLite(LearnedMethod):
-    """Predator with a KPConv encoder and overlap attention for tens of points (see module docstring)."""
+    """Predator with a KPConv encoder and overlap attention for tens of points (see module docstring).
+    Config: :class:`~.config.PredatorNetConfig`, :class:`~.config.PredatorLoss`,
+    :class:`~.config.PredatorInference`, ``augment_*`` (:class:`bench.methods.augment.Augmentation`),
+    ``use_features`` and the keys of :class:`bench.train.TrainConfig`, all flat in the YAML."""
 
     name = "predator_lite"
     kind = "learned"
@@ -70,41 +69,19 @@ class PredatorLite(LearnedMethod):
     prepares = ("each cloud centred on its own real points, the pair scaled by one factor (mean RMS radius); "
                 "KPConv radius from the median nearest-neighbour spacing; fixed node count, padding masked")
 
-    def __init__(self, hidden: int = 32, stages: int = 2, blocks: int = 1, gnn_dim: int = 64, out_dim: int = 32,
-                 gnn_layers: tuple[str, ...] | list[str] = ("self", "cross", "self"), gnn_k: int = 10, heads: int = 4,
-                 num_kernel: int = 15, kp_ratio: float = 0.6, sigma_ratio: float = 0.5, radius_mult: float = 2.5,
-                 radius_growth: float = 2.0, norm: str = "batch", w_circle: float = 1.0, w_overlap: float = 1.0,
-                 w_saliency: float = 1.0,
-                 log_scale: float = 24.0, pos_margin: float = 0.1, neg_margin: float = 1.4, pos_optimal: float = 0.1,
-                 neg_optimal: float = 1.4, safe_ratio: float = 0.25,
-                 num_samples: int = 256, matching: str = "mutual", score_power: float = 0.5, robust_iters: int = 5,
-                 robust_min_ratio: float = 0.05, use_features: bool = False, **train: Any):
-        self.augmentation = take(Augmentation, train, PREFIX)
-        super().__init__(use_features=use_features, **train)
-        if matching not in ("mutual", "both"):
-            raise ValueError(f"predator_lite: matching must be 'mutual' or 'both', got {matching!r}")
-        self.hparams = {
-            "hidden": int(hidden), "stages": int(stages), "blocks": int(blocks), "gnn_dim": int(gnn_dim),
-            "out_dim": int(out_dim), "gnn_layers": list(gnn_layers), "gnn_k": int(gnn_k), "heads": int(heads),
-            "num_kernel": int(num_kernel), "kp_ratio": float(kp_ratio), "sigma_ratio": float(sigma_ratio),
-            "radius_growth": float(radius_growth), "norm": str(norm), "radius_mult": float(radius_mult),
-            "w_circle": float(w_circle), "w_overlap": float(w_overlap), "w_saliency": float(w_saliency),
-            "log_scale": float(log_scale), "pos_margin": float(pos_margin), "neg_margin": float(neg_margin),
-            "pos_optimal": float(pos_optimal), "neg_optimal": float(neg_optimal), "safe_ratio": float(safe_ratio),
-        }
-        self.num_samples = int(num_samples)
-        self.matching = matching
-        self.score_power = float(score_power)
-        self.robust_iters = int(robust_iters)
-        self.robust_min_ratio = float(robust_min_ratio)
+    def __init__(self, **cfg: Any):
+        self.net = take(PredatorNetConfig, cfg)
+        self.objective = take(PredatorLoss, cfg)
+        self.inference = take(PredatorInference, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "augment": asdict(self.augmentation)}
+        return {**asdict(self.net), **asdict(self.objective), "augment": asdict(self.augmentation)}
 
     # ------------------------------------------------------------------ model
     def model_args(self, train) -> dict[str, Any]:
-        return {**{k: self.hparams[k] for k in NET_KEYS}, "radius_mult": self.hparams["radius_mult"],
-                "feat_dim": self.feature_dim(train)}
+        return self.net.model_args(self.feature_dim(train))
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         net = {k: v for k, v in args.items() if k != "radius_mult"}
@@ -116,7 +93,7 @@ class PredatorLite(LearnedMethod):
         """Network outputs for ``src (B, N, 3)``, ``tgt (B, M, 3)`` in metres, and the pair's point
         spacing in metres ``(B,)``."""
         xs, xt, spacing, scale = normalise_pair(src, tgt, sm, tm)
-        radius_mult = float((self.model_args_ or {}).get("radius_mult", self.hparams["radius_mult"]))
+        radius_mult = float((self.model_args_ or {}).get("radius_mult", self.net.radius_mult))
         if not model.feat_dim:
             fs = ft = None
         out = model(xs, xt, sm, tm, radius_mult * spacing, fs, ft)
@@ -124,23 +101,22 @@ class PredatorLite(LearnedMethod):
 
     # ------------------------------------------------------------------ training
     def loss(self, model, b: PairBatch, gen):
-        hp = self.hparams
+        hp = self.objective
         b = augment(b, self.augmentation, gen)
         sm, tm = b.masks()
         src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
         tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
         out, spacing_m = self._forward(model, src, tgt, sm, tm, b.src_feat, b.tgt_feat)
         sm, tm = out["distinct_s"], out["distinct_t"]  # each repeated point once in every label and loss
-        labels = closest_match_labels(src, tgt, sm, tm, b.T_gt, hp["safe_ratio"] * spacing_m)
+        labels = closest_match_labels(src, tgt, sm, tm, b.T_gt, hp.safe_ratio * spacing_m)
         dist = descriptor_distance(out["desc_s"], out["desc_t"])
-        circ = circle_loss(dist, labels, hp["log_scale"], hp["pos_margin"], hp["neg_margin"], hp["pos_optimal"],
-                           hp["neg_optimal"])
+        circ = circle_loss(dist, labels, hp.log_scale, hp.pos_margin, hp.neg_margin, hp.pos_optimal, hp.neg_optimal)
         over = 0.5 * (balanced_bce(out["overlap_logit_s"], labels["over_s"], sm)
                       + balanced_bce(out["overlap_logit_t"], labels["over_t"], tm))
         sal_s, sal_t = saliency_labels(dist, labels, sm, tm)
         sal = 0.5 * (balanced_bce(out["saliency_logit_s"], sal_s, labels["over_s"])
                      + balanced_bce(out["saliency_logit_t"], sal_t, labels["over_t"]))
-        total = hp["w_circle"] * circ + hp["w_overlap"] * over + hp["w_saliency"] * sal
+        total = hp.w_circle * circ + hp.w_overlap * over + hp.w_saliency * sal
         n_anchor = labels["over_s"].sum().clamp_min(1)
         figures = {"loss": float(total.detach()), "circle": float(circ.detach()), "overlap": float(over.detach()),
                    "saliency": float(sal.detach()),
@@ -154,15 +130,16 @@ class PredatorLite(LearnedMethod):
         the number of correspondences used per pair ``(B,)``. ``sm`` / ``tm``: the distinct real points."""
         p_s = torch.where(sm, out["overlap_s"] * out["saliency_s"], torch.zeros_like(out["overlap_s"]))
         p_t = torch.where(tm, out["overlap_t"] * out["saliency_t"], torch.zeros_like(out["overlap_t"]))
-        ks, kt = sample_keep(p_s, sm, self.num_samples), sample_keep(p_t, tm, self.num_samples)
+        inference = self.inference
+        ks, kt = sample_keep(p_s, sm, inference.num_samples), sample_keep(p_t, tm, inference.num_samples)
         D = descriptor_distance(out["desc_s"], out["desc_t"])
         D = D.masked_fill(~(ks[:, :, None] & kt[:, None, :]), float("inf"))
         d_i, j_of_i = D.min(-1)  # (B, N): each kept source's nearest kept target in descriptor space
         d_j, i_of_j = D.min(-2)  # (B, M)
         mutual = ks & (d_i <= d_j.gather(1, j_of_i) + 1e-6)  # repeated points (equal descriptors) tie
-        w_s = (p_s * p_t.gather(1, j_of_i)).clamp_min(0).pow(self.score_power)
-        w_t = (p_t * p_s.gather(1, i_of_j)).clamp_min(0).pow(self.score_power)
-        if self.matching == "mutual":
+        w_s = (p_s * p_t.gather(1, j_of_i)).clamp_min(0).pow(inference.score_power)
+        w_t = (p_t * p_s.gather(1, i_of_j)).clamp_min(0).pow(inference.score_power)
+        if inference.matching == "mutual":
             few = mutual.sum(-1) < 3  # too few mutual matches: take both directions' matches
             ws = torch.where(few[:, None], torch.where(ks, w_s, torch.zeros_like(w_s)),
                              torch.where(mutual, w_s, torch.zeros_like(w_s)))
@@ -175,9 +152,9 @@ class PredatorLite(LearnedMethod):
         w0 = torch.cat([ws, wt], 1).clamp_min(0)
         w0 = w0 + 1e-12 * (w0 > 0)  # scores may underflow: a chosen match keeps a weight
         T, ok = G.procrustes(cs, ct, w0)
-        tau_min = (self.robust_min_ratio * spacing_m).clamp_min(1e-6)
+        tau_min = (inference.robust_min_ratio * spacing_m).clamp_min(1e-6)
         tau0 = None
-        for it in range(self.robust_iters):
+        for it in range(inference.robust_iters):
             r = (G.apply_transform(T, cs) - ct).norm(dim=-1)
             if tau0 is None:
                 tau0 = masked_median_residual(r, w0 > 0)
