@@ -50,8 +50,8 @@ def _built(train=None, **over) -> DiffICP:
 
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = _pairs(n=4)
-    m = _method(hidden=32, steps=700, lr=1e-2, batch_size=4, aug_rot_deg=0.0, aug_drop=0.0, val_every=10**6,
-                checkpoint_every=10**6, log_every=1)
+    m = _method(hidden=32, steps=700, lr=1e-2, batch_size=4, augment_rotation_deg=0.0, augment_drop=0.0,
+                val_every=10**6, checkpoint_every=10**6, log_every=1)
     curve = []
     m.fit(pairs, None, FitContext(seed=0, progress=False, log=lambda d, s: curve.append(d["loss"]) if "loss" in d else None))
     assert len(curve) == 700
@@ -194,7 +194,6 @@ def test_a_bad_pair_gets_the_identity_and_the_others_are_registered():
     assert reg.ok.tolist() == [False, False, True]
     assert torch.equal(reg.T_tgt_src[:2], torch.eye(4).expand(2, 4, 4))
     assert torch.allclose(reg.T_tgt_src[2], T[2], atol=1e-5)
-    assert reg.seconds is not None and reg.seconds >= 0
 
 
 def test_paper_preset_is_about_25k_parameters():

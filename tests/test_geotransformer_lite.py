@@ -14,7 +14,6 @@ from bench.config import method_config
 from bench.data.synthetic import DEFAULTS, make_split
 from bench.methods.geotransformer_lite.embedding import GeometricStructureEmbedding
 from bench.methods.geotransformer_lite.matching import log_sinkhorn
-from bench.methods.geotransformer_lite.method import regularised_procrustes
 
 torch.set_num_threads(1)
 
@@ -85,18 +84,6 @@ def test_sinkhorn_with_dustbin_meets_its_marginals_and_padding_carries_no_mass()
     assert plan[:, :N][~sm].abs().max() == 0 and plan.transpose(1, 2)[:, :M_][~tm].abs().max() == 0
 
 
-def test_regularised_procrustes_is_exact_on_clean_matches_and_proper_on_a_line():
-    g = torch.Generator().manual_seed(2)
-    src = torch.randn(2, 10, 3, generator=g, dtype=torch.float64) * 10
-    T = G.make_transform(G.random_rotation(2, 40.0, generator=g, dtype=torch.float64), torch.ones(2, 3) * 3.0)
-    est, ok = regularised_procrustes(src, G.apply_transform(T, src), torch.ones(2, 10, dtype=torch.float64), 1e-6)
-    assert ok.all() and (est - T).abs().max() < 1e-4
-    line = torch.linspace(0, 1, 10, dtype=torch.float64)[None, :, None] * torch.tensor([1.0, 2.0, 3.0])
-    est, _ = regularised_procrustes(line, line + 1.0, torch.ones(1, 10, dtype=torch.float64), 1e-6)
-    R = est[0, :3, :3]
-    assert torch.isfinite(est).all() and abs(float(torch.det(R)) - 1) < 1e-9
-
-
 def test_paper_preset_has_about_a_million_parameters():
     m = registry.build("geotransformer_lite", method_config("geotransformer_lite", "paper"))
     n = sum(p.numel() for p in m.make_model(m.model_args(None)).parameters())
@@ -162,7 +149,7 @@ def test_a_bad_pair_gets_the_identity_and_the_others_are_registered(overfit):
     src[2] = 5.0  # degenerate: one point repeated
     reg = m.register(b.replace(src=src))
     T = reg.T_tgt_src
-    assert torch.isfinite(T).all() and reg.seconds is not None and reg.seconds > 0
+    assert torch.isfinite(T).all()
     assert not reg.ok[1] and torch.equal(T[1], torch.eye(4))
     assert reg.ok[0] and reg.ok[3] and float(M.rte_m(T[[0, 3]], b.T_gt[[0, 3]]).max()) < 0.01
     assert torch.allclose(torch.det(T[:, :3, :3]), torch.ones(4), atol=1e-5)

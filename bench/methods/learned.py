@@ -3,15 +3,20 @@
 
 A learned method is a model, a loss and a YAML::
 
+    @dataclass(frozen=True)
+    class MyNetConfig:                         # one typed group of the method's settings
+        hidden: int = 32
+
     class MyMethod(LearnedMethod):
         name = "mymethod"
 
-        def __init__(self, hidden: int = 32, **train):
-            super().__init__(**train)          # steps, lr, optimizer, schedule, ...: TrainConfig's keys
-            self.hparams = {"hidden": hidden}  # what the model is made of (part of the checkpoint key)
+        def __init__(self, **cfg):             # the YAML's keys, flat
+            self.net = take(MyNetConfig, cfg)  # its fields' keys (augment_*: take(Augmentation, cfg, PREFIX))
+            super().__init__(**cfg)            # the rest: use_features and TrainConfig's keys (steps, lr, ...)
+            self.hparams = asdict(self.net)    # what the model is made of (part of the checkpoint key)
 
         def model_args(self, train):           # JSON-able; stored with the weights
-            return {"hidden": self.hparams["hidden"], "feat_dim": self.feature_dim(train)}
+            return {"hidden": self.net.hidden, "feat_dim": self.feature_dim(train)}
 
         def make_model(self, args):
             return MyNet(**args)
@@ -20,16 +25,24 @@ A learned method is a model, a loss and a YAML::
             ...
             return loss, {"loss": float(loss.detach())}
 
-        @torch.no_grad()
-        def register(self, batch):
-            batch = self.prepare_batch(batch)
+        def infer(self, model, batch):         # the model in eval mode, the batch prepared, no grad
             ...
+            return Registration(T_tgt_src=T, ok=ok)
+
+``register`` is the base's: the trained model (an error before ``fit``/``load_state_dict``) in
+eval mode, under ``torch.no_grad``, the batch on the method's device with its node features
+dropped unless used (:meth:`prepare_batch`), then :meth:`infer`. :meth:`registrable` is the
+input check the methods share (finite real points and features, at least 3 points a cloud),
+:meth:`in_model_dtype` the conversion to the network's precision. Timing is the runner's.
 
 Optional hooks: :meth:`prepare` (derived data before the model is built, e.g. the
 teacher's trajectories), :meth:`training_item` (what :meth:`loss` receives),
 :meth:`validate` (default: the mean loss over the validation split) and
 :meth:`key_parts` (default: ``hparams``).
 
+The YAML stays flat, so that every key keeps its override path (``+method_overrides.dcp.hidden=32``,
+``...dcp.steps=300``); :func:`take` deals the keys out to the method's typed groups (the
+learned baselines' ``config.py``: network, loss, inference; :class:`bench.methods.augment.Augmentation`).
 The constructor's training keys are those of :class:`bench.train.TrainConfig`
 (``steps`` or ``epochs``, ``batch_size``, ``lr``, ``optimizer``, ``weight_decay``,
 ``schedule``, ``grad_clip``, ...) plus ``use_features``: encode the dataset's node
@@ -37,12 +50,14 @@ features (``PairBatch.src_feat``/``tgt_feat``, the semantic one-hot) or drop the
 """
 from __future__ import annotations
 
+import types
+import typing
 from dataclasses import fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, TypeVar
 
 import torch
 
-from ..api import FitContext, PairBatch, Trainable
+from ..api import FitContext, PairBatch, Registration, Trainable
 from ..cache import config_hash
 from ..train import TrainConfig
 
@@ -52,6 +67,34 @@ Tensor = torch.Tensor
 TRAIN_KEYS = tuple(f.name for f in fields(TrainConfig) if f.name not in ("seed", "progress", "key", "num_pairs"))
 #: training keys that do not change what is learned (left out of the checkpoint key)
 _NOT_IN_KEY = ("log_every", "keep_checkpoints", "debug")
+
+C = TypeVar("C")
+
+
+def take(cls: type[C], cfg: dict[str, Any], prefix: str = "") -> C:
+    """The typed config ``cls`` (a dataclass) out of a method's flat config ``cfg``: each key
+    ``prefix + field`` is popped from ``cfg`` (what is left belongs to another group) and cast to its
+    field's declared type where that is ``bool``, ``int``, ``float``, ``str`` (YAML writes ``20`` for
+    ``20.0``), optional or a tuple (YAML writes lists). The YAML stays flat, so every key keeps its
+    override path (``+method_overrides.dcp.hidden=32``)."""
+    hints = typing.get_type_hints(cls)
+    return cls(**{f.name: _cast(hints[f.name], cfg.pop(prefix + f.name))
+                  for f in fields(cls) if prefix + f.name in cfg})
+
+
+def _cast(tp: Any, value: Any) -> Any:
+    if value is None:
+        return value
+    if tp in (bool, int, float, str):
+        return tp(value)
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        return _cast(rest[0], value) if len(rest) == 1 else value
+    if origin is tuple:
+        item = args[0] if len(args) == 2 and args[1] is Ellipsis else None
+        return tuple(value) if item is None else tuple(_cast(item, v) for v in value)
+    return value
 
 
 class LearnedMethod(Trainable):
@@ -112,6 +155,41 @@ class LearnedMethod(Trainable):
     def key_parts(self) -> Mapping[str, Any]:
         """What distinguishes this method's checkpoints from another config's."""
         return self.hparams
+
+    def infer(self, model: torch.nn.Module, batch: PairBatch) -> Registration:
+        """Register ``batch`` (prepared, see :meth:`register`) with ``model`` (in eval mode)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement infer(model, batch) or register(batch)")
+
+    # ------------------------------------------------------------------ register, once
+    @torch.no_grad()
+    def register(self, batch: PairBatch) -> Registration:
+        model = self.require_model()
+        model.eval()
+        return self.infer(model, self.prepare_batch(batch))
+
+    @staticmethod
+    def registrable(batch: PairBatch) -> Tensor:
+        """``(B,)`` True for the pairs that can be registered: every real point finite, and every real
+        point's node features where the batch has them; at least 3 real points in each cloud."""
+        sm, tm = batch.masks()
+
+        def finite(x: Tensor, m: Tensor) -> Tensor:
+            return torch.isfinite(x).all(-1).logical_or(~m).all(1)
+
+        good = finite(batch.src, sm) & finite(batch.tgt, tm) & (sm.sum(1) >= 3) & (tm.sum(1) >= 3)
+        for f, m in ((batch.src_feat, sm), (batch.tgt_feat, tm)):
+            if f is not None:
+                good &= finite(f, m)
+        return good
+
+    @staticmethod
+    def in_model_dtype(batch: PairBatch, model: torch.nn.Module) -> PairBatch:
+        """``batch`` with its coordinates and node features in the precision of ``model``'s parameters."""
+        dtype = next(model.parameters()).dtype
+        cast = {k: (None if v is None else v.to(dtype))
+                for k, v in (("src", batch.src), ("tgt", batch.tgt), ("src_feat", batch.src_feat),
+                             ("tgt_feat", batch.tgt_feat))}
+        return batch.replace(**cast)
 
     # ------------------------------------------------------------------ helpers
     def feature_dim(self, pairs) -> int:

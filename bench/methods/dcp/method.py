@@ -13,53 +13,32 @@ the final transform in metres. Beyond the paper, all measured on street_sim (see
 statistics in DGCNN's norms (``norm``), a learned per-point confidence as each source point's
 Procrustes weight (``weighting: confidence``; DCP weighs every point alike, which partial
 overlap punishes), a learned per-pass proximity term in the match logits (``proximity``),
-training augmentation (``augment_*``) and a weight on the loss's rotation term
-(``rotation_weight``, 1 as in DCP).
+training augmentation (``augment_*``, :mod:`bench.methods.augment`) and a weight on the loss's
+rotation term (``rotation_weight``, 1 as in DCP).
 """
 from __future__ import annotations
 
-import time
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
 
 from bench import geometry as G
 from bench.api import PairBatch, Registration
-from bench.methods.learned import LearnedMethod
+from bench.methods.augment import PREFIX, Augmentation, augment
+from bench.methods.learned import LearnedMethod, take
 
+from .config import DCPLoss, DCPNetConfig
 from .model import DCPNet, normalise, to_metres, to_normalised
 
 Tensor = torch.Tensor
 
 
 class DCP(LearnedMethod):
-    """Deep Closest Point, adapted.
-
-    Args:
-        hidden: ``emb_dims``, the DGCNN output and Transformer width (DCP-v2: 512).
-        channels: the four EdgeConv widths (DCP: 64, 64, 128, 256).
-        k: neighbours per point at most (DCP: 20); each cloud uses ``min(k, real - 1)``.
-        n_blocks, n_heads, ff_dims: Transformer layers, heads, feed-forward width (1, 4, 1024).
-        iterations: circular passes (the paper: 5).
-        detach: stop gradients through the previous iterations' estimate (not in DCP, whose
-            passes are this adaptation's; default False: gradients flow through every pass).
-        weighting: each source point's Procrustes weight: ``mask`` (DCP: every real source
-            point alike), ``slack`` (not in DCP: a learned "no match" logit joins each source
-            point's softmax; its match is the normalised mix of targets and its weight the mass
-            on real targets; measured ineffective once trained, see ``model.py``) or
-            ``confidence`` (not in DCP, the default: DCP's soft match, weighted by a learned
-            sigmoid of the point's feature, its residual to the match and the match's peak).
-        norm: DGCNN's norm: ``pair`` (not in DCP, the default: statistics per pair),
-            ``instance`` (not in DCP: per cloud) or ``batch`` (DCP's batch norm, masked); see
-            ``layers.py``.
-        proximity: not in DCP: add ``-beta_k |x_i - y_j|^2`` to pass ``k``'s match logits
-            (``beta_k`` learned, normalised units), so nearer targets score higher.
-        augment_mirror, augment_yaw_deg, augment_rotation_deg, augment_drop: training
-            augmentation (see :meth:`augment`; DCP draws fresh random transforms of ModelNet
-            shapes instead); all off by default.
-        rotation_weight: weight of the loss's rotation term (DCP: 1, the default).
-        **train: ``use_features`` and :class:`bench.train.TrainConfig` keys.
-    """
+    """Deep Closest Point, adapted. Config: :class:`~.config.DCPNetConfig` (the network),
+    :class:`~.config.DCPLoss`, ``augment_*`` (:class:`bench.methods.augment.Augmentation`; DCP draws
+    fresh random transforms of ModelNet shapes instead; all off by default), ``use_features`` and
+    the keys of :class:`bench.train.TrainConfig`, all flat in ``bench/conf/method/dcp.yaml``."""
 
     name = "dcp"
     kind = "learned"
@@ -67,28 +46,17 @@ class DCP(LearnedMethod):
     prepares = ("each pair normalised: each cloud centred on its own centroid, one shared scale; "
                 "fixed node count (the dataset's padding/masking)")
 
-    def __init__(self, hidden: int = 512, channels=(64, 64, 128, 256), k: int = 20, n_blocks: int = 1,
-                 n_heads: int = 4, ff_dims: int = 1024, iterations: int = 5, detach: bool = False,
-                 weighting: str = "confidence", norm: str = "pair", proximity: bool = False,
-                 augment_mirror: bool = False,
-                 augment_yaw_deg: float = 0.0, augment_rotation_deg: float = 0.0, augment_drop: float = 0.0,
-                 rotation_weight: float = 1.0, **train: Any):
-        super().__init__(**train)
-        self.rotation_weight = float(rotation_weight)
-        self.augment_rotation_deg, self.augment_drop = float(augment_rotation_deg), float(augment_drop)
-        self.augment_mirror, self.augment_yaw_deg = bool(augment_mirror), float(augment_yaw_deg)
-        heads = int(n_heads)
-        while int(hidden) % heads:  # a tiny width (e.g. conformance's hidden=8) keeps a divisor head count
-            heads -= 1
-        self.hparams = {"emb_dims": int(hidden), "channels": [int(c) for c in channels], "k": int(k),
-                        "n_blocks": int(n_blocks), "n_heads": heads, "ff_dims": int(ff_dims),
-                        "iterations": int(iterations), "detach": bool(detach),
-                        "weighting": str(weighting), "norm": str(norm), "proximity": bool(proximity)}
+    def __init__(self, **cfg: Any):
+        self.net = take(DCPNetConfig, cfg)
+        self.objective = take(DCPLoss, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
+
+    def model_args(self, train) -> dict[str, Any]:
+        return self.net.model_args(self.feature_dim(train))
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "augment_rotation_deg": self.augment_rotation_deg, "augment_drop": self.augment_drop,
-                "augment_mirror": self.augment_mirror, "augment_yaw_deg": self.augment_yaw_deg,
-                "rotation_weight": self.rotation_weight}
+        return {**asdict(self.net), **asdict(self.objective), "augment": asdict(self.augmentation)}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         return DCPNet(**args)
@@ -98,15 +66,13 @@ class DCP(LearnedMethod):
         """Padding zeroed, bad pairs (non-finite real input, < 3 real points) blanked out,
         clouds normalised. Returns ``(src, tgt, sm, tm, sf, tf, frame, good (B,))``."""
         sm, tm = b.masks()
+        good = self.registrable(b)
         src = torch.where(sm[..., None], b.src, torch.zeros_like(b.src))
         tgt = torch.where(tm[..., None], b.tgt, torch.zeros_like(b.tgt))
-        good = torch.isfinite(src).all(-1).all(-1) & torch.isfinite(tgt).all(-1).all(-1)
-        good &= (sm.sum(-1) >= 3) & (tm.sum(-1) >= 3)
         sf = tf = None
         if b.src_feat is not None and b.tgt_feat is not None:
             sf = torch.where(sm[..., None], b.src_feat, torch.zeros_like(b.src_feat)).to(src.dtype)
             tf = torch.where(tm[..., None], b.tgt_feat, torch.zeros_like(b.tgt_feat)).to(src.dtype)
-            good &= torch.isfinite(sf).all(-1).all(-1) & torch.isfinite(tf).all(-1).all(-1)
             sf = torch.where(good[:, None, None], sf, torch.zeros_like(sf))
             tf = torch.where(good[:, None, None], tf, torch.zeros_like(tf))
         src = torch.where(good[:, None, None], src, torch.zeros_like(src))
@@ -115,50 +81,8 @@ class DCP(LearnedMethod):
         return src_n, tgt_n, sm, tm, sf, tf, frame, good
 
     # ------------------------------------------------------------------ training
-    def augment(self, b: PairBatch, gen: torch.Generator | None) -> PairBatch:
-        """Training augmentation (DCP draws fresh transforms of its shapes every epoch).
-
-        * ``augment_mirror``: with probability 1/2 the whole pair is mirrored (``y -> -y``):
-          ``F src``, ``F tgt``, ``T_gt -> F T_gt F`` (still a proper rigid transform);
-        * ``augment_yaw_deg``: the whole pair is turned about ``z`` by up to that angle
-          (``Q src``, ``Q tgt``, ``T_gt -> Q T_gt Q^T``): the same relative motion seen in
-          another frame;
-        * ``augment_rotation_deg``: the source alone turned (uniform axis, up to that
-          angle), ``T_gt -> T_gt A^-1``: larger relative rotations;
-        * ``augment_drop``: up to that fraction of each cloud's real points masked out.
-
-        ``gen``: the step's generator (None, as in validation: no augmentation)."""
-        if gen is None:
-            return b
-        B, dtype, dev = b.batch_size, b.src.dtype, b.device
-        src, tgt, T_gt = b.src, b.tgt, b.T_gt
-        sm, tm = b.masks()
-        zero = torch.zeros(B, 3, dtype=dtype, device=dev)
-        if self.augment_mirror or self.augment_yaw_deg > 0:
-            Q = torch.eye(3, dtype=dtype).repeat(B, 1, 1)
-            if self.augment_mirror:
-                Q[:, 1, 1] = torch.where(torch.rand(B, generator=gen) < 0.5, -1.0, 1.0).to(dtype)
-            if self.augment_yaw_deg > 0:
-                a = torch.deg2rad((torch.rand(B, generator=gen) * 2 - 1) * self.augment_yaw_deg).to(dtype)
-                Z = G.axis_angle_to_matrix(torch.tensor([0.0, 0.0, 1.0], dtype=dtype).expand(B, 3), a)
-                Q = Z @ Q
-            A = G.make_transform(Q.to(dev), zero)  # det -1 where mirrored: A T A^-1 stays proper
-            A_inv = G.make_transform(A[:, :3, :3].transpose(1, 2), zero)
-            src, tgt, T_gt = G.apply_transform(A, src), G.apply_transform(A, tgt), A @ T_gt @ A_inv
-        if self.augment_rotation_deg > 0:
-            R = G.random_rotation(B, self.augment_rotation_deg, generator=gen, dtype=dtype).to(dev)
-            A = G.make_transform(R, zero)
-            src, T_gt = G.apply_transform(A, src), T_gt @ G.invert(A)
-        if self.augment_drop > 0:
-            def drop(m: Tensor) -> Tensor:
-                frac = torch.rand(B, 1, generator=gen) * self.augment_drop
-                keep = (torch.rand(m.shape, generator=gen) >= frac).to(m.device) & m
-                return torch.where(keep.sum(-1, keepdim=True) >= 3, keep, m)
-            sm, tm = drop(sm), drop(tm)
-        return b.replace(src=src, tgt=tgt, T_gt=T_gt, src_mask=sm, tgt_mask=tm)
-
     def loss(self, model, b: PairBatch, gen):
-        b = self.augment(b, gen)
+        b = augment(b, self.augmentation, gen)
         src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
         Ts, _, _ = model(src, tgt, sm, tm, sf, tf)
         gt = to_normalised(b.T_gt.to(src.dtype), frame)
@@ -170,19 +94,14 @@ class DCP(LearnedMethod):
         for i, T in enumerate(Ts):
             rot = (T[:, :3, :3].transpose(1, 2) @ R_gt - eye).square().sum((-1, -2))
             tr = (T[:, :3, 3] - t_gt).square().sum(-1)
-            total = total + ((self.rotation_weight * rot + tr) * w).sum()
+            total = total + ((self.objective.rotation_weight * rot + tr) * w).sum()
             if i == len(Ts) - 1:
                 figures = {"loss_rot": float((rot * w).sum().detach()), "loss_trans": float((tr * w).sum().detach())}
         return total, {"loss": float(total.detach()), **figures}
 
     # ------------------------------------------------------------------ inference
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
-        model = self.require_model()
-        b = self.prepare_batch(batch)
-        dtype = next(model.parameters()).dtype
-        b = b.replace(src=b.src.to(dtype), tgt=b.tgt.to(dtype))
+    def infer(self, model: DCPNet, b: PairBatch) -> Registration:
+        b = self.in_model_dtype(b, model)
         src, tgt, sm, tm, sf, tf, frame, good = self._inputs(b)
         Ts, ok, _ = model(src, tgt, sm, tm, sf, tf)
         T = to_metres(Ts[-1], frame)
@@ -194,4 +113,4 @@ class DCP(LearnedMethod):
         sm = b.masks()[0]
         moved = G.apply_transform(T, torch.where(sm[..., None], torch.nan_to_num(b.src), torch.zeros_like(b.src)))
         return Registration(T_tgt_src=T, ok=ok, src_final=moved,
-                            steps=steps, seconds=time.perf_counter() - t0)
+                            steps=steps)

@@ -33,24 +33,27 @@ Adapted (the paper only says "normalised input point clouds"):
   target of each source point moved by ``T_gt`` (:func:`bench.geometry.nearest_neighbor`);
   pairs further apart than ``corr_gate_m`` after the GT motion are dropped (``adj_gt`` has no
   radius: on partial views it also pairs objects seen in one cloud only).
-* Training augmentation: the target turned by up to ``aug_rot_deg`` and points dropped with
-  probability ``aug_drop`` (200 training pairs per street band otherwise overfit).
+* Training augmentation (:mod:`bench.methods.augment`): the source turned about its centroid by
+  up to ``augment_rotation_deg`` and points dropped with probability ``augment_drop`` (200
+  training pairs per street band otherwise overfit).
 * Procrustes' SVD has no finite gradient where the soft targets collapse (e.g. uniform matches
   at initialisation): non-finite gradients into its inputs are zeroed (:func:`_finite_grad`).
   The transform is solved on metre coordinates.
 """
 from __future__ import annotations
 
-import time
+from dataclasses import asdict
 from typing import Any, Mapping
 
 import torch
 
 from bench import geometry as G
 from bench.api import PairBatch, Registration
-from bench.methods.learned import LearnedMethod
+from bench.methods.augment import PREFIX, Augmentation, augment
+from bench.methods.learned import LearnedMethod, take
 
 from . import inputs as I
+from .config import DiffICPLoss, DiffICPNetConfig
 from .model import DiffICPNet
 
 Tensor = torch.Tensor
@@ -111,16 +114,9 @@ def correspondence_bce(log_p: Tensor, conf: Tensor, y: Tensor, valid_src: Tensor
 
 
 class DiffICP(LearnedMethod):
-    """One-shot differentiable ICP (see the module docstring).
-
-    Config: ``hidden`` (64: MLP widths 64/128), ``k`` (neighbours of the k-NN channels),
-    ``inputs`` (channel groups, :mod:`.inputs`), ``global_feat`` (max-pooled cloud context),
-    ``temperature`` (initial softmax temperature), ``learn_temperature``, ``consistency_sigma``
-    (length-consistency evidence of the confidence, pair-scale units; 0: off), ``bce_weight``
-    (BCE vs MSE balance), ``corr_gate_m`` (radius of the ground-truth correspondences; null: all),
-    ``aug_rot_deg`` / ``aug_drop`` (training augmentation), ``use_features`` and the training keys
-    of ``TrainConfig``.
-    """
+    """One-shot differentiable ICP (see the module docstring). Config: :class:`~.config.DiffICPNetConfig`,
+    :class:`~.config.DiffICPLoss`, ``augment_*`` (:class:`bench.methods.augment.Augmentation`),
+    ``use_features`` and the keys of :class:`bench.train.TrainConfig`, all flat in the YAML."""
 
     name = "difficp"
     kind = "learned"
@@ -128,38 +124,15 @@ class DiffICP(LearnedMethod):
     prepares = ("fixed node count (padding masked; repeated nodes count once); each cloud centred on its own "
                 "centroid, both scaled by the pair's mean RMS radius; transform solved in metres")
 
-    def __init__(self, hidden: int = 64, k: int = 8, inputs: str = "xyz+dist+knn+rel", global_feat: bool = False,
-                 temperature: float = 0.1, learn_temperature: bool = True, consistency_sigma: float = 0.1,
-                 bce_weight: float = 0.05, corr_gate_m: float | None = 1.0, aug_rot_deg: float = 10.0,
-                 aug_drop: float = 0.1, **train: Any):
-        super().__init__(**train)
-        I.channels(inputs, int(k))  # validates
-        self.hparams = {"hidden": int(hidden), "k": int(k), "inputs": str(inputs), "global_feat": bool(global_feat),
-                        "temperature": float(temperature), "learn_temperature": bool(learn_temperature),
-                        "consistency_sigma": float(consistency_sigma)}
-        self.bce_weight = float(bce_weight)
-        self.corr_gate_m = None if corr_gate_m is None else float(corr_gate_m)
-        self.aug_rot_deg, self.aug_drop = float(aug_rot_deg), float(aug_drop)
+    def __init__(self, **cfg: Any):
+        self.net = take(DiffICPNetConfig, cfg)
+        self.objective = take(DiffICPLoss, cfg)
+        self.augmentation = take(Augmentation, cfg, PREFIX)
+        super().__init__(**cfg)
+        self.hparams = asdict(self.net)
 
     def key_parts(self) -> Mapping[str, Any]:
-        return {**self.hparams, "bce_weight": self.bce_weight, "corr_gate_m": self.corr_gate_m,
-                "aug_rot_deg": self.aug_rot_deg, "aug_drop": self.aug_drop}
-
-    def augment(self, batch: PairBatch, gen: torch.Generator) -> PairBatch:
-        """Training-time augmentation from the step's generator: the target turned by a random
-        rotation of up to ``aug_rot_deg`` (``T_gt`` follows; correspondences do not change) and
-        each real point dropped (masked out) with probability ``aug_drop``."""
-        B, dtype = batch.src.shape[0], batch.src.dtype
-        if self.aug_rot_deg > 0:
-            R = G.random_rotation(B, self.aug_rot_deg, generator=gen, dtype=dtype).to(batch.device)
-            A = G.make_transform(R, torch.zeros(B, 3, dtype=dtype, device=batch.device))
-            batch = batch.replace(tgt=G.apply_transform(A, batch.tgt), T_gt=G.compose(A, batch.T_gt.to(dtype)))
-        if self.aug_drop > 0:
-            sm, tm = batch.masks()
-            keep_s = torch.rand(sm.shape, generator=gen).to(batch.device) >= self.aug_drop
-            keep_t = torch.rand(tm.shape, generator=gen).to(batch.device) >= self.aug_drop
-            batch = batch.replace(src_mask=sm & keep_s, tgt_mask=tm & keep_t)
-        return batch
+        return {**self.hparams, **asdict(self.objective), "augment": asdict(self.augmentation)}
 
     def make_model(self, args: Mapping[str, Any]) -> torch.nn.Module:
         in_dim = I.channels(args["inputs"], args["k"]) + int(args.get("feat_dim", 0))
@@ -171,7 +144,7 @@ class DiffICP(LearnedMethod):
         """One pass. Returns ``T (B, 4, 4)``, ``ok``/``bad (B,)``, ``log_p (B, N, M)``, ``conf (B, N)``,
         the masks ``valid_src (B, N)``, ``valid_tgt (B, M)``, ``rep_src``, ``rep_tgt``, ``scale (B,)``."""
         args = self.model_args_ or {}
-        k, inputs = int(args.get("k", self.hparams["k"])), args.get("inputs", self.hparams["inputs"])
+        k, inputs = int(args.get("k", self.net.k)), args.get("inputs", self.net.inputs)
         sm, tm = batch.masks()
         src, bad_s = I.sanitize(batch.src, sm)
         tgt, bad_t = I.sanitize(batch.tgt, tm)
@@ -203,8 +176,7 @@ class DiffICP(LearnedMethod):
 
     # ------------------------------------------------------------------ training
     def loss(self, model: torch.nn.Module, batch: PairBatch, gen: torch.Generator | None):
-        if gen is not None:  # training (validation passes no generator)
-            batch = self.augment(batch, gen)
+        batch = augment(batch, self.augmentation, gen)  # training only (validation passes no generator)
         out = self.forward(model, batch)
         vs, vt = out["valid_src"], out["valid_tgt"]
         keep = ~out["bad"]
@@ -215,26 +187,17 @@ class DiffICP(LearnedMethod):
         err = (G.apply_transform(out["T"], out["src"]) - G.apply_transform(T_gt, out["src"])).square().sum(-1)
         mse = ((err * ws).sum(-1) / n_s / out["scale"].square())
         y = correspondence_target(batch.replace(src=out["src"]), vs, vt, out["rep_src"], out["rep_tgt"],
-                                  self.corr_gate_m)
+                                  self.objective.corr_gate_m)
         bce = correspondence_bce(out["log_p"], out["conf"], y, vs & keep[:, None], vt)
         n = keep.sum().clamp_min(1)
         mse, bce = (mse * keep).sum() / n, (bce * keep).sum() / n
-        total = mse + self.bce_weight * bce
+        total = mse + self.objective.bce_weight * bce
         return total, {"loss": float(total.detach()), "mse": float(mse.detach()), "bce": float(bce.detach()),
                        "temperature": float(model.temperature().detach())}
 
     # ------------------------------------------------------------------ inference
-    @torch.no_grad()
-    def register(self, batch: PairBatch) -> Registration:
-        t0 = time.perf_counter()
-        model = self.require_model()
-        model.eval()
-        b = self.prepare_batch(batch)
-        dtype = next(model.parameters()).dtype
-        b = b.replace(src=b.src.to(dtype), tgt=b.tgt.to(dtype),
-                      src_feat=None if b.src_feat is None else b.src_feat.to(dtype),
-                      tgt_feat=None if b.tgt_feat is None else b.tgt_feat.to(dtype))
-        out = self.forward(model, b)
+    def infer(self, model: torch.nn.Module, batch: PairBatch) -> Registration:
+        out = self.forward(model, self.in_model_dtype(batch, model))
         P = out["log_p"].exp() * out["conf"][..., None]
-        return Registration(T_tgt_src=out["T"], ok=out["ok"], adj=P, seconds=time.perf_counter() - t0,
+        return Registration(T_tgt_src=out["T"], ok=out["ok"], adj=P,
                             info={"temperature": float(model.temperature())})
