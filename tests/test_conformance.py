@@ -17,9 +17,6 @@ from bench.factory import create
 #: config keys that shrink a learned method to a seconds-long fit (only those it has are used)
 TINY = {"steps": 2, "hidden": 8, "max_iterations": 2, "val_every": 1000, "checkpoint_every": 1000, "epochs": 1,
         "batch_size": 4}
-#: methods that still time themselves (packages outside the change that gave the clock to the runner);
-#: the runner overwrites their figure
-TIMES_ITSELF = ("bench.methods.naricp:", "bench.methods.nar_clrs_reference:")
 
 
 def _known_pair(B=3, N=64, seed=0):
@@ -58,8 +55,7 @@ def test_method_conformance(name, tmp_path):
                                           checkpoint_dir=str(tmp_path / "ckpt")))
         assert method.num_parameters() > 0
     reg = method.register(batch)
-    if not registry.available()[name].startswith(TIMES_ITSELF):  # one clock: bench.runner.evaluate's
-        assert reg.seconds is None, f"{name} sets Registration.seconds, which the runner measures"
+    assert reg.seconds is None, f"{name} sets Registration.seconds, which the runner measures"  # one clock
     T = reg.T_tgt_src
     assert T.shape == (3, 4, 4) and torch.isfinite(T).all()
     R = T[:, :3, :3].double()

@@ -20,7 +20,6 @@ through dm-clrs, tensorflow); without it the method is listed as unavailable wit
 """
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import numpy as np
@@ -137,7 +136,6 @@ class NARCLRSReference(Trainable):
 
         if self.model is None:
             raise RuntimeError(f"{self.name}: no model yet (fit or load_state_dict first)")
-        t0 = time.perf_counter()
         check_unpadded(batch, self.name)
         b = batch.replace(T_gt=None, adj_gt=None)
         tr = run_icp(b, self.teacher_config())  # CLRS runs each pair for its teacher's length ("last")
@@ -152,7 +150,7 @@ class NARCLRSReference(Trainable):
         adj = torch.zeros(B, N, N, dtype=batch.src.dtype)
         adj.scatter_(1, ptr[:, None], 1.0)
         steps = tr.lengths.long() - 1
-        return Registration(T_tgt_src=T, ok=ok, adj=adj, steps=steps, seconds=time.perf_counter() - t0)
+        return Registration(T_tgt_src=T, ok=ok, adj=adj, steps=steps)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:

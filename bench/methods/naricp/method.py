@@ -189,10 +189,8 @@ class NARICP(LearnedMethod):
 
     @torch.no_grad()
     def register(self, batch: PairBatch) -> Registration:
-        import time
-
+        
         model = self.require_model()
-        t0 = time.perf_counter()
         model.eval()
         batch = self.prepare_batch(batch)
         teacher_ok = torch.ones(batch.batch_size, dtype=torch.bool)
@@ -215,7 +213,7 @@ class NARICP(LearnedMethod):
         ok = ok & finite & teacher_ok.to(ok.device)
         return Registration(
             T_tgt_src=T, ok=ok, src_final=src_final, adj=r["adj"], steps=r["steps"], trace=trace,
-            trace_steps=trace_steps, seconds=time.perf_counter() - t0,
+            trace_steps=trace_steps,
             info={"trace_steps": trace_steps, "hint_steps": r["hint_steps"], "stop_prob": r["stop_prob"],
                   "weights": w},
         )
