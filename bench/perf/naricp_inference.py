@@ -17,8 +17,10 @@ import time
 
 import torch
 
-VARIANTS = ("naricp_p2pv1", "naricp_p2pv2", "naricp_p2l", "naricp_gicp", "naricp_p2pv1_plus",
-            "naricp_p2pv2_plus", "naricp_p2l_plus", "naricp_gicp_plus", "nar_clrs")
+from ..config import described
+
+#: every NAR-*ICP variant, in the tables' order (the methods whose describe block says group: nar)
+VARIANTS = tuple(described("nar"))
 
 
 def main(argv=None) -> None:
