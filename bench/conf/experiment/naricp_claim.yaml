@@ -7,12 +7,14 @@
 # the constant-motion prior (0.39 m / 2.74 deg, the constant_motion row): see the report.
 # Not robust: seed=1 gives 8.52 m / 6.50 deg against 11.01 m / 5.76 deg (RTE lower, RRE higher), seed=2 wins
 # (5.13 m / 2.87 deg against 10.41 m / 5.82 deg), seed=3 loses both (13.04 m / 12.91 deg against 10.07 m / 5.86 deg).
+defaults:
+  - /bands@data_overrides.street_sim.bands: "11.3"
+  - _self_
 name: naricp_claim
 methods: [identity, constant_motion, descriptor_match, icp_one_step, p2p_icp, naricp_p2pv2_plus]
 datasets: [street_sim]
 data_overrides:
   street_sim:
-    bands: {"1.6": null, "24": null}
     fixed_nodes: {n: 32, mode: repeat}
 method_overrides:
   naricp_p2pv2_plus: {use_features: true}

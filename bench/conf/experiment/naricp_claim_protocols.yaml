@@ -5,18 +5,16 @@
 # subset of the ~62 objects, as naricp_claim), naricp_p2pv2_plus with the paper's inputs (xyz and the semantic
 # one-hot class) against its teacher p2p_icp (same 10 iterations, same test pairs), the identity and the
 # constant-motion prior. Run at seeds 0-2 (seed=S); reports/naricp_claim.md, "The `+` claim under the realistic and the paper protocol".
+defaults:
+  - naricp_claim
+  - _self_
 name: naricp_claim_protocols
 # naricp_p2pv2_plus_robust: the same trained model (readout is inference only, one training serves both), its
 # transform read off with the robust Geman-McClure read-out (readout: geman_mcclure, sigma 1 m; not in the paper).
 methods: [identity, constant_motion, icp_one_step, p2p_icp, naricp_p2pv2_plus, naricp_p2pv2_plus_robust]
-datasets: [street_sim]
 data_overrides:
   street_sim:
     profile: kitti00
-    bands: {"1.6": null, "24": null}
-    fixed_nodes: {n: 32, mode: repeat}
-method_overrides:
-  naricp_p2pv2_plus: {use_features: true}
 method_variants:
   naricp_p2pv2_plus_robust: {base: naricp_p2pv2_plus, use_features: true, readout: geman_mcclure,
                              model_of: naricp_p2pv2_plus}
