@@ -16,6 +16,16 @@
   file here: ``<name>.yaml`` beside the module that defines its class is used, else
   the constructor's defaults.
 
+* ``experiment/<name>.yaml``: one suite (or, with ``tables:``, a list of suites); an experiment says only what
+  differs from the experiment it names first in its defaults list (``defaults: [naricp_claim, ...]``).
+* ``protocol/<role>/<paper|realistic>.yaml``: the paper regime, written once, placed by an experiment's defaults
+  list where it applies: ``teacher`` (a teacher's or a NAR model's cut-off) and ``g_icp`` (that and G-ICP's
+  regulariser) on a method, ``- /protocol/teacher@method_overrides.p2p_icp: paper``; ``centroids`` (street_sim,
+  kitti_objects) and ``synthetic`` on a dataset, ``- /protocol/centroids@data_overrides.street_sim: paper``.
+  ``realistic`` is what the method and data files do without a protocol (tests/test_protocols.py).
+* ``bands/<kept>.yaml``: which distance bands a centroid dataset keeps,
+  ``- /bands@data_overrides.street_sim.bands: "11.3"`` (a twin swaps it with ``override``).
+
 User overrides on the command line: ``+method_overrides.<name>.<key>=value`` and
 ``+data_overrides.<name>.<key>=value``, merged last.
 

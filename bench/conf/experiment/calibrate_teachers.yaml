@@ -12,16 +12,21 @@
 #   bench run experiment=calibrate_teachers preset=paper                     # synthetic + simulator (30 iterations)
 #   bench run experiment=calibrate_teachers preset=paper 'datasets=[kitti_objects]' kitti_root=PATH \
 #       '+data_overrides.kitti_objects={frame_protocol: paper, geometry_only: true, split: all}'
+defaults:
+  - /protocol/synthetic@data_overrides.synthetic: paper
+  - /protocol/centroids@data_overrides.street_sim: paper
+  - /protocol/teacher@method_variants.p2p_icp_paper: paper
+  - /protocol/teacher@method_variants.p2l_icp_paper: paper
+  - /protocol/g_icp@method_variants.g_icp_paper: paper
+  - _self_
 name: calibrate_teachers
 methods: [identity, p2p_icp, p2l_icp, g_icp, p2p_icp_paper, p2l_icp_paper, g_icp_paper]
 datasets: [synthetic, street_sim]
 data_overrides:
-  synthetic: {protocol: paper}
   street_sim:
-    frame_protocol: paper
     profile: kitti00                          # the simulator calibrated on sequence 00 (section 4)
     sizes: {train: 1, val: 1, test: 128}      # teachers only: only test pairs are scored
 method_variants:
-  p2p_icp_paper: {base: p2p_icp, max_correspondence_distance: 6.0}
-  p2l_icp_paper: {base: p2l_icp, max_correspondence_distance: 6.0}
-  g_icp_paper: {base: g_icp, max_correspondence_distance: 6.0, gicp_epsilon: 0.1}
+  p2p_icp_paper: {base: p2p_icp}
+  p2l_icp_paper: {base: p2l_icp}
+  g_icp_paper: {base: g_icp}
