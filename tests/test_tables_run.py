@@ -89,6 +89,23 @@ def test_tables_share_one_trained_model_and_a_rerun_keeps_them(tmp_path):
         assert cells["nar_tf0"].data.tags["bench.model_reused_from"] == trained.info.run_id
 
 
+def test_a_tables_run_at_another_seed_runs_again_and_at_the_same_seed_keeps(tmp_path, monkeypatch):
+    """A finished table is kept only for the same config *and seed*: seed=1 after seed=0 runs its own suite."""
+    from bench import tracking
+    from bench.runner import suite, tables
+
+    def clean(seed=None):  # a clean checkout (tests run from any tree)
+        return {**tracking.provenance(seed), "bench.git_commit": "c0ffee", "bench.git_dirty": "false"}
+
+    monkeypatch.setattr(tables, "provenance", clean)
+    monkeypatch.setattr(suite, "provenance", clean)
+    args = [f"workdir={tmp_path}", "tables=[{experiment: peers, overrides: ['methods=[identity]']}]", *TINY]
+    ran = {s: run_tables(validate(compose([*args, f"seed={s}"])), [*args, f"seed={s}"])["tables"][0] for s in (0, 1)}
+    assert [ran[s]["status"] for s in (0, 1)] == ["ran", "ran"] and ran[0]["suite_run_id"] != ran[1]["suite_run_id"]
+    again = run_tables(validate(compose([*args, "seed=0"])), [*args, "seed=0"])["tables"][0]
+    assert again == {**ran[0], "status": "kept"}
+
+
 def test_table_entries_follow_the_preset_and_sweep():
     cfg = validate(compose(["experiment=paper"]))
     jobs = table_jobs(cfg, ["experiment=paper", "seed=3"])

@@ -72,7 +72,8 @@ def table_jobs(cfg: Mapping[str, Any], overrides: Sequence[str]) -> list[dict[st
 
 
 def _finished_match(tracker, cfg: Mapping[str, Any], tags: Mapping[str, str]) -> tuple[str, str] | None:
-    """The newest suite of this exact config at this clean commit: ``(run_id, status)``."""
+    """The newest suite of this exact config and seed at this clean commit: ``(run_id, status)``. The seed is
+    compared apart: a suite's identity leaves it out (the report averages seeds of one identity)."""
     commit = tags.get("bench.git_commit", "")
     if not commit or tags.get("bench.git_dirty") != "false":
         return None
@@ -83,8 +84,10 @@ def _finished_match(tracker, cfg: Mapping[str, Any], tags: Mapping[str, str]) ->
     found = tracker.client.search_runs([tracker.experiment_id], order_by=["attributes.start_time DESC"],
                                        filter_string=f"tags.`{SUITE_TAG}` = 'suite' and params.name = '{name}' and "
                                                      f"tags.`bench.git_commit` = '{commit}'", max_results=500)
+    seed = str(cfg.get("seed", 0))
     for r in found:
-        if r.data.tags.get("bench.git_dirty") == "false" and identity(r.data.params) == want:
+        if (r.data.tags.get("bench.git_dirty") == "false" and identity(r.data.params) == want
+                and r.data.params.get("seed") == seed):
             return r.info.run_id, r.info.status
     return None
 
