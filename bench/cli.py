@@ -1,4 +1,4 @@
-"""``bench``: run | list | register | report | data | sync.
+"""``bench``: run | list | register | report | calibrate | data | sync.
 
 A user's mistake (bad file, unknown method, bad config key) prints one clear line
 and exits with code 2; nothing is left half-written in the tracking store.
@@ -339,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: subcommands that live in other modules: command -> module with add_parser(sub) and run(args) -> int
 _HOOKS: dict[str, str] = {
+    "calibrate": "bench.calibrate",
     "data": "bench.data.cli",
     "sync": "bench.sync",
 }

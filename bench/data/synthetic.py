@@ -40,7 +40,7 @@ DEFAULTS: dict[str, Any] = {
 _SPLIT_SEED_OFFSET = {"train": 0, "val": 1_000_003, "test": 2_000_029}
 
 #: named protocols (``protocol: <name>``): ``paper`` is the range closest to the paper's synthetic
-#: teacher rows found by ``python -m bench.data.calibrate`` (reports/calibration.md): rotations up to
+#: teacher rows found by ``experiment=calibration`` (reports/calibration.md): rotations up to
 #: 35 deg and 90 % overlap (a random plane crop of each cloud); null keeps the keys as written
 PROTOCOLS: dict[str, dict[str, float]] = {"paper": {"rotation_max_deg": 35.0, "overlap": 0.9}}
 

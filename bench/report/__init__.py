@@ -21,7 +21,7 @@ from ..api import BenchError
 from ..cache import atomic_write_bytes, atomic_write_text
 from ..config import experiment_tables
 from ..tracking import SUITE_TAG, Tracker, resolve_uri
-from . import robustness
+from . import calibration, robustness
 from .figures import STEP_MSE_CAPTION, plot_step_mse
 from .html import MISSING, Block, page
 from .index import manifest
@@ -243,6 +243,8 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     import pandas as pd
 
     uri = resolve_uri(uri)
+    if name == calibration.NAME:
+        return calibration.render(uri, out_dir, experiment, name)
     if name is not None and experiment_tables(name):
         from .paper_page import render_paper
 

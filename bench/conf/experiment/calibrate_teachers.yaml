@@ -2,7 +2,7 @@
 # Issue 12: the teachers' rows in the calibrated paper regime (reports/calibration.md) through the runner.
 # The sweep over candidate protocols (frame, perturbation, object mode, node cap, synthetic ranges, teacher
 # cut-off and G-ICP regulariser) that chose it, with each candidate's distance to the paper's Table I rows, is
-# `python -m bench.data.calibrate`. The paper regime is two parts:
+# experiment=calibration (`bench calibrate`). The paper regime is two parts (bench/conf/protocol/):
 #  * the data's protocol: synthetic `protocol: paper` (rotations <= 35 deg, overlap 0.9; variant synthetic-paper);
 #    street_sim / kitti_objects `frame_protocol: paper` (aligned frame, source perturbed <= 5 deg, <= 1 m;
 #    variants street_sim-paper@1.6 etc.);
