@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..config import experiment_tables
 from ..tracking import resolve_uri
+from . import calibration
 from .paper.page import render_paper
 from .suite import render_suite
 
@@ -17,6 +18,8 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     tables experiment, ``experiment=paper``, renders the paper's page) into ``out_dir``; returns the
     paths written (``index.html`` last). ``experiment`` is the MLflow experiment that holds them."""
     uri = resolve_uri(uri)
+    if name == calibration.NAME:  # the teachers' calibration sweep: its own page
+        return calibration.render(uri, out_dir, experiment, name)
     if name is not None and experiment_tables(name):
         return render_paper(uri, out_dir, experiment, name)
     return render_suite(uri, suite, out_dir, experiment, name)
