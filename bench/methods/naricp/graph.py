@@ -96,6 +96,8 @@ def _normalised(raw: dict[str, Tensor], adj: Tensor, scale: Scale, max_iteration
             v = v / scale.span[:, None, None]
         elif p.norm == "error_sigmoid":
             v = error_sigmoid(v.to(like.dtype))
+        elif p.norm == "none":
+            v = v.to(like.dtype)
         elif p.norm == "iterations":
             v = v.to(like.dtype) / max(1, max_iterations)
         else:
