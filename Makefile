@@ -4,6 +4,10 @@
 VENV ?= $(if $(VIRTUAL_ENV),$(VIRTUAL_ENV),$(CURDIR)/.venv)
 BIN := $(VENV)/bin
 PYTEST_ARGS ?=
+# test processes (pytest-xdist): one per core; each test file stays in one process, so its module fixtures are
+# built once. TEST_WORKERS=0 runs in this process
+TEST_WORKERS ?= auto
+XDIST = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 .PHONY: bench test test-slow install install-test
 
@@ -19,8 +23,8 @@ bench: install
 	@echo "MLflow store: $(CURDIR)/mlflow.db (browse: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db); report: $(CURDIR)/reports/suite.md"
 
 test: install-test
-	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m "not slow" $(XDIST) $(PYTEST_ARGS)
 
 # pytest exits 5 when no test is marked slow: not a failure
 test-slow: install-test
-	$(BIN)/python -m pytest -m "slow" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
+	$(BIN)/python -m pytest -m "slow" $(XDIST) $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
