@@ -137,6 +137,30 @@ def test_legacy_profile_is_unchanged(tmp_path):
     assert ss.cache_key({**cfg, "profile": "kitti00"}, 0) != "0ce8df76c55f1286"
 
 
+#: computed from the code before the four-sequence profile existed (seed 3, SMALL; as LEGACY_SEED3)
+KITTI00_SEED3 = {
+    "street_sim-kitti00@1.6": (["test/street1/00676-00678", "test/street1/00279-00281", "test/street1/00158-00160"],
+                               7.582529469276778, 759.012092710007, 2972.580630391836),
+    "street_sim-kitti00@11.3": (["test/street1/00623-00637", "test/street1/00214-00228", "test/street1/00112-00126"],
+                                -21.999586222460493, 1117.748652977869, -77.43002329859883),
+    "street_sim-kitti00@24": (["test/street1/00156-00184", "test/street1/00265-00293", "test/street1/00063-00092"],
+                              -57.59432785020908, -751.2320672078058, 1903.4649793899152),
+}
+
+
+def test_kitti00_profile_is_unchanged(tmp_path):
+    """The sequence-00 profile generates the same pairs under the same cache key as before later profiles existed."""
+    out = ss.build({**SMALL, "profile": "kitti00"}, seed=3, cache_dir=tmp_path, progress=False)
+    assert set(out) == set(KITTI00_SEED3)
+    for name, (ids, tsum, ssum, tgsum) in KITTI00_SEED3.items():
+        sp = out[name]
+        assert list(sp.test.ids) == ids and sp.test.meta["profile"] == "kitti00"
+        assert float(sp.test.T_gt.double().sum()) == pytest.approx(tsum, abs=1e-9)
+        assert float(sp.test.src.double().sum()) == pytest.approx(ssum, abs=1e-9)
+        assert float(sp.train.tgt.double().sum()) == pytest.approx(tgsum, abs=1e-9)
+    assert [p.name for p in (tmp_path / "street_sim").iterdir()] == ["splits-7de21100d8607189.pt"]
+
+
 def test_profile_is_checked(tmp_path):
     from bench.api import BenchError
 
