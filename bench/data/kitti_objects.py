@@ -27,7 +27,6 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
 """
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -39,129 +38,17 @@ from ..api import BenchError, InputError
 from ..cache import cached, config_hash
 from . import semantickitti as sk
 from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
-from .objects import LABEL_NAMES, ExtractConfig, Objects, extract
+from .kitti_scans import icp_refine, progress as _progress, root_of, scan_objects
+from .objects import LABEL_NAMES, ExtractConfig, Objects
 from .options import builder_cfg
+from .pair_rules import band_pairs, dgr_pairs, split_frames, split_random
 from .pairset import Splits
+
+__all__ = ["NAME", "SPLITS", "band_pairs", "build", "dgr_pairs", "icp_refine", "scan_objects", "select",
+           "split_frames", "split_random"]
 
 NAME = "kitti_objects"
 SPLITS = ("train", "val", "test")
-
-
-# ----------------------------------------------------------------------------- pair rules (pure)
-
-
-def band_pairs(positions: np.ndarray, lo: float, hi: float, centre: float, window: int = 200,
-               stride: int = 1) -> list[tuple[int, int, float]]:
-    """Pairs ``(a, b, distance_m)`` of row indices into ``positions (F, 3)``, ``a < b``:
-    for every ``stride``-th ``a`` the ``b`` in ``(a, a + window]`` with ``lo <= d <= hi``
-    closest to ``centre`` (none if no frame falls in the band)."""
-    F = positions.shape[0]
-    out = []
-    for a in range(0, F, stride):
-        b = np.arange(a + 1, min(F, a + window + 1))
-        if b.size == 0:
-            continue
-        d = np.linalg.norm(positions[b] - positions[a], axis=1)
-        ok = (d >= lo) & (d <= hi)
-        if ok.any():
-            k = np.flatnonzero(ok)[np.argmin(np.abs(d[ok] - centre))]
-            out.append((a, int(b[k]), float(d[k])))
-    return out
-
-
-def dgr_pairs(positions: np.ndarray, min_dist: float = 10.0, window: int = 100) -> list[tuple[int, int, float]]:
-    """The DGR / FCGF / Predator / GeoTransformer KITTI pair rule on ``positions (F, 3)``:
-    from the current frame, the last frame still within ``min_dist`` (the frame before
-    the first one farther than it, looking ``window`` frames ahead) is its partner; the
-    next search starts after the partner. On the full odometry set: 1358 / 180 / 555."""
-    F = positions.shape[0]
-    out = []
-    cur = 0
-    while cur < F:
-        ahead = positions[cur:cur + window]
-        far = np.flatnonzero(np.linalg.norm(ahead - positions[cur], axis=1) > min_dist)
-        if far.size == 0:
-            cur += 1
-            continue
-        nxt = cur + int(far[0]) - 1
-        if nxt > cur:
-            out.append((cur, nxt, float(np.linalg.norm(positions[nxt] - positions[cur]))))
-        cur = nxt + 1
-    return out
-
-
-def split_random(n: int, fractions=(0.6, 0.2, 0.2), seed: int = 0) -> dict[str, np.ndarray]:
-    """Seeded 60/20/20 split of ``n`` items: indices per split."""
-    perm = np.random.default_rng(seed).permutation(n)
-    a = int(round(fractions[0] * n))
-    b = a + int(round(fractions[1] * n))
-    return {"train": np.sort(perm[:a]), "val": np.sort(perm[a:b]), "test": np.sort(perm[b:])}
-
-
-def split_frames(frames: list[int], fractions=(0.6, 0.2, 0.2)) -> dict[str, set[int]]:
-    """Contiguous blocks of a sequence's frames: the first 60 % train, next 20 % val, rest test."""
-    n = len(frames)
-    a = int(round(fractions[0] * n))
-    b = a + int(round(fractions[1] * n))
-    return {"train": set(frames[:a]), "val": set(frames[a:b]), "test": set(frames[b:])}
-
-
-# ----------------------------------------------------------------------------- I/O edge
-
-
-def _root(cfg: dict[str, Any]) -> Path:
-    root = cfg.get("root")
-    how = (f"set it with the override kitti_root=PATH (e.g. `bench run datasets=[{NAME}] kitti_root=/data/semantickitti`)"
-           " or `bench data kitti --root PATH`")
-    if not root:
-        raise BenchError(f"data {NAME}: no SemanticKITTI root given; {how}")
-    root = Path(root).expanduser()
-    if not (root / "sequences").is_dir():
-        raise BenchError(f"data {NAME}: {root} has no sequences/ folder (not a SemanticKITTI root); {how}")
-    return root
-
-
-def scan_objects(seq: sk.Sequence, frame: int, ecfg: ExtractConfig, geometry_only: bool,
-                 cache_dir: Path | None) -> Objects:
-    """Objects of one scan, through a per-scan cache file keyed by the extraction config."""
-    def run() -> dict:
-        scan = seq.read(frame, labels=not geometry_only)
-        if not geometry_only and scan.labels is None:
-            raise InputError(f"{seq.label_path(frame)}: label file not found (use geometry-only mode for unlabelled scans)")
-        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances)
-        return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in o.to_dict().items()}
-
-    if cache_dir is None:
-        d = run()
-    else:
-        ekey = config_hash({"extract": ecfg.to_dict(), "geometry_only": geometry_only})
-        size = seq.bin_path(frame).stat().st_size
-        path = cache_dir / NAME / f"objects-{ekey}" / seq.sequence / f"{frame:06d}.pt"
-        d = cached(path, f"{ekey}:{size}", run)
-    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy())
-
-
-def icp_refine(seq: sk.Sequence, i: int, j: int, T_i_j: np.ndarray, voxel_m: float = 0.3,
-               max_dist_m: float = 1.0) -> np.ndarray:
-    """``T_i_j`` refined by Open3D point-to-point ICP on the two full scans (voxelised)."""
-    import open3d as o3d
-
-    def cloud(f):
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(seq.read(f, labels=False).points[:, :3].astype(np.float64)))
-        return pc.voxel_down_sample(voxel_m)
-
-    res = o3d.pipelines.registration.registration_icp(
-        cloud(j), cloud(i), max_dist_m, T_i_j, o3d.pipelines.registration.TransformationEstimationPointToPoint(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60))
-    return np.asarray(res.transformation)
-
-
-def _progress(items, desc: str, enabled: bool):
-    if not enabled:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, unit="scan", file=sys.stderr, dynamic_ncols=True)
 
 
 def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]], dict[str, Any]]:
@@ -258,7 +145,7 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
     """Variants ``kitti_objects@<band>`` (paper) or ``kitti_objects@10`` (geotransformer)."""
     cfg = builder_cfg(dict(cfg), NAME)
-    root = _root(cfg)
+    root = root_of(cfg)
     cfg["root"] = str(root.resolve())
     proto = frame_protocol(cfg, NAME)  # checked before anything is read
     cache_dir = Path(cache_dir)

@@ -40,7 +40,7 @@ import numpy as np
 from ..api import BenchError
 from ..cache import cached, config_hash
 from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
-from .kitti_objects import band_pairs, dgr_pairs
+from .pair_rules import band_pairs, dgr_pairs
 from .objects import LABEL_IDS, Objects
 from .options import builder_cfg
 from .pairset import PairSet, Splits
