@@ -28,6 +28,7 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +103,7 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
         variants = {f"{md:g}": (0.0, md, md)}
 
     split_mode = cfg.get("split", "random")
+    info["empty"] = {}
     out: dict[str, dict[str, list]] = {}
     for v, (lo, hi, c) in variants.items():
         per = {k: [] for k in SPLITS}
@@ -129,7 +131,10 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
         if cap:
             per = {k: v_[: int(cap.get(k, len(v_)) if isinstance(cap, dict) else int(cap))] for k, v_ in per.items()}
         empty = [k for k in SPLITS if not per[k] and not (split_mode == "all" and k != "test")]
-        if empty:
+        if empty and split_mode == "all" and proto == "paper":  # a test set may lack a band: reported, not an error
+            info["empty"][v] = (f"no pair {lo:g}-{hi:g} m apart in sequence(s) {', '.join(found)} under {root} "
+                                "(split: all, a test set)")
+        elif empty:
             n_pairs = sum(len(x) for x in per.values())
             raise BenchError(
                 f"data {NAME}@{v}: split(s) {', '.join(empty)} are empty with the sequences found under {root} "
@@ -149,9 +154,54 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
     cfg["root"] = str(root.resolve())
     proto = frame_protocol(cfg, NAME)  # checked before anything is read
     cache_dir = Path(cache_dir)
-    key = config_hash({"cfg": hash_cfg(cfg, proto), "seed": seed, "v": 2})  # v2: shuffled target nodes
-    return {variant_name(NAME, v, proto): Splits(**{k: _from(d[k]) for k in SPLITS}) for v, d in
-            cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key)).items()}
+    per_sequence = bool(cfg.pop("per_sequence", False))  # subsets of the pooled variants: not in the cache key
+    # v2: shuffled target nodes; v3: pairs per sequence and empty bands in the meta
+    key = config_hash({"cfg": hash_cfg(cfg, proto), "seed": seed, "v": 3})
+    data = cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key))
+    out: dict[str, Splits] = {}
+    for v, d in data.items():
+        pooled = Splits(**{k: _from(d[k]) for k in SPLITS})
+        out[variant_name(NAME, v, proto)] = pooled
+        if per_sequence:
+            for s in pooled.test.meta.get("sequences_used", []):
+                out[sequence_variant(variant_name(NAME, v, proto), s)] = of_sequence(pooled, s)
+    return out
+
+
+def sequence_counts(pairs: list[CentroidPair], sequences: list[str]) -> dict[str, Any]:
+    """Meta of a split: its pairs per sequence (ids ``SS/iiiiii-jjjjjj``), the sequences it pools over and those
+    with none, so that a pooled number never averages over a sequence silently."""
+    of = {s: [p for p in pairs if p.id.split("/", 1)[0] == s] for s in sequences}
+    return {"pairs_per_sequence": {s: len(ps) for s, ps in of.items()}, "pooled_over": [s for s in sequences if of[s]],
+            "sequences_without_pairs": [s for s in sequences if not of[s]],
+            "sequence_stats": {s: {"mean_distance_m": float(np.mean([p.distance_m for p in ps])),
+                                 "nodes_per_scan": float(np.mean([len(p.src) for p in ps] + [len(p.tgt) for p in ps]))}
+                             for s, ps in of.items() if ps}}
+
+
+def sequence_variant(variant: str, sequence: str) -> str:
+    """``kitti_objects@1.6`` -> ``kitti_objects-seq00@1.6`` (``kitti_objects-paper-seq00@1.6`` under a protocol)."""
+    base, _, band = variant.partition("@")
+    return f"{base}-seq{sequence}@{band}"
+
+
+def of_sequence(pooled: Splits, sequence: str) -> Splits:
+    """The pairs of one sequence of a pooled variant (the same tensors, so the pooled number is their
+    pair-weighted mean); all splits empty, with the reason in the meta, where its test split has none."""
+    def part(ps, keep: bool):
+        idx = [k for k, i in enumerate(ps.ids) if i.split("/", 1)[0] == sequence] if keep else []
+        sub = ps.subset(torch.tensor(idx, dtype=torch.long))
+        meta = {kk: vv for kk, vv in ps.meta.items() if kk not in ("empty", "sequence_stats")}
+        meta.update(ps.meta.get("sequence_stats", {}).get(sequence, {"mean_distance_m": None, "nodes_per_scan": None}))
+        meta.update(sequence=sequence, pairs_per_sequence={sequence: len(idx)}, pooled_over=[sequence] if idx else [],
+                    sequences_without_pairs=[] if idx else [sequence])
+        if not idx:
+            meta["empty"] = (f"no {ps.meta.get('split', 'test')} pair of sequence {sequence} in band "
+                             f"{ps.meta.get('band')} m")
+        return replace(sub, meta=meta)
+
+    has_test = any(i.split("/", 1)[0] == sequence for i in pooled.test.ids)
+    return Splits(**{k: part(ps, has_test) for k, ps in pooled.items()})
 
 
 def _from(d):
@@ -164,6 +214,7 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
     root = Path(cfg["root"])
     pairs, info = select(cfg, root)
     seqs: dict[str, sk.Sequence] = info.pop("_sequences")
+    empty: dict[str, str] = info.pop("empty")
     geometry_only = bool(cfg.get("geometry_only", False))
     ecfg = ExtractConfig.from_dict(cfg.get("extract"))
     need = sorted({(s, f) for v in pairs.values() for ps in v.values() for (s, i, j, _) in ps for f in (i, j)})
@@ -205,6 +256,9 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
                     "simulated": False, "hash": key, "mode": "geometry-only" if geometry_only else "labelled",
                     "split_rule": cfg.get("split", "random") if info["protocol"] == "paper" else "sequences",
                     **{kk: vv for kk, vv in info.items()}}
+            meta.update(sequence_counts(cps, info["sequences_used"]))
+            if not cps:
+                meta["empty"] = empty.get(v) or f"no pair with objects in both scans ({len(ps)} selected)"
             split_seed = seed * 1000 + SPLITS.index(k)
             out[v][k] = make_pairset(cps, classes, n, mode, split_seed, meta).to_dict()
     return out

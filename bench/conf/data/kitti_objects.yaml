@@ -2,8 +2,9 @@
 root: null                   # filled from kitti_root by the runner
 protocol: paper              # paper (60/20/20 over sequences, bands) | geotransformer (00-05 / 06-07 / 08-10, 10 m pairs)
 sequences: ["00", "02", "04", "06"]   # paper protocol; missing ones are skipped and listed in meta
-split: random                # random (pooled pairs, seeded 60/20/20) | frames (contiguous 60/20/20 blocks per sequence) | all (every pair tests: a set nothing trains on; learned methods need train_data=...)
+split: random                # random (pooled pairs, seeded 60/20/20) | frames (contiguous 60/20/20 blocks per sequence) | all (every pair tests: a set nothing trains on; learned methods need train_data=...; a band with no pair is reported and left out)
 split_seed: 0
+per_sequence: false          # true: also one variant per sequence and band (kitti_objects-seq02@1.6: the pooled variant's pairs of that sequence); a sequence with no pair in a band is reported and left out, and every split's meta lists pairs_per_sequence and the sequences it pools over
 bands:                       # distance bands [lo, hi] in metres, keyed by their centre (variant name)
   "1.6": [1.0, 2.2]
   "11.3": [9.0, 13.6]
