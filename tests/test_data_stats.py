@@ -69,8 +69,10 @@ def test_data_stats_cli_on_the_simulator(tmp_path, capsys):
                    "sizes={train: 2, val: 2, test: 6}", "--set", "pairs_per_street=6"])
     assert rc == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[0].startswith("| variant | pairs | objects/scan")
-    rows = json.loads(lines[-1])
+    assert lines[0].startswith("| variant | pairs | sequences | objects/scan")
+    out = json.loads(lines[-1])
+    rows = out["variants"]
+    assert set(out["scans"]) == {"street_sim (target scans of the test pairs, every band)"} and out["fit"] == {}
     assert set(rows) == {"street_sim@1.6", "street_sim@11.3", "street_sim@24"}
     for band, r in rows.items():
         assert r["pairs"] == 6 and r["objects_per_scan"] > 5 and r["nn_spacing_m"] > 0
@@ -86,11 +88,11 @@ def test_data_stats_cli_kitti00_profile(tmp_path, capsys):
     rc = cli.main(["stats", "street_sim", "--preset", "quick", "--out", str(tmp_path), "--set", "profile=kitti00",
                    "--set", "sizes={train: 2, val: 2, test: 6}", "--set", "pairs_per_street=6"])
     assert rc == 0
-    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["variants"]
     assert set(rows) == {"street_sim-kitti00@1.6", "street_sim-kitti00@11.3", "street_sim-kitti00@24"}
     assert all(r["pairs"] == 6 and r["objects_per_scan"] > 30 for r in rows.values())
     assert cli.main(["stats", "street_sim", "--out", str(tmp_path), "--set", "profile=nope"]) == 2
-    assert "profile must be one of legacy, kitti00" in capsys.readouterr().err
+    assert "profile must be one of legacy, kitti00, semantic4" in capsys.readouterr().err
 
 
 def test_bench_data_stats_runs_from_the_top_level_cli(tmp_path, capsys):

@@ -4,6 +4,7 @@
 Real scans, read where they lie; each test crops the set to a few pairs (``sequences``, ``stride``)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -113,3 +114,35 @@ def test_split_all_selects_around_an_empty_band(tmp_path):
     assert set(info["empty"]) == {"24"} and "02, 04" in info["empty"]["24"]
     with pytest.raises(BenchError, match=r"kitti_objects@24: split\(s\) train, val, test are empty"):
         ko.select({"split": "random", "geometry_only": True}, root)
+
+
+@needs_data
+def test_data_stats_per_sequence_with_empty_bands_and_a_simulator_beside(tmp_path, capsys):
+    """`bench data stats` on the crop: per-sequence and pooled rows, the empty band a row that says so, the scans by
+    class, a simulator's fit beside them, the page written."""
+    from bench.cli import main
+
+    page = tmp_path / "page.md"
+    rc = main(["data", "stats", "kitti_objects", "--root", str(ROOT), "--preset", "paper", "--out", str(tmp_path),
+               "--sequences", "02", "06", "--set", "stride=4",
+               "--against", "street_sim:{profile: semantic4, sizes: {train: 1, val: 1, test: 4}, pairs_per_street: 4}",
+               "--markdown", str(page)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    v = out["variants"]
+    assert v["kitti_objects@1.6"]["pairs"] == 6 and v["kitti_objects@1.6 seq 02"]["pairs"] == 3
+    assert v["kitti_objects@11.3 seq 06"]["pairs"] == 1
+    assert v["kitti_objects@24"] == {"pairs": 0, "empty": v["kitti_objects@24"]["empty"]}
+    assert v["kitti_objects@24"]["empty"].startswith("no pair 21-27 m apart in sequence(s) 02, 06")
+    assert v["kitti_objects@24 seq 02"] == {"pairs": 0, "empty": "none of sequence 02 in this band"}
+    assert v["street_sim-semantic4@24"]["pairs"] == 4
+    # scan by scan: frames 0, 4, 8 of each sequence (stride 4); 02 has no car or building in its first ten frames
+    s02 = out["scans"]["kitti_objects 02 (semantic)"]
+    assert s02["scans"] == 3 and s02["classes"]["car"] == 0 and s02["classes"]["building"] == 0 and s02["classes"]["trunk"] > 3
+    assert out["scans"]["kitti_objects 02, 06 pooled (semantic)"]["scans"] == 6
+    assert set(out["fit"]) == {"street_sim[profile=semantic4, sizes={'train': 1, 'val': 1, 'test': 4}, pairs_per_street=4]"}
+    fit = next(iter(out["fit"].values()))
+    assert {"objects_per_scan", "share vegetation", "shared @1.6", "motion_m @11.3"} <= set(fit) and "shared @24" not in fit
+    text = page.read_text()
+    assert "| kitti_objects@24 | 0 | none of 02, 06 | no pairs: no pair 21-27 m apart" in text
+    assert "| 11.3 m | 1 | 1 | 2 over 02, 06 | " in text and "No real pairs at 24 m: nothing to fit there." in text

@@ -1,6 +1,8 @@
 """The simulated street: bands, ground truth that aligns its centroids, seeded determinism."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -164,7 +166,7 @@ def test_kitti00_profile_is_unchanged(tmp_path):
 def test_profile_is_checked(tmp_path):
     from bench.api import BenchError
 
-    with pytest.raises(BenchError, match="profile must be one of legacy, kitti00, got 'kitti'"):
+    with pytest.raises(BenchError, match="profile must be one of legacy, kitti00, semantic4, got 'kitti'"):
         ss.build({**SMALL, "profile": "kitti"}, seed=0, cache_dir=tmp_path, progress=False)
 
 
@@ -204,7 +206,7 @@ def test_kitti00_profile_names_itself_with_a_frame_protocol(tmp_path):
     assert meta["profile"] == "kitti00" and meta["frame_protocol"] == "paper"
 
 
-REAL_ROOT = __import__("pathlib").Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "semantickitti"
+REAL_ROOT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "semantickitti"
 
 
 @pytest.mark.skipif(not (REAL_ROOT / "sequences" / "00" / "velodyne").is_dir(), reason="real scans not present")
@@ -219,3 +221,59 @@ def test_real_constants_still_hold(tmp_path):
         r, want = pairset_stats(sp.test), REAL_00[name.split("@")[1]]
         for key, v in want.items():
             assert r[key] == pytest.approx(v, abs=0.01), (name, key)
+
+
+# --- profile semantic4 (issue 26 item 3): fitted to the semantic objects of sequences 00, 02, 04, 06 ------------------
+
+#: ``bench data stats kitti_objects --root ../shared/data/semantickitti_paper --preset paper`` (seed 0; frames 0-9 of each
+#: sequence, SGPR's rules; reports/data_semantickitti_paper.md): the 40 labelled scans pooled ("scans", class = mean
+#: objects per scan) and the pooled pairs of the two bands that have any (35 and 9 pairs; none 24 m apart)
+REAL_SEM4 = {
+    "scans": {"objects_per_scan": 30.0, "nn_spacing_m": 4.2636, "height_m": -0.468,
+              "classes": {"car": 4.05, "truck": 0.35, "other-vehicle": 0.725, "building": 3.25, "fence": 3.275,
+                          "vegetation": 10.725, "trunk": 4.85, "pole": 1.325, "traffic-sign": 0.7}},
+    "1.6": {"objects_per_scan": 30.0, "motion_m": 1.3459, "motion_deg": 0.1087, "shared": 0.79},
+    "11.3": {"objects_per_scan": 32.0, "motion_m": 10.5665, "motion_deg": 0.2921, "shared": 0.3603},
+}
+
+
+def test_semantic4_profile_fits_the_four_sequences(tmp_path):
+    """Class mix, density, heights and the objects a scan shares with its partner per band, within 20 % (a class's share
+    of the objects within 5 points) of the real scans; kitti00, fitted to geometry-only objects, is far off."""
+    from bench.data import stats_cli, stats_page
+
+    cfg = stats_cli.stats_config("street_sim", "quick", None, False, None,
+                                 {"profile": "semantic4", "sizes": {"train": 2, "val": 2, "test": 32}, "pairs_per_street": 8})
+    sim = stats_cli.describe("street_sim", "street_sim", cfg, 0, tmp_path, "test")
+    assert set(sim.bands) == {"street_sim-semantic4@1.6", "street_sim-semantic4@11.3", "street_sim-semantic4@24"}
+    real_bands = {b: REAL_SEM4[b] for b in ("1.6", "11.3")}
+    fit = stats_page.fit(REAL_SEM4["scans"], real_bands, stats_cli._pooled_scans(sim), stats_cli._pooled_bands(sim))
+    assert len(fit) == 3 + 9 + 2 * 4 and all(c["ok"] for c in fit.values()), {k: c for k, c in fit.items() if not c["ok"]}
+    meta = ss.build(ss.builder_cfg(cfg, "street_sim"), 0, tmp_path, progress=False)["street_sim-semantic4@1.6"].test.meta  # cached
+    assert meta["profile"] == "semantic4" and "00, 02, 04, 06" in meta["description"]
+    # sharing falls with distance as on the real scans (79 % -> 36 %)
+    shared = [sim.bands[f"street_sim-semantic4@{b}"]["shared"] for b in ("1.6", "11.3", "24")]
+    assert shared[0] > shared[1] > shared[2]
+    kitti00 = {"objects_per_scan": 68.0, "nn_spacing_m": 2.78}  # reports/data_semantickitti_paper.md
+    assert _rel(kitti00["objects_per_scan"], REAL_SEM4["scans"]["objects_per_scan"], "objects_per_scan") > 1.0
+
+
+SEM4_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "semantickitti_paper"
+
+
+@pytest.mark.skipif(not (SEM4_ROOT / "sequences" / "06" / "labels").is_dir(), reason="semantickitti_paper not present")
+def test_real_semantic_constants_still_hold(tmp_path):
+    """REAL_SEM4 recomputed from the 40 labelled scans, as ``bench data stats kitti_objects`` does."""
+    from bench.data import stats_cli
+
+    cfg = stats_cli.stats_config("kitti_objects", "paper", str(SEM4_ROOT), False, None, {})
+    real = stats_cli.describe("kitti_objects", "kitti_objects", cfg, 0, tmp_path, "test")
+    scans = stats_cli._pooled_scans(real)
+    assert scans["scans"] == 40
+    for k, v in REAL_SEM4["scans"].items():
+        assert scans[k] == (pytest.approx(v, abs=0.01) if k != "classes" else {c: pytest.approx(x, abs=0.01) for c, x in v.items()})
+    bands = stats_cli._pooled_bands(real)
+    assert set(bands) == {"1.6", "11.3"} and real.bands["kitti_objects@24"].startswith("no pair 21-27 m apart")
+    for b in ("1.6", "11.3"):
+        for k, v in REAL_SEM4[b].items():
+            assert bands[b][k] == pytest.approx(v, abs=0.01), (b, k)

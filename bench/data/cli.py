@@ -13,6 +13,10 @@ import sys
 import time
 from pathlib import Path
 
+from .stats_cli import run_stats, stats_config
+
+__all__ = ["add_parser", "main", "run", "run_stats", "stats_config"]
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("data", help="build datasets from raw files")
@@ -45,49 +49,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     st.add_argument("--split", default="test", help="which split's pairs (default test; kitti split: all puts every pair there)")
     st.add_argument("--set", action="append", default=[], metavar="KEY=YAML",
                     help="a data config override, e.g. --set range_m=40 (repeatable)")
+    st.add_argument("--against", action="append", default=[], metavar="[LABEL=]NAME[:{KEY: VALUE}]",
+                    help="another dataset side by side, e.g. 'street_sim:{profile: semantic4}' or "
+                         "'geometry-only=kitti_objects:{geometry_only: true, sequences: [\"00\"]}' (root and preset "
+                         "as above unless given; repeatable); a simulator beside real scans gets a fit table")
+    st.add_argument("--markdown", metavar="PATH", help="also write the tables as a Markdown page")
     st.set_defaults(func=run_stats)
     p.set_defaults(func=run)
     return p
-
-
-def _overrides(items: list[str]) -> dict:
-    import yaml
-
-    from ..api import BenchError
-
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise BenchError(f"--set {it!r}: expected KEY=VALUE")
-        k, v = it.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
-
-
-def stats_config(dataset: str, preset: str, root: str | None, geometry_only: bool, sequences, extra: dict) -> dict:
-    """The data config ``bench data stats`` builds: every object a node (mask mode, 512 nodes)."""
-    from ..config import data_config
-
-    over: dict = {"fixed_nodes": {"n": 512, "mode": "mask"}}
-    if dataset == "kitti_objects":
-        over.update({"root": root, "geometry_only": bool(geometry_only), "split": "all"})
-        if sequences:
-            over["sequences"] = [f"{int(s):02d}" for s in sequences]
-    over.update(extra)
-    return data_config(dataset, preset, over)
-
-
-def run_stats(args: argparse.Namespace) -> int:
-    from . import registry
-    from .stats import format_table, pairset_stats
-
-    cfg = stats_config(args.dataset, args.preset, args.root, args.geometry_only, args.sequences, _overrides(args.set))
-    out = registry.build(args.dataset, cfg, args.seed, Path(args.out), progress=False)
-    rows = {name: pairset_stats(getattr(splits, args.split)) for name, splits in out.items()}
-    print(format_table(rows))
-    print(json.dumps({k: {m: round(v, 4) for m, v in r.items()} for k, r in rows.items()}))
-    sys.stdout.flush()
-    return 0
 
 
 def run(args: argparse.Namespace) -> int:

@@ -71,3 +71,22 @@ def progress(items, desc: str, enabled: bool):
     from tqdm import tqdm
 
     return tqdm(items, desc=desc, unit="scan", file=sys.stderr, dynamic_ncols=True)
+
+
+def sequence_objects(cfg: dict[str, Any], cache_dir: Path | None) -> dict[str, list[Objects]]:
+    """Every ``stride``-th scan's objects per sequence of ``cfg["sequences"]`` (labelled scans; every scan in
+    geometry-only mode), through the per-scan cache: what ``bench data stats`` describes scan by scan, pairs or
+    not (the paper preset's stride 1 reads every scan; on a full copy the quick preset's 5 reads a fifth)."""
+    root = root_of(cfg)
+    geometry_only = bool(cfg.get("geometry_only", False))
+    ecfg = ExtractConfig.from_dict(cfg.get("extract"))
+    out: dict[str, list[Objects]] = {}
+    for s in cfg.get("sequences", ["00", "02", "04", "06"]):
+        try:
+            seq = sk.Sequence(root, f"{int(s):02d}")
+        except InputError:
+            continue
+        frames = seq.frames if geometry_only else [f for f in seq.frames if seq.has_labels(f)]
+        frames = frames[:: max(1, int(cfg.get("stride", 1)))]
+        out[seq.sequence] = [scan_objects(seq, f, ecfg, geometry_only, cache_dir) for f in frames]
+    return out

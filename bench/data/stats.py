@@ -19,6 +19,11 @@ ground truth:
   read-out (``readout: geman_mcclure``, sigma 1 m, :func:`bench.geometry.robust_procrustes`):
   what a pointer read-out can reach when the unmatched nodes stop pulling the fit.
 
+* ``shared``: the fraction of a target scan's objects that its source scan shares: real target
+  nodes that are the mutual nearest neighbour, of the same class, of a source node moved by the
+  ground truth, within :data:`SHARED_GATE_M` (mean over pairs; what a correspondence can be right on);
+* ``classes``: mean objects per scan of each class (the one-hot node feature, ``meta["classes"]``).
+
 Count statistics need every object as a node: build the dataset with
 ``fixed_nodes: {n: <large>, mode: mask}`` (the CLI does); under ``mode: repeat``
 repeated nodes are counted once, and a scan over ``n`` objects counts ``n``.
@@ -35,13 +40,17 @@ from .. import geometry as G
 from .pairset import PairSet
 
 KEYS = ("pairs", "objects_per_scan", "objects_min", "objects_max", "nn_spacing_m", "height_m", "motion_m", "motion_deg",
-        "floor_m", "floor_deg", "robust_floor_m", "robust_floor_deg")
+        "floor_m", "floor_deg", "robust_floor_m", "robust_floor_deg", "shared")
 #: the robust read-out's scale (metres) in ``robust_floor_*``: NAR-*ICP's ``readout_sigma_m`` default
 ROBUST_SIGMA_M = 1.0
+#: how close (metres) a moved source object must come to a target object of its class to count as shared
+SHARED_GATE_M = 1.0
 
 
-def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
-    """Per-scan statistics of centroid clouds ``[(K_i, 3)]`` (distinct real nodes)."""
+def scan_stats(clouds: list[np.ndarray], classes: list[np.ndarray] | None = None,
+               names: list[str] | None = None) -> dict[str, Any]:
+    """Per-scan statistics of centroid clouds ``[(K_i, 3)]`` (distinct real nodes); with ``classes``
+    (``[(K_i,)]`` indices into ``names``) also ``classes``: mean objects per scan of each name."""
     counts = np.array([len(c) for c in clouds], float)
     nn, z = [], []
     for c in clouds:
@@ -49,22 +58,54 @@ def scan_stats(clouds: list[np.ndarray]) -> dict[str, float]:
         if len(c) >= 2:
             d2, _ = G.knn(torch.as_tensor(c, dtype=torch.float64)[None], 2)
             nn += list(d2[0, :, 1].clamp_min(0).sqrt().numpy())
-    return {"objects_per_scan": float(np.median(counts)) if len(counts) else math.nan,
-            "objects_min": float(counts.min()) if len(counts) else math.nan,
-            "objects_max": float(counts.max()) if len(counts) else math.nan,
-            "nn_spacing_m": float(np.median(nn)) if nn else math.nan,
-            "height_m": float(np.median(z)) if z else math.nan}
+    out: dict[str, Any] = {"scans": float(len(clouds)),
+                           "objects_per_scan": float(np.median(counts)) if len(counts) else math.nan,
+                           "objects_min": float(counts.min()) if len(counts) else math.nan,
+                           "objects_max": float(counts.max()) if len(counts) else math.nan,
+                           "nn_spacing_m": float(np.median(nn)) if nn else math.nan,
+                           "height_m": float(np.median(z)) if z else math.nan}
+    if classes is not None and names is not None and clouds:
+        per = np.stack([np.bincount(c.astype(np.int64), minlength=len(names)) for c in classes]).mean(0)
+        out["classes"] = {n: float(v) for n, v in zip(names, per)}
+    return out
 
 
-def _distinct(x: torch.Tensor, m: torch.Tensor) -> np.ndarray:
+def _distinct(x: torch.Tensor, m: torch.Tensor, f: torch.Tensor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct real nodes ``(K, 3)`` and each one's class index ``(K,)`` (argmax of its one-hot; 0 without)."""
     pts = x[m].double().numpy()
-    return np.unique(pts, axis=0) if len(pts) else pts.reshape(0, 3)
+    cls = f[m].argmax(-1).numpy() if f is not None and f.shape[-1] else np.zeros(len(pts), np.int64)
+    if not len(pts):
+        return pts.reshape(0, 3), cls
+    _, first = np.unique(pts, axis=0, return_index=True)
+    first = np.sort(first)
+    return pts[first], cls[first]
 
 
-def pairset_stats(ps: PairSet) -> dict[str, float]:
-    """:data:`KEYS` of one split."""
-    clouds = [_distinct(ps.tgt[k], ps.tgt_mask[k]) for k in range(len(ps))]
-    out = {"pairs": float(len(ps)), **scan_stats(clouds)}
+def shared_fraction(src: np.ndarray, src_cls: np.ndarray, tgt: np.ndarray, tgt_cls: np.ndarray, T: np.ndarray,
+                    gate_m: float = SHARED_GATE_M) -> float:
+    """Fraction of the ``tgt (M, 3)`` objects that are the mutual nearest neighbour of a ``src (N, 3)`` object of
+    the same class moved by ``T (4, 4)``, within ``gate_m`` (classes kept apart by a large offset per class)."""
+    if not len(tgt) or not len(src):
+        return 0.0
+    moved = src @ T[:3, :3].T + T[:3, 3]
+    a = torch.as_tensor(np.concatenate([moved, 1e6 * src_cls[:, None]], 1), dtype=torch.float64)[None]
+    b = torch.as_tensor(np.concatenate([tgt, 1e6 * tgt_cls[:, None]], 1), dtype=torch.float64)[None]
+    d2, to_src = G.nearest_neighbor(b, a)
+    _, to_tgt = G.nearest_neighbor(a, b)
+    mutual = to_tgt[0, to_src[0]] == torch.arange(len(tgt))
+    return float((mutual & (d2[0] <= gate_m ** 2)).double().mean())
+
+
+def pairset_stats(ps: PairSet) -> dict[str, Any]:
+    """:data:`KEYS` of one split (and ``classes`` where its nodes carry a class feature)."""
+    tg = [_distinct(ps.tgt[k], ps.tgt_mask[k], ps.tgt_feat[k] if ps.tgt_feat is not None else None) for k in range(len(ps))]
+    names = ps.meta.get("classes") if ps.tgt_feat is not None else None
+    out = {"pairs": float(len(ps)), **scan_stats([c for c, _ in tg], [k for _, k in tg], names)}
+    out.pop("scans")
+    sr = [_distinct(ps.src[k], ps.src_mask[k], ps.src_feat[k] if ps.src_feat is not None else None) for k in range(len(ps))]
+    T64 = ps.T_gt.double().numpy()
+    out["shared"] = (float(np.mean([shared_fraction(s, sc, t, tc, T64[k]) for k, ((s, sc), (t, tc)) in enumerate(zip(sr, tg))]))
+                     if len(ps) else math.nan)
     T = ps.T_gt.double()
     out["motion_m"] = float(T[:, :3, 3].norm(dim=1).median()) if len(ps) else math.nan
     out["motion_deg"] = float(G.rotation_angle_deg(T[:, :3, :3]).median()) if len(ps) else math.nan
@@ -89,12 +130,17 @@ def correspondence_floor(ps: PairSet) -> dict[str, float]:
             "robust_floor_m": float(rte_m(T_rob, T).mean()), "robust_floor_deg": float(rre_deg(T_rob, T).mean())}
 
 
-def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.2) -> dict[str, Any]:
-    """Relative difference ``|sim - real| / |real|`` per statistic (heights: over
+#: the statistics :func:`compare` relates, and whether each is a height (compared over at least 0.5 m)
+COMPARED = ("objects_per_scan", "nn_spacing_m", "height_m", "motion_m", "motion_deg", "shared")
+
+
+def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.2,
+            keys: tuple[str, ...] = ("objects_per_scan", "nn_spacing_m", "height_m", "motion_deg")) -> dict[str, Any]:
+    """Relative difference ``|sim - real| / |real|`` per statistic of ``keys`` (heights: over
     ``max(|real|, 0.5 m)``, a height near 0 has no useful relative scale) and whether
     each is within ``tol``."""
     out = {}
-    for k in ("objects_per_scan", "nn_spacing_m", "height_m", "motion_deg"):
+    for k in keys:
         if k in sim and k in real and np.isfinite(sim[k]) and np.isfinite(real[k]):
             scale = max(abs(real[k]), 0.5) if k == "height_m" else abs(real[k])
             rel = abs(sim[k] - real[k]) / scale
@@ -102,14 +148,7 @@ def compare(sim: Mapping[str, float], real: Mapping[str, float], tol: float = 0.
     return out
 
 
-def format_table(rows: Mapping[str, Mapping[str, float]]) -> str:
-    """Markdown table: one row per variant."""
-    head = ("| variant | pairs | objects/scan (min-max) | NN spacing m | height m | motion m | motion deg "
-            "| correspondence floor m / deg | robust floor m / deg |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
-    for name, r in rows.items():
-        lines.append(f"| {name} | {r['pairs']:.0f} | {r['objects_per_scan']:.0f} ({r['objects_min']:.0f}-{r['objects_max']:.0f}) "
-                     f"| {r['nn_spacing_m']:.2f} | {r['height_m']:+.2f} | {r['motion_m']:.2f} | {r['motion_deg']:.2f} "
-                     f"| {r['floor_m']:.3f} / {r['floor_deg']:.3f} "
-                     f"| {r['robust_floor_m']:.3f} / {r['robust_floor_deg']:.3f} |")
-    return "\n".join(lines)
+def class_shares(classes: Mapping[str, float]) -> dict[str, float]:
+    """Objects per scan of each class as fractions of all (the class mix)."""
+    total = sum(classes.values())
+    return {k: (v / total if total else math.nan) for k, v in classes.items()}
