@@ -146,3 +146,17 @@ def test_data_stats_per_sequence_with_empty_bands_and_a_simulator_beside(tmp_pat
     text = page.read_text()
     assert "| kitti_objects@24 | 0 | none of 02, 06 | no pairs: no pair 21-27 m apart" in text
     assert "| 11.3 m | 1 | 1 | 2 over 02, 06 | " in text and "No real pairs at 24 m: nothing to fit there." in text
+
+
+def test_protocol_line_names_what_a_pooled_band_pools_over():
+    """Under every table of a suite: a pooled real variant names its sequences and those without pairs."""
+    from bench.report.protocol import facts
+
+    rows = [{"dataset": "kitti_objects@11.3", "pairs": "9", "split": "test", "pooled_over": '["02", "04", "06"]',
+             "without_pairs": '["00"]', "method": "p2p_icp", "seed": "0"},
+            {"dataset": "kitti_objects-seq02@11.3", "pairs": "4", "pooled_over": '["02"]', "without_pairs": "[]",
+             "method": "p2p_icp", "seed": "0"},
+            {"dataset": "street_sim@1.6", "pairs": "64", "simulated": True, "method": "p2p_icp", "seed": "0"}]
+    ds = dict(facts(rows, "means"))["dataset"]
+    assert ds == ("kitti_objects@11.3 (not simulated, 9 test pairs, pooled over 02, 04, 06; 00: no pairs); "
+                  "kitti_objects-seq02@11.3 (not simulated, 4 test pairs); street_sim@1.6 (simulated, 64 test pairs)")

@@ -27,7 +27,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     k.add_argument("--geometry-only", action="store_true", help="no labels: ground removed, Euclidean clusters")
     k.add_argument("--sequences", nargs="+", help="sequences for the paper protocol (default 00 02 04 06)")
     k.add_argument("--protocol", choices=["paper", "geotransformer"], default=None)
-    k.add_argument("--split", choices=["random", "frames"], default=None)
+    k.add_argument("--split", choices=["random", "frames", "all"], default=None,
+                   help="all: every pair tests (a set nothing trains on); a band without pairs is then reported")
     k.add_argument("--preset", choices=["quick", "paper"], default="paper")
     k.add_argument("--seed", type=int, default=0)
     k.add_argument("--icp-refine", action="store_true", help="refine poses.txt by ICP on the full scans")

@@ -35,6 +35,23 @@ def _join(values: Iterable[Any]) -> str:
     return ", ".join(vals) if vals else "not logged"
 
 
+def _pooled(row: dict[str, Any]) -> str:
+    """``, pooled over 02, 04, 06; 00: no pairs`` for a real variant that pools several sequences (params
+    ``data_cfg.meta.pooled_over`` / ``sequences_without_pairs``, JSON lists), else nothing."""
+    import json
+
+    def names(v: Any) -> list[str]:
+        try:
+            return [str(x) for x in (json.loads(v) if isinstance(v, str) else v or [])]
+        except ValueError:
+            return []
+
+    over, without = names(row.get("pooled_over")), names(row.get("without_pairs"))
+    if len(over) + len(without) < 2:
+        return ""
+    return f", pooled over {', '.join(over)}" + (f"; {', '.join(without)}: no pairs" if without else "")
+
+
 def facts(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
     """``[(field, value), ...]`` of the protocol of the cells ``rows``."""
     if not rows:
@@ -43,7 +60,7 @@ def facts(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
     for r in rows:
         by_ds.setdefault(r["dataset"], r)
     datasets = "; ".join(f"{ds} ({'simulated' if r.get('simulated') else 'not simulated'}, "
-                         f"{r.get('pairs', '?')} {r.get('split') or 'test'} pairs)" for ds, r in by_ds.items())
+                         f"{r.get('pairs', '?')} {r.get('split') or 'test'} pairs{_pooled(r)})" for ds, r in by_ds.items())
     seeds = sorted({str(s) for r in rows for s in r.get("seeds", [r.get("seed", "")]) if str(s) != ""})
     several = any(int(r.get("n_seeds", 1)) > 1 for r in rows)
     seed_text = (f"mean ± sample std over seeds {', '.join(seeds)}" if several

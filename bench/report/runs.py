@@ -44,6 +44,9 @@ def cell_rows(tracker, suite_id: str) -> list[dict[str, Any]]:
             "preset": params.get("preset", ""),
             "pairs": params.get("data_cfg.sizes.test", ""),
             "split": params.get("data_cfg.meta.split", "test"),
+            # a pooled real variant: the sequences it pools over and those without pairs (JSON lists; kitti_objects)
+            "pooled_over": params.get("data_cfg.meta.pooled_over", ""),
+            "without_pairs": params.get("data_cfg.meta.sequences_without_pairs", ""),
             "rr_protocol": tags.get("bench.rr_protocol", ""),
             "commit": tags.get("bench.git_commit", ""),
             "dirty": tags.get("bench.git_dirty", ""),

@@ -3,7 +3,7 @@
 # geotransformer: pairs about pair_distance_m apart by the DGR/Predator/GeoTransformer rule (variant street_sim@10),
 # as the paper's learned-baseline benchmark
 protocol: paper
-profile: legacy               # legacy: the generator as it always was | kitti00: calibrated on SemanticKITTI sequence 00 (bench data stats; reports/calibration.md section 4; variants street_sim-kitti00@*)
+profile: legacy               # legacy: the generator as it always was | kitti00: calibrated on SemanticKITTI sequence 00's geometry-only objects (bench data stats; reports/calibration.md section 4; variants street_sim-kitti00@*) | semantic4: fitted to the semantic objects of sequences 00, 02, 04, 06 (reports/data_semantickitti_paper.md; its own frame steps, so spacing_m does not apply; variants street_sim-semantic4@*)
 pair_distance_m: 10.0
 bands:                       # same distance bands as kitti_objects (protocol: paper)
   "1.6": [1.0, 2.2]
