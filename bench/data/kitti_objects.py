@@ -84,6 +84,8 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
             continue
         found[s] = (seq, frames, pos)
         info["sequences_used"].append(s)
+        if proto == "geotransformer":  # a split pools only the sequences the protocol gives it
+            info.setdefault("sequences_of_split", {}).setdefault(seq_split[s], []).append(s)
     if not found:
         raise BenchError(f"data {NAME}: none of the sequences {sorted(seq_split)} is usable under {root}"
                          + ("" if geometry_only else " with labels (try geometry_only: true)"))
@@ -256,9 +258,10 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
                     "simulated": False, "hash": key, "mode": "geometry-only" if geometry_only else "labelled",
                     "split_rule": cfg.get("split", "random") if info["protocol"] == "paper" else "sequences",
                     **{kk: vv for kk, vv in info.items()}}
-            meta.update(sequence_counts(cps, info["sequences_used"]))
+            meta.update(sequence_counts(cps, info.get("sequences_of_split", {}).get(k, info["sequences_used"])))
             if not cps:
-                meta["empty"] = empty.get(v) or f"no pair with objects in both scans ({len(ps)} selected)"
+                meta["empty"] = ("split: all puts every pair in test" if meta["split_rule"] == "all" and k != "test"
+                                 else empty.get(v) or f"no pair with objects in both scans ({len(ps)} selected)")
             split_seed = seed * 1000 + SPLITS.index(k)
             out[v][k] = make_pairset(cps, classes, n, mode, split_seed, meta).to_dict()
     return out
