@@ -27,8 +27,8 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
 """
 from __future__ import annotations
 
-import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,129 +39,17 @@ from ..api import BenchError, InputError
 from ..cache import cached, config_hash
 from . import semantickitti as sk
 from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
-from .objects import LABEL_NAMES, ExtractConfig, Objects, extract
+from .kitti_scans import icp_refine, progress as _progress, root_of, scan_objects
+from .objects import LABEL_NAMES, ExtractConfig, Objects
 from .options import builder_cfg
+from .pair_rules import band_pairs, dgr_pairs, split_frames, split_random
 from .pairset import Splits
+
+__all__ = ["NAME", "SPLITS", "band_pairs", "build", "dgr_pairs", "icp_refine", "scan_objects", "select",
+           "split_frames", "split_random"]
 
 NAME = "kitti_objects"
 SPLITS = ("train", "val", "test")
-
-
-# ----------------------------------------------------------------------------- pair rules (pure)
-
-
-def band_pairs(positions: np.ndarray, lo: float, hi: float, centre: float, window: int = 200,
-               stride: int = 1) -> list[tuple[int, int, float]]:
-    """Pairs ``(a, b, distance_m)`` of row indices into ``positions (F, 3)``, ``a < b``:
-    for every ``stride``-th ``a`` the ``b`` in ``(a, a + window]`` with ``lo <= d <= hi``
-    closest to ``centre`` (none if no frame falls in the band)."""
-    F = positions.shape[0]
-    out = []
-    for a in range(0, F, stride):
-        b = np.arange(a + 1, min(F, a + window + 1))
-        if b.size == 0:
-            continue
-        d = np.linalg.norm(positions[b] - positions[a], axis=1)
-        ok = (d >= lo) & (d <= hi)
-        if ok.any():
-            k = np.flatnonzero(ok)[np.argmin(np.abs(d[ok] - centre))]
-            out.append((a, int(b[k]), float(d[k])))
-    return out
-
-
-def dgr_pairs(positions: np.ndarray, min_dist: float = 10.0, window: int = 100) -> list[tuple[int, int, float]]:
-    """The DGR / FCGF / Predator / GeoTransformer KITTI pair rule on ``positions (F, 3)``:
-    from the current frame, the last frame still within ``min_dist`` (the frame before
-    the first one farther than it, looking ``window`` frames ahead) is its partner; the
-    next search starts after the partner. On the full odometry set: 1358 / 180 / 555."""
-    F = positions.shape[0]
-    out = []
-    cur = 0
-    while cur < F:
-        ahead = positions[cur:cur + window]
-        far = np.flatnonzero(np.linalg.norm(ahead - positions[cur], axis=1) > min_dist)
-        if far.size == 0:
-            cur += 1
-            continue
-        nxt = cur + int(far[0]) - 1
-        if nxt > cur:
-            out.append((cur, nxt, float(np.linalg.norm(positions[nxt] - positions[cur]))))
-        cur = nxt + 1
-    return out
-
-
-def split_random(n: int, fractions=(0.6, 0.2, 0.2), seed: int = 0) -> dict[str, np.ndarray]:
-    """Seeded 60/20/20 split of ``n`` items: indices per split."""
-    perm = np.random.default_rng(seed).permutation(n)
-    a = int(round(fractions[0] * n))
-    b = a + int(round(fractions[1] * n))
-    return {"train": np.sort(perm[:a]), "val": np.sort(perm[a:b]), "test": np.sort(perm[b:])}
-
-
-def split_frames(frames: list[int], fractions=(0.6, 0.2, 0.2)) -> dict[str, set[int]]:
-    """Contiguous blocks of a sequence's frames: the first 60 % train, next 20 % val, rest test."""
-    n = len(frames)
-    a = int(round(fractions[0] * n))
-    b = a + int(round(fractions[1] * n))
-    return {"train": set(frames[:a]), "val": set(frames[a:b]), "test": set(frames[b:])}
-
-
-# ----------------------------------------------------------------------------- I/O edge
-
-
-def _root(cfg: dict[str, Any]) -> Path:
-    root = cfg.get("root")
-    how = (f"set it with the override kitti_root=PATH (e.g. `bench run datasets=[{NAME}] kitti_root=/data/semantickitti`)"
-           " or `bench data kitti --root PATH`")
-    if not root:
-        raise BenchError(f"data {NAME}: no SemanticKITTI root given; {how}")
-    root = Path(root).expanduser()
-    if not (root / "sequences").is_dir():
-        raise BenchError(f"data {NAME}: {root} has no sequences/ folder (not a SemanticKITTI root); {how}")
-    return root
-
-
-def scan_objects(seq: sk.Sequence, frame: int, ecfg: ExtractConfig, geometry_only: bool,
-                 cache_dir: Path | None) -> Objects:
-    """Objects of one scan, through a per-scan cache file keyed by the extraction config."""
-    def run() -> dict:
-        scan = seq.read(frame, labels=not geometry_only)
-        if not geometry_only and scan.labels is None:
-            raise InputError(f"{seq.label_path(frame)}: label file not found (use geometry-only mode for unlabelled scans)")
-        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances)
-        return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in o.to_dict().items()}
-
-    if cache_dir is None:
-        d = run()
-    else:
-        ekey = config_hash({"extract": ecfg.to_dict(), "geometry_only": geometry_only})
-        size = seq.bin_path(frame).stat().st_size
-        path = cache_dir / NAME / f"objects-{ekey}" / seq.sequence / f"{frame:06d}.pt"
-        d = cached(path, f"{ekey}:{size}", run)
-    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy())
-
-
-def icp_refine(seq: sk.Sequence, i: int, j: int, T_i_j: np.ndarray, voxel_m: float = 0.3,
-               max_dist_m: float = 1.0) -> np.ndarray:
-    """``T_i_j`` refined by Open3D point-to-point ICP on the two full scans (voxelised)."""
-    import open3d as o3d
-
-    def cloud(f):
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(seq.read(f, labels=False).points[:, :3].astype(np.float64)))
-        return pc.voxel_down_sample(voxel_m)
-
-    res = o3d.pipelines.registration.registration_icp(
-        cloud(j), cloud(i), max_dist_m, T_i_j, o3d.pipelines.registration.TransformationEstimationPointToPoint(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60))
-    return np.asarray(res.transformation)
-
-
-def _progress(items, desc: str, enabled: bool):
-    if not enabled:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, unit="scan", file=sys.stderr, dynamic_ncols=True)
 
 
 def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]], dict[str, Any]]:
@@ -196,6 +84,8 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
             continue
         found[s] = (seq, frames, pos)
         info["sequences_used"].append(s)
+        if proto == "geotransformer":  # a split pools only the sequences the protocol gives it
+            info.setdefault("sequences_of_split", {}).setdefault(seq_split[s], []).append(s)
     if not found:
         raise BenchError(f"data {NAME}: none of the sequences {sorted(seq_split)} is usable under {root}"
                          + ("" if geometry_only else " with labels (try geometry_only: true)"))
@@ -215,6 +105,7 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
         variants = {f"{md:g}": (0.0, md, md)}
 
     split_mode = cfg.get("split", "random")
+    info["empty"] = {}
     out: dict[str, dict[str, list]] = {}
     for v, (lo, hi, c) in variants.items():
         per = {k: [] for k in SPLITS}
@@ -242,7 +133,10 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
         if cap:
             per = {k: v_[: int(cap.get(k, len(v_)) if isinstance(cap, dict) else int(cap))] for k, v_ in per.items()}
         empty = [k for k in SPLITS if not per[k] and not (split_mode == "all" and k != "test")]
-        if empty:
+        if empty and split_mode == "all" and proto == "paper":  # a test set may lack a band: reported, not an error
+            info["empty"][v] = (f"no pair {lo:g}-{hi:g} m apart in sequence(s) {', '.join(found)} under {root} "
+                                "(split: all, a test set)")
+        elif empty:
             n_pairs = sum(len(x) for x in per.values())
             raise BenchError(
                 f"data {NAME}@{v}: split(s) {', '.join(empty)} are empty with the sequences found under {root} "
@@ -258,13 +152,58 @@ def select(cfg: dict[str, Any], root: Path) -> tuple[dict[str, dict[str, list]],
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
     """Variants ``kitti_objects@<band>`` (paper) or ``kitti_objects@10`` (geotransformer)."""
     cfg = builder_cfg(dict(cfg), NAME)
-    root = _root(cfg)
+    root = root_of(cfg)
     cfg["root"] = str(root.resolve())
     proto = frame_protocol(cfg, NAME)  # checked before anything is read
     cache_dir = Path(cache_dir)
-    key = config_hash({"cfg": hash_cfg(cfg, proto), "seed": seed, "v": 2})  # v2: shuffled target nodes
-    return {variant_name(NAME, v, proto): Splits(**{k: _from(d[k]) for k in SPLITS}) for v, d in
-            cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key)).items()}
+    per_sequence = bool(cfg.pop("per_sequence", False))  # subsets of the pooled variants: not in the cache key
+    # v2: shuffled target nodes; v3: pairs per sequence and empty bands in the meta
+    key = config_hash({"cfg": hash_cfg(cfg, proto), "seed": seed, "v": 3})
+    data = cached(cache_dir / NAME / f"splits-{key}.pt", key, lambda: _build(cfg, seed, cache_dir, progress, key))
+    out: dict[str, Splits] = {}
+    for v, d in data.items():
+        pooled = Splits(**{k: _from(d[k]) for k in SPLITS})
+        out[variant_name(NAME, v, proto)] = pooled
+        if per_sequence:
+            for s in pooled.test.meta.get("sequences_used", []):
+                out[sequence_variant(variant_name(NAME, v, proto), s)] = of_sequence(pooled, s)
+    return out
+
+
+def sequence_counts(pairs: list[CentroidPair], sequences: list[str]) -> dict[str, Any]:
+    """Meta of a split: its pairs per sequence (ids ``SS/iiiiii-jjjjjj``), the sequences it pools over and those
+    with none, so that a pooled number never averages over a sequence silently."""
+    of = {s: [p for p in pairs if p.id.split("/", 1)[0] == s] for s in sequences}
+    return {"pairs_per_sequence": {s: len(ps) for s, ps in of.items()}, "pooled_over": [s for s in sequences if of[s]],
+            "sequences_without_pairs": [s for s in sequences if not of[s]],
+            "sequence_stats": {s: {"mean_distance_m": float(np.mean([p.distance_m for p in ps])),
+                                 "nodes_per_scan": float(np.mean([len(p.src) for p in ps] + [len(p.tgt) for p in ps]))}
+                             for s, ps in of.items() if ps}}
+
+
+def sequence_variant(variant: str, sequence: str) -> str:
+    """``kitti_objects@1.6`` -> ``kitti_objects-seq00@1.6`` (``kitti_objects-paper-seq00@1.6`` under a protocol)."""
+    base, _, band = variant.partition("@")
+    return f"{base}-seq{sequence}@{band}"
+
+
+def of_sequence(pooled: Splits, sequence: str) -> Splits:
+    """The pairs of one sequence of a pooled variant (the same tensors, so the pooled number is their
+    pair-weighted mean); all splits empty, with the reason in the meta, where its test split has none."""
+    def part(ps, keep: bool):
+        idx = [k for k, i in enumerate(ps.ids) if i.split("/", 1)[0] == sequence] if keep else []
+        sub = ps.subset(torch.tensor(idx, dtype=torch.long))
+        meta = {kk: vv for kk, vv in ps.meta.items() if kk not in ("empty", "sequence_stats")}
+        meta.update(ps.meta.get("sequence_stats", {}).get(sequence, {"mean_distance_m": None, "nodes_per_scan": None}))
+        meta.update(sequence=sequence, pairs_per_sequence={sequence: len(idx)}, pooled_over=[sequence] if idx else [],
+                    sequences_without_pairs=[] if idx else [sequence])
+        if not idx:
+            meta["empty"] = (f"no {ps.meta.get('split', 'test')} pair of sequence {sequence} in band "
+                             f"{ps.meta.get('band')} m")
+        return replace(sub, meta=meta)
+
+    has_test = any(i.split("/", 1)[0] == sequence for i in pooled.test.ids)
+    return Splits(**{k: part(ps, has_test) for k, ps in pooled.items()})
 
 
 def _from(d):
@@ -277,6 +216,7 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
     root = Path(cfg["root"])
     pairs, info = select(cfg, root)
     seqs: dict[str, sk.Sequence] = info.pop("_sequences")
+    empty: dict[str, str] = info.pop("empty")
     geometry_only = bool(cfg.get("geometry_only", False))
     ecfg = ExtractConfig.from_dict(cfg.get("extract"))
     need = sorted({(s, f) for v in pairs.values() for ps in v.values() for (s, i, j, _) in ps for f in (i, j)})
@@ -318,6 +258,10 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
                     "simulated": False, "hash": key, "mode": "geometry-only" if geometry_only else "labelled",
                     "split_rule": cfg.get("split", "random") if info["protocol"] == "paper" else "sequences",
                     **{kk: vv for kk, vv in info.items()}}
+            meta.update(sequence_counts(cps, info.get("sequences_of_split", {}).get(k, info["sequences_used"])))
+            if not cps:
+                meta["empty"] = ("split: all puts every pair in test" if meta["split_rule"] == "all" and k != "test"
+                                 else empty.get(v) or f"no pair with objects in both scans ({len(ps)} selected)")
             split_seed = seed * 1000 + SPLITS.index(k)
             out[v][k] = make_pairset(cps, classes, n, mode, split_seed, meta).to_dict()
     return out
