@@ -10,7 +10,7 @@ from bench import _kernels
 from bench.api import PairBatch
 from bench.geometry import apply_transform, make_transform, random_rotation
 from bench.icp import TeacherConfig, run_icp
-from bench.icp.teacher import _compiled_ok
+from bench.icp.compiled import _compiled_ok
 
 pytestmark = pytest.mark.skipif(not _kernels.available(), reason="numba absent")
 
@@ -104,7 +104,7 @@ def test_compiled_p2p_degenerate_step_is_flagged_and_finite():
 
 
 def test_batch_problems_fast_path_gives_the_torch_messages():
-    from bench.icp.teacher import batch_problems
+    from bench.icp.checks import batch_problems
 
     g = torch.Generator().manual_seed(7)
     src = torch.rand(9, 12, 3, generator=g, dtype=torch.float64) * 10

@@ -16,7 +16,7 @@ from bench.config import data_config
 from bench.data import street_sim as ss
 from bench.geometry import apply_transform, make_transform, normals, random_rotation
 from bench.icp import TeacherConfig, run_icp
-from bench.icp.teacher import p2l_condition
+from bench.icp.stability import p2l_condition
 from bench.metrics import rre_deg, rte_m
 
 o3d = pytest.importorskip("open3d")

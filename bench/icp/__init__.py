@@ -1,8 +1,10 @@
 """The teachers of NAR-*ICP: P2P, point-to-plane and Generalised ICP that record the
 paper's hint trajectory (Algorithm 2), batched. Step layout and normalisation:
 :mod:`bench.icp.hints`; the recorded format: :class:`bench.icp.trajectory.Trajectory`."""
+from .checks import batch_problems
+from .config import ALGORITHMS, TeacherConfig
 from .hints import HINT_CONFIGS, error_sigmoid
-from .teacher import ALGORITHMS, TeacherConfig, batch_problems, run_icp
+from .teacher import run_icp
 from .trajectory import Trajectory
 
 __all__ = [

@@ -13,8 +13,9 @@ from typing import Any
 import torch
 
 from .. import cache
+from .config import TeacherConfig
 from .specs import INDEX_FIELDS
-from .teacher import TeacherConfig, run_icp
+from .teacher import run_icp
 from .trajectory import Trajectory, concat, trim_steps
 
 Tensor = torch.Tensor
