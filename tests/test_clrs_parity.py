@@ -25,7 +25,8 @@ import pytest
 import torch
 
 from bench.methods.naricp.model import NARConfig, NARModel
-from bench.methods.naricp.processors import GAT, GATv2, MPNN, PGN, PROCESSORS, TripletMPNN, make_processor, max_plus
+from bench.methods.naricp.processors import GAT, GATv2, MPNN, PGN, PROCESSORS, TripletMPNN, make_processor
+from bench.methods.naricp.processors.autograd import max_plus
 from bench.perf.naive_processor import NaiveDenseTripletMPNN
 
 torch.set_num_threads(1)

@@ -7,7 +7,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from bench.methods.naricp.processors import GRAPHS, TripletMPNN, _masked_max
+from bench.methods.naricp.processors import TripletMPNN
+from bench.methods.naricp.processors.common import GRAPHS, _masked_max
 
 
 class NaiveDenseTripletMPNN(nn.Module):

@@ -15,7 +15,7 @@ class NARConfig:
     aggregation: str = "max"
     #: the processor's graph: "full" (CLRS's: every node receives from every node, itself included;
     #: triplets over all nodes) or "bipartite" (messages only across the clouds: a departure, the
-    #: behaviour before this option). See processors.py
+    #: behaviour before this option). See processors/__init__.py
     graph: str = "full"
     use_ln: bool = True
     heads: int = 1

@@ -30,7 +30,7 @@ from torch import nn
 
 from ...icp.specs import HINTS, OUTPUTS
 from .graph import HintState
-from .processors import NEG
+from .processors.common import NEG
 
 Tensor = torch.Tensor
 #: decoders of the correspondence probes: "additive" (``l1(h_a) + l2(h_b) + l3(e_ab)``, CLRS's decoder of an

@@ -50,7 +50,7 @@ def pointer_loss(logits: Tensor, target: Tensor, src_mask: Tensor, tgt_mask: Ten
     along the reference axis: the sources for ``tgt_to_src``, each target has one source; the targets
     for ``src_to_tgt``); the mean over the real query nodes of ``-log softmax(logits)[true reference]``,
     the softmax over the real reference nodes. A query whose target row is all zero does not count."""
-    from .processors import NEG
+    from .processors.common import NEG
 
     emask = src_mask[:, :, None] & tgt_mask[:, None, :]
     ref = 1 if direction == "tgt_to_src" else 2
