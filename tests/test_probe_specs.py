@@ -103,7 +103,8 @@ def test_the_readme_probe_table_is_the_rendered_one():
 
 
 def test_a_model_saved_with_the_names_before_the_table_loads():
-    from bench.methods.naricp.model import _OLD_PREFIXES, NARConfig, NARModel, upgrade_state_dict
+    from bench.methods.naricp.compat import _OLD_PREFIXES, upgrade_state_dict
+    from bench.methods.naricp.model import NARConfig, NARModel
 
     model = NARModel(NARConfig(hidden=8, descriptor_k=2, descriptor_edges=True, feat_dim=1, use_pos=True))
     new = model.state_dict()

@@ -50,6 +50,19 @@ class Scale:
         return Scale(lo, span)
 
 
+@dataclass
+class _Ctx:
+    scale: Scale
+    src_s: Tensor
+    tgt_s: Tensor
+    static: Tensor
+    static_edges: Tensor | None
+    src_mask: Tensor
+    tgt_mask: Tensor
+    emask: Tensor
+    pdist_scale: Tensor  # (B,): multiplies pdist in scaled units
+
+
 class _StateOps:
     """All hint probes of one step, scaled; the fields are the table's hint probes
     (:data:`bench.icp.specs.HINTS`): ``src_h (B, N, 3)``, ``corr (B, N, M)`` in [0, 1] (each query's

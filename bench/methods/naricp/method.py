@@ -29,7 +29,8 @@ from ...api import FitContext, PairBatch, Registration
 from ...geometry import ROBUST_KERNELS, procrustes, robust_procrustes
 from ...icp.hints import steps_per_iteration
 from ..learned import TRAIN_KEYS, LearnedMethod
-from .model import NARConfig, NARModel, upgrade_state_dict
+from .compat import upgrade_state_dict
+from .model import NARConfig, NARModel
 
 Tensor = torch.Tensor
 

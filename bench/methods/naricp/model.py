@@ -17,38 +17,26 @@ forcing). At inference every pair stops at its own first step whose stop
 probability exceeds 0.5 (or after ``max_steps``), or after a given number of steps
 (``NAR-CLRS``, "last"). The settings, the paper's, CLRS's and those beyond both, are
 :class:`NARConfig`'s (``config.py``; issue 25's ablation of them: ``reports/learner.md``).
+
+Here: the network (encoders, processor, decoders), one step and the rollout; the training
+loss over a teacher's sequence is :class:`.training.TrainingLoss` (mixed in); models saved
+before the probe spec table load through :func:`.compat.upgrade_state_dict`.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from ...api import PairBatch
 from ...geometry import apply_transform, correspondences, procrustes
-from ...icp.specs import HINTS, OUTPUTS
-from .decoders import Decoded, Decoders
-from .encoders import Encoders
-from .graph import HintState, Scale, initial_state, shape_descriptor, teacher_state
-from .losses import categorical_loss, mask_loss, pointer_loss, scalar_loss
 from .config import NARConfig
+from .decoders import Decoders
+from .encoders import Encoders
+from .graph import HintState, Scale, _Ctx, initial_state, shape_descriptor
 from .processors import make_processor
+from .training import TrainingLoss
 
 Tensor = torch.Tensor
-
-
-@dataclass
-class _Ctx:
-    scale: Scale
-    src_s: Tensor
-    tgt_s: Tensor
-    static: Tensor
-    static_edges: Tensor | None
-    src_mask: Tensor
-    tgt_mask: Tensor
-    emask: Tensor
-    pdist_scale: Tensor  # (B,): multiplies pdist in scaled units
 
 
 def fitted_positions(prob: Tensor, src_s: Tensor, tgt_s: Tensor, src_mask: Tensor, tgt_mask: Tensor,
@@ -65,31 +53,7 @@ def fitted_positions(prob: Tensor, src_s: Tensor, tgt_s: Tensor, src_mask: Tenso
     return apply_transform(T, src_s)
 
 
-#: parameter prefixes of models written before the probe spec table (one module per probe, each its own name)
-_OLD_PREFIXES = {
-    **{f"encoders.{old}.": f"encoders.probes.{new}." for old, new in (
-        ("descriptor", "descriptor"), ("desc_edge", "descriptor_edges"), ("coords_in", "x"), ("node_type", "kind"),
-        ("pos", "pos"), ("feat", "feat"), ("coords_h", "src_h"), ("adj", "corr"), ("dist", "dist"), ("pdist", "pdist"),
-        ("error", "error"), ("iter", "iter"), ("phase", "phase"), ("stop", "stop"))},
-    **{f"decoders.{old}.": f"decoders.heads.{new}." for old, new in (
-        ("src", "src_h"), ("adj", "corr"), ("dist", "dist"), ("error", "error"), ("iter", "iter"), ("phase", "phase"),
-        ("stop", "stop"), ("out_src", "src_final"), ("out_adj", "corr_final"))},
-}
-
-
-def upgrade_state_dict(state: dict[str, Tensor]) -> dict[str, Tensor]:
-    """A model state dict written before the probe spec table, with today's parameter names (others as they are)."""
-    out = {}
-    for k, v in state.items():
-        for old, new in _OLD_PREFIXES.items():
-            if k.startswith(old):
-                k = new + k[len(old):]
-                break
-        out[k] = v
-    return out
-
-
-class NARModel(nn.Module):
+class NARModel(TrainingLoss, nn.Module):
     def __init__(self, cfg: NARConfig):
         super().__init__()
         self.cfg = cfg
@@ -162,119 +126,6 @@ class NARModel(nn.Module):
     def _init_hidden(self, batch: PairBatch) -> Tensor:
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
         return batch.src.new_zeros(B, N + M, self.cfg.hidden)
-
-    # ----------------------------------------------------------------- training
-    def training_loss(self, batch: PairBatch, traj, tf_prob: float = 0.0,
-                      generator: torch.Generator | None = None) -> tuple[Tensor, dict[str, float]]:
-        """Loss over the whole hint sequence of ``traj`` (the teacher's trajectory of
-        exactly these pairs) plus the outputs, and the ground-truth step for ``plus``. Each probe's
-        loss is dispatched on its spec's type (:meth:`_probe_loss`); metrics ``loss_<probe>``."""
-        cfg = self.cfg
-        ctx = self._context(batch)
-        lengths = traj.lengths.to(batch.device).long().clamp_min(1)
-        Hn = traj.num_steps
-        S = max(1, int(lengths.max()) - 1) + (1 if cfg.plus else 0)
-        state = initial_state(batch, ctx.scale, cfg.direction)
-        hidden = self._init_hidden(batch)
-        terms: dict[str, list[Tensor]] = {p.name: [] for p in HINTS}
-        counts = []
-        out_losses = []
-        gt_losses = []
-        targets = {"src_final": ctx.scale.fwd(traj.src_final), "corr_final": traj.adj_from_corr(traj.corr_final)}
-        gt_targets = None
-        if cfg.plus:
-            if batch.T_gt is None:
-                raise ValueError("a plus model needs T_gt in its training pairs")
-            moved = apply_transform(batch.T_gt, batch.src)
-            gt_adj = batch.adj_gt if batch.adj_gt is not None else correspondences(
-                moved, batch.tgt, ctx.src_mask, ctx.tgt_mask, cfg.direction)[2]
-            gt_targets = {"src_final": ctx.scale.fwd(moved), "corr_final": gt_adj}
-        prev = None
-        stop_p: list[Tensor] = []
-        stop_y: list[Tensor] = []
-        for s in range(S):
-            if s > 0:
-                teacher = teacher_state(traj, min(s, Hn - 1), ctx.scale, cfg.max_iterations)
-                force = torch.rand(batch.batch_size, generator=generator) < tf_prob
-                fed = prev if cfg.hint_repred_mode == "soft" else prev.detach()
-                state = fed.where(force.to(batch.device), teacher)
-            if cfg.grad_checkpoint and torch.is_grad_enabled():
-                from torch.utils.checkpoint import checkpoint
-
-                hidden, dec = checkpoint(lambda h, *st: self._step(ctx, HintState(*st), h), hidden,
-                                         *(getattr(state, f) for f in HintState.__dataclass_fields__),
-                                         use_reentrant=False)
-            else:
-                hidden, dec = self._step(ctx, state, hidden)
-            prev = dec.state()
-            valid = (s + 1) < lengths
-            if valid.any() and s + 1 < Hn:
-                y = teacher_state(traj, s + 1, ctx.scale, cfg.max_iterations)
-                v = valid.to(hidden.dtype)
-                for p in HINTS:
-                    if p.name == "stop" and cfg.stop_loss == "mask":  # one mask loss over the sequence, below
-                        stop_p.append(dec.prob("stop")[:, 1])
-                        stop_y.append(y.stop[:, 1])
-                        continue
-                    terms[p.name].append(self._probe_loss(p, dec, getattr(y, p.name), ctx, valid) * v)
-                counts.append(v)
-            term = s == (lengths - 2).clamp_min(0)
-            if term.any():
-                lo = self._outputs_loss(dec, targets, ctx, term)
-                out_losses.append(lo * term.to(lo.dtype))
-            if cfg.plus:
-                gstep = s == (lengths - 1)
-                if gstep.any():
-                    lg = self._outputs_loss(dec, gt_targets, ctx, gstep)
-                    gt_losses.append(lg * gstep.to(lg.dtype))
-        B = batch.batch_size
-        n_valid = torch.stack(counts).sum() if counts else hidden.new_zeros(())
-        metrics: dict[str, float] = {}
-        hint_loss = hidden.new_zeros(())
-        for k, v in terms.items():
-            if k == "stop" and stop_p:  # the mask loss over every valid (step, pair) of the sequence at once
-                valid = torch.stack(counts) > 0
-                lk = mask_loss(torch.stack(stop_p)[None], torch.stack(stop_y)[None], valid[None])[0]
-            elif v:
-                lk = torch.stack(v).sum() / n_valid.clamp_min(1)
-            else:
-                continue
-            hint_loss = hint_loss + lk
-            metrics[f"loss_{k}"] = float(lk.detach())
-        out_loss = torch.stack(out_losses).sum() / B if out_losses else hidden.new_zeros(())
-        gt_loss = torch.stack(gt_losses).sum() / B if gt_losses else hidden.new_zeros(())
-        loss = hint_loss + cfg.output_weight * (out_loss + gt_loss)
-        metrics.update(loss=float(loss.detach()), loss_hints=float(hint_loss.detach()), loss_output=float(out_loss.detach()))
-        if cfg.plus:
-            metrics["loss_gt"] = float(gt_loss.detach())
-        return loss, metrics
-
-    def _probe_loss(self, p, dec: Decoded, target: Tensor, ctx: _Ctx, valid: Tensor) -> Tensor:
-        """The loss of probe ``p`` per pair ``(B,)``, by its type and location: scalar ``alpha``-MSE over
-        the real nodes or edges (``graph_alpha`` for graph scalars), the correspondence pointer's
-        ``adj_loss``, cross entropy for categoricals."""
-        cfg = self.cfg
-        if p.type == "categorical":
-            return categorical_loss(dec.logits[p.name], target)
-        pred = dec.values[p.name]
-        if p.type == "pointer":
-            if cfg.adj_loss == "ce":
-                return pointer_loss(dec.logits[p.name], target, ctx.src_mask, ctx.tgt_mask, cfg.direction)
-            return mask_loss(pred, target, ctx.emask, valid)
-        if p.location == "node":
-            return scalar_loss(pred, target, ctx.src_mask[..., None], cfg.alpha)
-        if p.location == "edge":
-            return scalar_loss(pred, target, ctx.emask, cfg.alpha)
-        g_alpha = cfg.alpha if cfg.graph_alpha is None else cfg.graph_alpha
-        return g_alpha * (pred - target).square()
-
-    def _outputs_loss(self, dec: Decoded, targets: dict[str, Tensor], ctx: _Ctx, valid: Tensor) -> Tensor:
-        """The output probes' losses summed, per pair ``(B,)``."""
-        out = None
-        for p in OUTPUTS:
-            lp = self._probe_loss(p, dec, targets[p.name], ctx, valid)
-            out = lp if out is None else out + lp
-        return out
 
     # ----------------------------------------------------------------- inference
     @torch.no_grad()
