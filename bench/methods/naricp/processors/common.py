@@ -63,7 +63,6 @@ def full_adjacency(src_mask: Tensor, tgt_mask: Tensor, adj: Tensor | None = None
     return m
 
 
-
 class _Base(nn.Module):
     """Shared pieces: ``z = [node_fts, hidden]``, output ``o1(z) + o2(agg)``, ReLU, LayerNorm."""
 
