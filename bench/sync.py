@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Callable
 
 from .api import BenchError
-from .tracking import (ORIGIN_RUN_TAG, ORIGIN_URI_TAG, SYNCED_FROM_TAG, SYNCED_TO_TAG, _quiet_mlflow,
-                       fallback_dir, fallback_uri, is_remote, server_alive)
+from .tracking.stores import (ORIGIN_RUN_TAG, ORIGIN_URI_TAG, SYNCED_FROM_TAG, SYNCED_TO_TAG, _quiet_mlflow,
+                              fallback_dir, fallback_uri, is_remote, server_alive)
 
 COMPLETE_TAG = "bench.sync_complete"
 

@@ -174,7 +174,7 @@ def test_fallback_replays_the_open_runs(tmp_path, monkeypatch):
 
     from bench import tracking
 
-    monkeypatch.setattr(tracking, "server_alive", lambda uri, timeout=3.0: True)
+    monkeypatch.setattr(tracking.client, "server_alive", lambda uri, timeout=3.0: True)  # where the tracker looks it up
     real_connect = tracking.Tracker._connect
 
     def connect(self, uri, artifacts):  # the "server" is a SQLite store that we can break
