@@ -25,8 +25,13 @@ ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 #: longer exists fails the test, so the list only shrinks. EMPTY IT, don't grow it.
 KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
 
-#: the modules allowed to import bench.cli (the entry points)
+#: the modules allowed to import bench.cli (the entry points); the modules of the bench/cli/ package
+#: itself (its subcommands, its parser, its __main__) may import each other: that is the door, not a library
 CLI_DOORS = {f"{PACKAGE}.__main__", f"{PACKAGE}.cli"}
+
+
+def is_cli_door(module: str) -> bool:
+    return module in CLI_DOORS or module.startswith(f"{PACKAGE}.cli.")
 
 
 def module_files() -> dict[str, Path]:
@@ -179,6 +184,6 @@ def test_no_import_cycle():
 def test_nothing_inside_imports_the_cli():
     graph, lines = import_graph()
     bad = sorted(f"{m} (line {', '.join(map(str, sorted(lines[m, t])))}) imports {t}"
-                 for m, targets in graph.items() if m not in CLI_DOORS
+                 for m, targets in graph.items() if not is_cli_door(m)
                  for t in targets if t == f"{PACKAGE}.cli" or t.startswith(f"{PACKAGE}.cli."))
     assert not bad, "bench.cli is the command line's door, not a library:\n  " + "\n  ".join(bad)

@@ -1,0 +1,107 @@
+"""``bench register SOURCE TARGET --method M``: one pair registered, ``T_tgt_src`` printed; its
+``--set`` and ``--init`` parsers.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Sequence
+
+from .. import registry
+from ..api import BenchError, PairBatch, Trainable
+from ..config import method_config
+
+
+def cmd_register(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from ..io import read_cloud
+
+    src = read_cloud(args.source)
+    tgt = read_cloud(args.target)
+    cls = registry.resolve(args.method)
+    T_init = read_init(args.init) if args.init else None
+    cfg = method_config(args.method, args.preset, parse_settings(args.set or []))
+    state = None
+    if args.checkpoint:
+        if not issubclass(cls, Trainable):
+            raise BenchError(f"--checkpoint: method {args.method!r} is not trainable")
+        from ..checkpoint import load_checkpoint
+
+        state = load_checkpoint(args.checkpoint)
+        if "state" in state and "method_cfg" in state:  # model.pt of a `bench run` cell: self-describing
+            if state.get("bench_method") != args.method:
+                raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
+                                 f"not {args.method!r}")
+            cfg, state = {**dict(state["method_cfg"]), **parse_settings(args.set or [])}, state["state"]
+    elif issubclass(cls, Trainable):
+        raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
+                         "(the artifact of its cell in a `bench run`)")
+    method = registry.build(args.method, cfg)
+    if state is not None:
+        method.load_state_dict(state)
+    if T_init is not None:  # start from the guess: register the moved source, then compose
+        src = src @ T_init[:3, :3].T + T_init[:3, 3]
+    dtype = torch.float32 if issubclass(cls, Trainable) else torch.float64  # models run in float32
+    batch = PairBatch(src=torch.as_tensor(src, dtype=dtype)[None],
+                      tgt=torch.as_tensor(tgt, dtype=dtype)[None], ids=(os.path.basename(args.source),))
+    print(f"bench: registering {len(src):,} onto {len(tgt):,} points with {args.method} "
+          f"(prepares: {method.prepares})...", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    reg = method.register(batch)
+    seconds = time.perf_counter() - t0
+    if not bool(reg.ok_mask[0]):
+        raise BenchError(f"{args.method} could not register {args.source} to {args.target}")
+    T = reg.T_tgt_src[0].double().cpu().numpy()
+    if T_init is not None:
+        T = T @ T_init
+    if args.json:
+        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "method": args.method}))
+    else:
+        print(f"T_tgt_src ({args.method}, {seconds:.3f} s):")
+        print(np.array2string(T, precision=6, suppress_small=True))
+    return 0
+
+
+def parse_settings(items: Sequence[str]) -> dict:
+    """``--set key=value`` pairs, values read as YAML (``k_normals=10``, ``max_correspondence_distance=null``)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise BenchError(f"--set {item!r}: expected key=value")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise BenchError(f"--set {item!r}: the value is not YAML ({str(e).splitlines()[0]})") from None
+    return out
+
+
+def read_init(path: str):
+    """``--init T.txt``: a 4x4 (or 3x4) rigid transform mapping the source into the target."""
+    import numpy as np
+
+    try:
+        T = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except OSError:
+        raise BenchError(f"--init {path}: no such file") from None
+    except ValueError as e:
+        raise BenchError(f"--init {path}: not a matrix of numbers ({e})") from None
+    if T.shape == (3, 4):
+        T = np.vstack([T, [0, 0, 0, 1]])
+    if T.shape != (4, 4):
+        raise BenchError(f"--init {path}: expected a 4x4 (or 3x4) transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.isfinite(T).all() or np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or abs(np.linalg.det(R) - 1) > 1e-3 \
+            or np.abs(T[3] - [0, 0, 0, 1]).max() > 1e-9:
+        raise BenchError(f"--init {path}: not a rigid transform (its 3x3 block must be a rotation, last row 0 0 0 1)")
+    U, _, Vt = np.linalg.svd(R)  # written-out rotations are orthonormal only to their printed digits
+    T = T.copy()
+    T[:3, :3] = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return T
