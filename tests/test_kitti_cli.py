@@ -1,4 +1,4 @@
-"""``bench data kitti`` (through bench.data.cli until bench/cli.py wires it)."""
+"""``bench data kitti`` (through bench.data.cli until bench/cli/ wires it)."""
 from __future__ import annotations
 
 import json
