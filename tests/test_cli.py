@@ -19,6 +19,7 @@ def _err_T(T_est, T_ref):
     return rte_m(a, b).item(), rre_deg(a, b).item()
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_run_prints_one_json_line_and_report(tmp_path):
     r = run_cli("run", "methods=[identity,o3d_p2p]", f"workdir={tmp_path}", *SMALL, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -83,6 +84,7 @@ def test_register_full_kitti_scans_1_6_m_apart(shared_data):
     assert t_err < 0.2 and r_err < 1.0
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_register_bad_inputs(tmp_path, shared_data):
     good = shared_data / "pairs" / "small_gicp_outdoor" / "target.ply"
     trunc = tmp_path / "trunc.bin"

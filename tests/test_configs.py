@@ -63,7 +63,8 @@ def test_every_dataset_has_a_config():
         assert callable(data_registry.resolve(name))
 
 
-@pytest.mark.parametrize("exp", sorted(p.stem for p in (conf_dir() / "experiment").glob("*.yaml")))
+@pytest.mark.parametrize("exp", [pytest.param(e, marks=pytest.mark.slow) if e == "calibration" else e  # ~1,000 cells
+                                 for e in sorted(p.stem for p in (conf_dir() / "experiment").glob("*.yaml"))])
 def test_experiment_configs_compose(exp):
     from bench.runner.plan import check_model_of, method_spec
     from bench.runner.tables import table_jobs

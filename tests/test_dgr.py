@@ -3,6 +3,7 @@ checkpoints, seeds, bad pairs and an overfit of 4 pairs."""
 import dataclasses
 import math
 
+import pytest
 import torch
 
 from bench import geometry as G
@@ -134,6 +135,7 @@ def test_weighted_path_ignores_clipped_outliers_and_low_weight_sums_trigger_the_
 # ----------------------------------------------------------------------------- method
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = make_split(_cfg(16), 4, 11, "train")
     logs = []

@@ -48,6 +48,7 @@ def _built(train=None, **over) -> DiffICP:
     return m
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = _pairs(n=4)
     m = _method(hidden=32, steps=700, lr=1e-2, batch_size=4, augment_rotation_deg=0.0, augment_drop=0.0,

@@ -116,6 +116,7 @@ def test_sampler_keeps_every_point_of_small_clouds_and_samples_large_ones():
 # ----------------------------------------------------------------------------- training and registration
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_overfits_four_pairs_and_recovers_their_transforms():
     pairs = make_split(SMALL, 4, 3, "train")
     m = PredatorLite(hidden=16, gnn_dim=32, steps=200, batch_size=4, optimizer="adam", lr=0.01, schedule="cosine",

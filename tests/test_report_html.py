@@ -152,6 +152,7 @@ def test_seeds_are_averaged_with_their_std(store, tmp_path):
         render(uri, f"{ids['s0']},{ids['s0_again']}", tmp_path / "rep2")
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_experiment_picks_the_latest_suite_of_each_config_and_seed(store, tmp_path):
     wd, uri, ids = store
     out = tmp_path / "rep"

@@ -181,6 +181,7 @@ def _kitti00_stats(tmp_path, extra=None):
     return out, {name: pairset_stats(sp.test) for name, sp in out.items()}
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_kitti00_profile_matches_the_real_scans(tmp_path):
     out, rows = _kitti00_stats(tmp_path)
     assert set(rows) == {"street_sim-kitti00@1.6", "street_sim-kitti00@11.3", "street_sim-kitti00@24"}
@@ -237,6 +238,7 @@ REAL_SEM4 = {
 }
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_semantic4_profile_fits_the_four_sequences(tmp_path):
     """Class mix, density, heights and the objects a scan shares with its partner per band, within 20 % (a class's share
     of the objects within 5 points) of the real scans; kitti00, fitted to geometry-only objects, is far off."""

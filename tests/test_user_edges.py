@@ -98,6 +98,7 @@ def _fault_cli(args, tmp_path, cfg):
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_6_a_suite_whose_cells_all_failed_exits_non_zero_and_some_failed_says_so(tmp_path):
     diverges = {"toy_translation": {"steps": 4, "nan_at_step": 0}}
     bad = _fault_cli(["run", "methods=[toy_translation]", f"workdir={tmp_path / 'a'}", *TINY_DATA], tmp_path, diverges)
@@ -110,6 +111,7 @@ def test_6_a_suite_whose_cells_all_failed_exits_non_zero_and_some_failed_says_so
 
 
 # ----------------------------------------------------------------------------- 7, 19: multirun
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_7_19_multirun_stdout_is_json_only_and_suites_share_a_sweep_id(tmp_path):
     r = run_cli("run", "-m", "seed=1,2", "methods=[identity]", f"workdir={tmp_path}", *TINY_DATA, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -124,6 +126,7 @@ def test_7_19_multirun_stdout_is_json_only_and_suites_share_a_sweep_id(tmp_path)
 
 
 # ----------------------------------------------------------------------------- 9: reading never writes
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_9_report_errors_name_the_report_and_never_create_a_store(tmp_path):
     r = run_cli("report", cwd=tmp_path)
     assert r.returncode == 2 and "no tracking store" in r.stderr
@@ -171,6 +174,7 @@ def test_11_evaluation_progress_counts_pairs(tmp_path):
 
 
 # ----------------------------------------------------------------------------- 12: list
+@pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_12_list_shows_a_description_and_how_each_method_prepares():
     r = run_cli("list", "--json")
     rows = {row["name"]: row for row in json.loads(r.stdout)}
