@@ -153,6 +153,20 @@ def step_mse(
     return out
 
 
+def step_curve(per_pair: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """The MSE^t curve of a test set from :func:`step_mse`'s per-pair arrays: for every step ``t`` (1-based,
+    the first predicted step), the mean and median over the pairs that reach it, and how many do."""
+    T = max((len(v) for v in per_pair), default=0)
+    mean, median, pairs = (np.full(T, np.nan) for _ in range(3))
+    for t in range(T):
+        at = np.asarray([v[t] for v in per_pair if len(v) > t], dtype=np.float64)
+        at = at[np.isfinite(at)]
+        pairs[t] = at.size
+        if at.size:
+            mean[t], median[t] = at.mean(), np.median(at)
+    return {"step": np.arange(1, T + 1), "mean": mean, "median": median, "pairs": pairs}
+
+
 def box_stats(values: np.ndarray) -> dict[str, float]:
     """Median, IQR, outlier count (Tukey's 1.5 IQR rule), mean and count."""
     v = np.asarray(values, dtype=np.float64)

@@ -84,3 +84,6 @@ def test_per_pair_perfect_and_step_mse():
     ref[:, 1] += 1.0
     per = M.step_mse(trace, torch.tensor([3, 2]), ref, torch.tensor([3, 3]), m)
     assert [len(p) for p in per] == [3, 2] and per[0].tolist() == [0.0, 1.0, 0.0]
+    curve = M.step_curve(per + [np.array([4.0, np.nan, 2.0, 8.0])])  # a third pair: longer, one NaN step
+    assert curve["step"].tolist() == [1, 2, 3, 4] and curve["pairs"].tolist() == [3, 2, 2, 1]
+    assert curve["mean"].tolist() == [4 / 3, 1.0, 1.0, 8.0] and curve["median"].tolist() == [0.0, 1.0, 1.0, 8.0]

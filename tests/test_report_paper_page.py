@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import re
 import sys
+import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 
 import mlflow
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -90,6 +92,21 @@ def test_figures_come_from_the_runs(store):
     for n in names:
         if n.endswith(".png"):
             assert (out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_nar_cell_logs_its_mse_curve_against_the_teacher_step_by_step(store):
+    wd = store[0]
+    client = mlflow.MlflowClient(default_uri(wd))
+    exp = client.get_experiment_by_name("bench")
+    run = client.search_runs([exp.experiment_id], filter_string="tags.`bench.method` = 'naricp_p2pv2'")[0]
+    with tempfile.TemporaryDirectory() as d:
+        curve = pd.read_csv(client.download_artifacts(run.info.run_id, "step_mse_curve.csv", d))
+        values = np.loadtxt(client.download_artifacts(run.info.run_id, "step_mse.txt", d))
+    assert list(curve.columns) == ["step", "mean", "median", "pairs"] and curve["step"].tolist()[0] == 1
+    assert curve["pairs"].iloc[0] == 6 and curve["pairs"].is_monotonic_decreasing  # every test pair reaches step 1
+    assert (curve["mean"].dropna() >= 0).all()
+    assert curve["pairs"].sum() == values.size  # the curve and the box statistics hold the same values
+    assert run.data.metrics["step/mse_median"] == pytest.approx(float(np.median(values)))
 
 
 class _Count(HTMLParser):

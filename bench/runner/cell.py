@@ -112,11 +112,13 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
         teacher = (suite.teacher_eval(teacher_name, vname, splits.test, getattr(method, "teacher_cfg", None))
                    if teacher_name else None)
         cols = pair_table(splits.test, ev, teacher, splits.test.meta.get("direction", "tgt_to_src"))
-        metrics, step_values = cell_metrics(cols, ev, teacher, splits.test, method, suite.thresholds)
+        metrics, step_values, curve = cell_metrics(cols, ev, teacher, splits.test, method, suite.thresholds)
         tracker.log_metrics(run_id, finite(metrics))
         tracker.log_table(run_id, pd.DataFrame(cols), "pairs.csv")
         if step_values is not None:
             tracker.log_text(run_id, "\n".join(f"{v:.9g}" for v in step_values), "step_mse.txt")
+        if curve is not None:  # MSE^t per step against the teacher (issue 25's curve)
+            tracker.log_table(run_id, pd.DataFrame(curve), "step_mse_curve.csv")
         traj = trajectory(splits.test, ev, teacher, spec.name, teacher_name, vname)
         if traj is not None:
             import json

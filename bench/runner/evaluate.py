@@ -103,8 +103,10 @@ def pair_seconds(ev: Registration) -> np.ndarray:
 
 
 def cell_metrics(cols: Mapping[str, np.ndarray], ev: Registration, teacher: Registration | None, test: PairSet,
-                 method: Method, thresholds: M.RRThresholds) -> tuple[dict[str, float], np.ndarray | None]:
-    """The cell's logged metrics, and the per-step MSE^t values behind its box statistics."""
+                 method: Method, thresholds: M.RRThresholds
+                 ) -> tuple[dict[str, float], np.ndarray | None, dict[str, np.ndarray] | None]:
+    """The cell's logged metrics, the per-step MSE^t values behind its box statistics, and the MSE^t curve
+    (:func:`bench.metrics.step_curve`; None without a teacher's and the method's trace)."""
     out = M.summarize(cols, "gt/", thresholds)
     if teacher is not None:
         out.update(M.summarize(cols, "teacher/", thresholds))
@@ -113,10 +115,11 @@ def cell_metrics(cols: Mapping[str, np.ndarray], ev: Registration, teacher: Regi
     if ev.steps is not None:
         out["steps/mean"] = float(ev.steps.double().mean())
     out["model/params"] = float(method.num_parameters())
-    step_values = None
+    step_values = curve = None
     if teacher is not None and ev.trace is not None and teacher.trace is not None:
         per = M.step_mse(ev.trace, ev.trace_lengths(), teacher.trace, teacher.trace_lengths(), test.src_mask)
         step_values = np.concatenate(per) if per else np.zeros(0)
+        curve = M.step_curve(per)
         for k, v in M.box_stats(step_values).items():
             out[f"step/mse_{k}"] = v
-    return out, step_values
+    return out, step_values, curve
