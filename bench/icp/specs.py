@@ -134,13 +134,15 @@ _check()
 
 def markdown_table() -> str:
     """The README's probe table."""
-    head = "| probe | stage | location | type | width | normalisation | stored as | what |\n|---|---|---|---|---|---|---|---|"
+    head = ("| probe | stage | location | type | width | normalisation | trajectory fields | what |\n"
+            "|---|---|---|---|---|---|---|---|")
     rows = []
     for p in SPECS:
-        stored = ", ".join(f"`{f}`" for f in p.fields) or "(computed)"
+        stored = ", ".join(f"`{f}`" for f in p.fields) or "-"  # -: the model computes it, or the batch holds it
         when = f" (option `{p.option}`)" if p.option else ""
+        doc = p.doc.replace("|", "\\|")  # a pipe in a cell ends it
         rows.append(f"| `{p.name}` | {p.stage} | {p.location} | {p.type} | {p.width} | {p.norm} | {stored} | "
-                    f"{p.doc}{when} |")
+                    f"{doc}{when} |")
     return "\n".join([head, *rows])
 
 
