@@ -6,7 +6,7 @@ carry it and which :class:`~bench.icp.trajectory.Trajectory` fields store it. Ev
 generated from :data:`SPECS`:
 
 * the trajectory's fields, its per-step fields and the on-disk index fields (``bench.icp``);
-* the teachers' recorder buffers (``teacher.py``, ``_kernels.py``), keyed by :data:`RECORDED`;
+* the teachers' recorder buffers (``batched.py``, ``_kernels.py``), keyed by :data:`RECORDED`;
 * the model's hint state (``naricp/graph.HintState``), its encoders and decoders (``ModuleDict`` keyed
   by the probe names) and its losses (dispatched on the type);
 * the README's probe table (:func:`markdown_table`).
@@ -15,7 +15,7 @@ One probe, one name: the correspondences are ``corr`` in the trajectory (indices
 (a dense ``(B, N, M)`` distribution) and in the decoders (logits, probabilities).
 
 Adding a probe: one line below, plus its teacher's recording (the value pushed at each step in
-``teacher.py``; the compiled kernel records P2/P12 runs of P2P and point-to-plane).
+``batched.py``; the compiled kernel, ``_numba_kernels.py``, records P2/P12 runs of P2P and point-to-plane).
 """
 from __future__ import annotations
 
