@@ -129,6 +129,8 @@ class Registration:
         trace: optional per-step moved source, ``(B, T, N, 3)``: after each ICP
             iteration (teachers) or each transform-phase processor step (NAR models).
         trace_steps: ``(B,)`` valid length of ``trace`` per pair (None: ``steps``).
+        corr_trace: optional per-step correspondences beside ``trace``, ``(B, T, M)`` long: at each
+            traced step, each target's source (-1: none), as the teacher's ``corr`` records them.
         seconds: wall-clock seconds of the whole batch, measured by the runner around
             ``register`` (:func:`bench.runner.evaluate.evaluate`), one clock for every
             method; a method leaves it None.
@@ -144,6 +146,7 @@ class Registration:
     steps: Tensor | None = None
     trace: Tensor | None = None
     trace_steps: Tensor | None = None
+    corr_trace: Tensor | None = None
     seconds: float | None = None
     pair_seconds: Tensor | None = None
     info: Mapping[str, Any] = field(default_factory=dict)
@@ -177,19 +180,22 @@ class Registration:
     @staticmethod
     def concat(parts: Sequence["Registration"]) -> "Registration":
         """Batches one after another: optional fields kept where every part has them,
-        traces padded to the longest (with zeros past each pair's valid length),
+        traces padded to the longest (with zeros past each pair's valid length, -1 in ``corr_trace``),
         ``seconds`` summed, ``info`` lists joined key by key."""
         def cat(name: str) -> Tensor | None:
             values = [getattr(r, name) for r in parts]
             return None if any(v is None for v in values) else torch.cat(values)
 
-        traces = [r.trace for r in parts]
-        trace = None
-        if traces and all(t is not None for t in traces):
-            width = max(t.shape[1] for t in traces)
-            trace = torch.cat([t if t.shape[1] == width else
-                               torch.cat([t, t.new_zeros(t.shape[0], width - t.shape[1], *t.shape[2:])], 1)
-                               for t in traces])
+        def padded(name: str, fill: float) -> Tensor | None:
+            values = [getattr(r, name) for r in parts]
+            if not values or any(t is None for t in values):
+                return None
+            width = max(t.shape[1] for t in values)
+            return torch.cat([t if t.shape[1] == width else
+                              torch.cat([t, t.new_full((t.shape[0], width - t.shape[1], *t.shape[2:]), fill)], 1)
+                              for t in values])
+
+        trace, corr_trace = padded("trace", 0.0), padded("corr_trace", -1)
         info: dict[str, Any] = {}
         for r in parts:
             for k, v in r.info.items():
@@ -198,7 +204,7 @@ class Registration:
         return Registration(
             T_tgt_src=torch.cat([r.T_tgt_src for r in parts]), ok=torch.cat([r.ok_mask for r in parts]),
             src_final=cat("src_final"), adj=cat("adj"), steps=cat("steps"), trace=trace,
-            trace_steps=cat("trace_steps"), seconds=sum(r.seconds or 0.0 for r in parts),
+            trace_steps=cat("trace_steps"), corr_trace=corr_trace, seconds=sum(r.seconds or 0.0 for r in parts),
             pair_seconds=cat("pair_seconds"), info=info,
         )
 

@@ -153,9 +153,28 @@ def step_mse(
     return out
 
 
-def step_curve(per_pair: list[np.ndarray]) -> dict[str, np.ndarray]:
+def step_corr_acc(
+    corr: Tensor, steps: Tensor, corr_ref: Tensor, steps_ref: Tensor, mask: Tensor | None = None
+) -> list[np.ndarray]:
+    """Per-step correspondence accuracy of a predicted trajectory against the teacher's: ``corr (B, T, K)``
+    (each query's matched point at each step, -1: none) with ``steps (B,)`` valid steps, the same for the
+    reference; steps aligned by index up to the shorter of the two, as :func:`step_mse`. Returns one array
+    per pair of the fraction of real queries (``mask (B, K)``) matched as the teacher matched them."""
+    out = []
+    for b in range(corr.shape[0]):
+        n = int(min(int(steps[b]), int(steps_ref[b]), corr.shape[1], corr_ref.shape[1]))
+        hit = (corr[b, :n] == corr_ref[b, :n]) & (corr_ref[b, :n] >= 0)  # (n, K)
+        m = mask[b][None] if mask is not None else torch.ones_like(hit)
+        v = (hit & m).sum(-1).double() / m.sum(-1).clamp_min(1).double()
+        out.append(v.cpu().numpy())
+    return out
+
+
+def step_curve(per_pair: list[np.ndarray], corr_acc: list[np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The MSE^t curve of a test set from :func:`step_mse`'s per-pair arrays: for every step ``t`` (1-based,
-    the first predicted step), the mean and median over the pairs that reach it, and how many do."""
+    the first predicted step), the mean and median over the pairs that reach it, and how many do; with
+    ``corr_acc`` (:func:`step_corr_acc`'s arrays, the same pairs and steps) also the mean correspondence
+    accuracy at each step (``corr_acc``)."""
     T = max((len(v) for v in per_pair), default=0)
     mean, median, pairs = (np.full(T, np.nan) for _ in range(3))
     for t in range(T):
@@ -164,7 +183,15 @@ def step_curve(per_pair: list[np.ndarray]) -> dict[str, np.ndarray]:
         pairs[t] = at.size
         if at.size:
             mean[t], median[t] = at.mean(), np.median(at)
-    return {"step": np.arange(1, T + 1), "mean": mean, "median": median, "pairs": pairs}
+    out = {"step": np.arange(1, T + 1), "mean": mean, "median": median, "pairs": pairs}
+    if corr_acc is not None:
+        acc = np.full(T, np.nan)
+        for t in range(T):
+            at = np.asarray([v[t] for v in corr_acc if len(v) > t], dtype=np.float64)
+            if at.size:
+                acc[t] = at.mean()
+        out["corr_acc"] = acc
+    return out
 
 
 def box_stats(values: np.ndarray) -> dict[str, float]:

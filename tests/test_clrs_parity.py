@@ -444,6 +444,10 @@ def test_clrs_reference_learner_trains_on_our_trajectories_and_registers(tmp_pat
     assert r.adj.shape == (4, 16, 16) and (r.adj.sum(1) == 1).all()  # one source per target
     R = r.T_tgt_src[:, :3, :3]
     torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3).expand(4, 3, 3), atol=1e-4, rtol=0)
+    # its predicted hints as the harness's traces, step for step beside the teacher's (MSE^t, issue 25)
+    assert r.trace.shape[0] == 4 and r.trace.shape[2:] == (16, 3) and r.trace.shape[1] >= int(r.steps.max())
+    assert r.corr_trace.shape == (4, r.trace.shape[1], 16) and int(r.corr_trace.max()) < 16
+    assert torch.isfinite(r.trace).all() and (r.trace - b.src[:, None]).abs().max() < 10 * (b.src.abs().max() + 1)
     again = create("nar_clrs_reference", steps=30)
     again.load_state_dict(m.state_dict())
     torch.testing.assert_close(again.register(b).T_tgt_src, r.T_tgt_src)

@@ -39,6 +39,10 @@ def test_teacher_recovers_a_known_transform(name, preset):
     last = r.trace[torch.arange(4), r.steps - 1]
     assert torch.allclose(last, r.src_final) and torch.allclose(r.trace[:, -1], r.src_final)
     assert r.adj.shape == (4, 64, 64) and (r.adj.sum(1) == 1).all()  # tgt_to_src: one source per target
+    # beside each traced step, the correspondences it was fitted through: the last are the final ones
+    assert r.corr_trace.shape == (4, m.cfg.max_iterations, 64) and r.corr_trace.dtype == torch.long
+    assert torch.equal(r.adj[torch.arange(4)[:, None], r.corr_trace[torch.arange(4), r.steps - 1], torch.arange(64)],
+                       torch.ones(4, 64, dtype=torch.bool))
 
 
 @pytest.mark.parametrize("name", TEACHERS)

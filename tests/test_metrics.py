@@ -87,3 +87,17 @@ def test_per_pair_perfect_and_step_mse():
     curve = M.step_curve(per + [np.array([4.0, np.nan, 2.0, 8.0])])  # a third pair: longer, one NaN step
     assert curve["step"].tolist() == [1, 2, 3, 4] and curve["pairs"].tolist() == [3, 2, 2, 1]
     assert curve["mean"].tolist() == [4 / 3, 1.0, 1.0, 8.0] and curve["median"].tolist() == [0.0, 1.0, 1.0, 8.0]
+    assert "corr_acc" not in curve
+
+
+def test_step_corr_acc_counts_real_queries_matched_as_the_teacher_matched_them():
+    ref = torch.tensor([[[0, 1, 2, 3], [1, 1, 2, 3], [1, 1, 2, 3]]])  # (1, 3 steps, 4 targets)
+    pred = torch.tensor([[[0, 1, 0, 0], [1, 1, 2, -1], [1, 1, 2, 3], [1, 1, 2, 3]]])  # 4 steps, one past the teacher
+    mask = torch.tensor([[True, True, True, False]])  # the last target is padding
+    acc = M.step_corr_acc(pred, torch.tensor([4]), ref, torch.tensor([3]), mask)
+    assert len(acc) == 1 and acc[0].tolist() == [2 / 3, 1.0, 1.0]
+    # no corr_ref entry (-1) is ever a hit, even where the prediction is -1 too
+    none = M.step_corr_acc(torch.full((1, 1, 2), -1), torch.tensor([1]), torch.full((1, 1, 2), -1), torch.tensor([1]))
+    assert none[0].tolist() == [0.0]
+    curve = M.step_curve([np.zeros(3), np.zeros(1)], acc + [np.array([0.5])])
+    assert np.allclose(curve["corr_acc"], [(2 / 3 + 0.5) / 2, 1.0, 1.0])

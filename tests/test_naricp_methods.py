@@ -58,6 +58,7 @@ def test_conformance(name, data, tmp_path):
     assert r.src_final.shape == (B, N, 3) and r.adj.shape == (B, N, M)
     assert r.steps.shape == (B,) and (r.steps >= 1).all()
     assert r.trace.dim() == 4 and r.trace.shape[0] == B and r.trace.shape[2:] == (N, 3)
+    assert r.corr_trace.shape == (B, r.trace.shape[1], M) and r.corr_trace.min() >= 0 and r.corr_trace.max() < N
     assert r.ok.all()
     plus = name.endswith("_plus")
     assert torch.equal(r.steps, r.info["hint_steps"] + (1 if plus else 0))

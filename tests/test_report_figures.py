@@ -229,3 +229,36 @@ def test_box_groups_empty(tmp_path):
     with pytest.raises(ValueError, match="no series"):
         plot_box_groups([], tmp_path / "x.png", "t")
     assert not (tmp_path / "x.png").exists()
+
+
+class _CurveTracker:
+    """Stands in for the store: each run id's logged MSE^t curve (or none)."""
+
+    def __init__(self, frames):
+        self.frames = frames
+
+    def load_table(self, run_id, path):
+        assert path == "step_mse_curve.csv"
+        if run_id not in self.frames:
+            raise FileNotFoundError(run_id)
+        return self.frames[run_id]
+
+
+def test_step_curves_mean_over_seeds_with_their_range(tmp_path):
+    import pandas as pd
+
+    from bench.report.figures import _seed_band, plot_step_curves
+
+    a = pd.DataFrame({"step": [1, 2, 3], "mean": [4.0, 2.0, 1.0], "median": [4.0, 2.0, 1.0], "pairs": [2, 2, 1],
+                      "corr_acc": [0.5, 0.75, 1.0]})
+    b = pd.DataFrame({"step": [1, 2], "mean": [2.0, 1.0], "median": [2.0, 1.0], "pairs": [2, 1],
+                      "corr_acc": [0.25, 0.5]})
+    t, mean, lo, hi = _seed_band([a, b], "mean")
+    assert t.tolist() == [1, 2, 3] and mean.tolist() == [3.0, 1.5, 1.0]  # step 3: the seed that reached it
+    assert lo.tolist() == [2.0, 1.0, 1.0] and hi.tolist() == [4.0, 2.0, 1.0]
+    rows = [{"status": "FINISHED", "step/mse_median": 1.0, "method": "naricp_p2pv1", "dataset": "synthetic",
+             "run_id": "r0", "run_ids": ["r0", "r1", "gone"]},
+            {"status": "FINISHED", "method": "p2p_icp", "dataset": "synthetic", "run_id": "r2"}]  # no steps
+    path, drawn = plot_step_curves(_CurveTracker({"r0": a, "r1": b}), rows, tmp_path / "curves.png")
+    assert drawn == rows[:1] and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot_step_curves(_CurveTracker({}), rows, tmp_path / "none.png") == (None, [])

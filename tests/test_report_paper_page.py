@@ -102,7 +102,9 @@ def test_a_nar_cell_logs_its_mse_curve_against_the_teacher_step_by_step(store):
     with tempfile.TemporaryDirectory() as d:
         curve = pd.read_csv(client.download_artifacts(run.info.run_id, "step_mse_curve.csv", d))
         values = np.loadtxt(client.download_artifacts(run.info.run_id, "step_mse.txt", d))
-    assert list(curve.columns) == ["step", "mean", "median", "pairs"] and curve["step"].tolist()[0] == 1
+    assert list(curve.columns) == ["step", "mean", "median", "pairs", "corr_acc"] and curve["step"].tolist()[0] == 1
+    assert curve["corr_acc"].between(0, 1).all()  # the correspondences against the teacher's, step by step
+    assert 0 <= run.data.metrics["step/corr_acc_mean"] <= 1
     assert curve["pairs"].iloc[0] == 6 and curve["pairs"].is_monotonic_decreasing  # every test pair reaches step 1
     assert (curve["mean"].dropna() >= 0).all()
     assert curve["pairs"].sum() == values.size  # the curve and the box statistics hold the same values

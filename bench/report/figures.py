@@ -159,6 +159,91 @@ def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path
     return save_png(fig, path), drawn
 
 
+STEP_CURVE_CAPTION = ("The MSE^t curve: at each model step, the mean over test pairs of the squared error of the predicted "
+                      "moved source against the teacher's (top, log axis), and the fraction of targets matched to the "
+                      "teacher's source at that step (bottom), one line per method; the line is the mean over seeds, "
+                      "the band their range. A step only counts the pairs whose model and teacher both reach it.")
+
+
+def step_curves(tracker, row: dict[str, Any]) -> list[Any]:
+    """Each seed's logged MSE^t curve of a cell (artifact ``step_mse_curve.csv``; frames with ``step``,
+    ``mean``, and ``corr_acc`` where logged)."""
+    out = []
+    for rid in row.get("run_ids", [row["run_id"]]):
+        try:
+            out.append(tracker.load_table(rid, "step_mse_curve.csv"))
+        except Exception:  # noqa: BLE001 - a run from before the curve was logged
+            continue
+    return out
+
+
+def _seed_band(frames: list[Any], column: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Steps, mean, min and max over seeds of one curve column (a seed that stops early leaves the later steps to
+    the others)."""
+    T = max(int(f["step"].max()) for f in frames)
+    vals = np.full((len(frames), T), np.nan)
+    for i, f in enumerate(frames):
+        if column in f:
+            vals[i, f["step"].to_numpy(int) - 1] = f[column].to_numpy(float)
+    keep = np.isfinite(vals).any(0)
+    v = vals[:, keep]
+    return np.arange(1, T + 1)[keep], np.nanmean(v, 0), np.nanmin(v, 0), np.nanmax(v, 0)
+
+
+def plot_step_curves(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path | None, list[dict[str, Any]]]:
+    """The MSE^t curves (:data:`STEP_CURVE_CAPTION`): one column per dataset, the error on top and the
+    correspondence accuracy below (that row only where some cell logged it). Returns the path (None: no cell
+    logged a curve) and the rows drawn."""
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves: dict[str, list[tuple[str, list[Any]]]] = {}
+    drawn = []
+    for r in rows:
+        if r["status"] != "FINISHED" or "step/mse_median" not in r:
+            continue
+        frames = [f for f in step_curves(tracker, r) if len(f)]
+        if frames:
+            curves.setdefault(r["dataset"], []).append((r["method"], frames))
+            drawn.append(r)
+    if not curves:
+        return None, []
+    with_acc = any("corr_acc" in f for cells in curves.values() for _, fs in cells for f in fs)
+    nrow, ncol = (2 if with_acc else 1), len(curves)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(max(5.0, 4.6 * ncol), 3.4 * nrow), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    methods = list(dict.fromkeys(m for cells in curves.values() for m, _ in cells))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a step no seed reached: an all-NaN column
+        for j, (dataset, cells) in enumerate(curves.items()):
+            for method, frames in cells:
+                c = colours[methods.index(method) % len(colours)]
+                panels = [("mean", axes[0, j])] + ([("corr_acc", axes[1, j])] if with_acc else [])
+                for column, ax in panels:
+                    if not any(column in f for f in frames):
+                        continue
+                    t, mean, lo, hi = _seed_band(frames, column)
+                    ax.plot(t, mean, marker="o", markersize=3, color=c, label=method)
+                    if len(frames) > 1:
+                        ax.fill_between(t, lo, hi, color=c, alpha=0.18, linewidth=0)
+            axes[0, j].set_title(dataset, fontsize=9)
+            axes[0, j].set_yscale("log")
+            axes[0, j].set_ylabel("MSE$^t$ (m$^2$)")
+            axes[-1, j].set_xlabel("model step")
+            if with_acc:
+                axes[1, j].set_ylabel("correspondences as the teacher's")
+                axes[1, j].set_ylim(0, 1.02)
+            for ax in axes[:, j]:
+                ax.grid(alpha=0.3)
+    axes[0, -1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return save_png(fig, path), drawn
+
+
 def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
     """Bars of RTE^GT (top) and RRE^GT (bottom) per method, one bar per dataset (log axis); None: no
     finished cell logged them."""

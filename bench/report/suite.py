@@ -12,7 +12,7 @@ from typing import Any
 from ..api import BenchError
 from ..tracking import SUITE_TAG, Tracker, resolve_uri
 from . import robustness
-from .figures import STEP_MSE_CAPTION, plot_rte_rre, plot_step_mse
+from .figures import STEP_CURVE_CAPTION, STEP_MSE_CAPTION, plot_rte_rre, plot_step_curves, plot_step_mse
 from .grid import MISSING
 from .page import Page, Section, output_folder, write
 from .runs import cell_rows, require_store
@@ -115,6 +115,11 @@ def figures(tracker, runs, rows: list[dict[str, Any]], out: Path) -> list[dict[s
     if p is not None:
         made.append({"path": p, "title": "Per-step error against the teacher, MSE^t", "rows": step_rows,
                      "stat": "every model step of every test pair", "caption": STEP_MSE_CAPTION})
+    p, curve_rows = plot_step_curves(tracker, rows, out / "step_curves.png")
+    if p is not None:
+        made.append({"path": p, "title": "The MSE^t curve and the correspondences, step by step", "rows": curve_rows,
+                     "stat": "mean over the test pairs reaching each step; band: range over seeds",
+                     "caption": STEP_CURVE_CAPTION})
     return made + robustness.figures(tracker, rows, out, method_order(runs))
 
 

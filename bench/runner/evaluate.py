@@ -106,7 +106,8 @@ def cell_metrics(cols: Mapping[str, np.ndarray], ev: Registration, teacher: Regi
                  method: Method, thresholds: M.RRThresholds
                  ) -> tuple[dict[str, float], np.ndarray | None, dict[str, np.ndarray] | None]:
     """The cell's logged metrics, the per-step MSE^t values behind its box statistics, and the MSE^t curve
-    (:func:`bench.metrics.step_curve`; None without a teacher's and the method's trace)."""
+    (:func:`bench.metrics.step_curve`, with the per-step correspondence accuracy where both have a
+    ``corr_trace``; None without a teacher's and the method's trace)."""
     out = M.summarize(cols, "gt/", thresholds)
     if teacher is not None:
         out.update(M.summarize(cols, "teacher/", thresholds))
@@ -119,7 +120,15 @@ def cell_metrics(cols: Mapping[str, np.ndarray], ev: Registration, teacher: Regi
     if teacher is not None and ev.trace is not None and teacher.trace is not None:
         per = M.step_mse(ev.trace, ev.trace_lengths(), teacher.trace, teacher.trace_lengths(), test.src_mask)
         step_values = np.concatenate(per) if per else np.zeros(0)
-        curve = M.step_curve(per)
+        acc = None
+        if (ev.corr_trace is not None and teacher.corr_trace is not None
+                and ev.corr_trace.shape[-1] == teacher.corr_trace.shape[-1]):
+            K = ev.corr_trace.shape[-1]
+            qmask = test.tgt_mask if K == test.tgt_mask.shape[1] else test.src_mask
+            acc = M.step_corr_acc(ev.corr_trace, ev.trace_lengths(), teacher.corr_trace, teacher.trace_lengths(), qmask)
+            every = np.concatenate(acc) if acc else np.zeros(0)
+            out["step/corr_acc_mean"] = float(every.mean()) if every.size else float("nan")
+        curve = M.step_curve(per, acc)
         for k, v in M.box_stats(step_values).items():
             out[f"step/mse_{k}"] = v
     return out, step_values, curve

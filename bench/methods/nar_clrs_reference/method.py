@@ -141,7 +141,7 @@ class NARCLRSReference(Trainable):
         tr = run_icp(b, self.teacher_config())  # CLRS runs each pair for its teacher's length ("last")
         H = max(self.H, int(tr.lengths.max()))  # a test trajectory longer than any trained on compiles once more
         feats, _ = features(b, tr, H, self.teacher_cfg["max_iterations"])
-        out, _ = self.model.predict(jax.random.PRNGKey(0), feats)
+        out, hint_preds = self.model.predict(jax.random.PRNGKey(0), feats, return_hints=True)
         N = batch.src.shape[1]
         ptr = torch.from_numpy(np.array(out["corr_out"].data)).long()[:, N:].clamp(0, N - 1)  # (B, M) -> source
         B = batch.batch_size
@@ -150,7 +150,8 @@ class NARCLRSReference(Trainable):
         adj = torch.zeros(B, N, N, dtype=batch.src.dtype)
         adj.scatter_(1, ptr[:, None], 1.0)
         steps = tr.lengths.long() - 1
-        return Registration(T_tgt_src=T, ok=ok, adj=adj, steps=steps)
+        trace, corr_trace = hint_trace(hint_preds, batch, N)
+        return Registration(T_tgt_src=T, ok=ok, adj=adj, steps=steps, trace=trace, corr_trace=corr_trace)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
@@ -182,3 +183,23 @@ class NARCLRSReference(Trainable):
     def to(self, device) -> "NARCLRSReference":
         self.device = torch.device(device)
         return self
+
+
+def hint_trace(hint_preds: list[dict[str, Any]] | None, batch: PairBatch, N: int
+               ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """CLRS's predicted hints of each step (``predict(..., return_hints=True)``: a list over steps, entry ``t``
+    the prediction of the hints at step ``t + 1``, fed back with ``repred``) as the harness's traces: the moved
+    source ``(B, T, N, 3)`` in metres and each target's source ``(B, T, M)``, as the teacher's step ``t + 1``
+    records them (:class:`bench.api.Registration`)."""
+    from ..naricp.graph import Scale
+
+    if not hint_preds:
+        return None, None
+    xyz = torch.stack([torch.stack([torch.from_numpy(np.array(h[k], dtype=np.float64))[:, :N]
+                                    for k in ("hx", "hy", "hz")], -1) for h in hint_preds], 1)  # (B, T, N, 3)
+    B, T = xyz.shape[:2]
+    sc = Scale.of(batch)
+    moved = sc.inv(xyz.reshape(B, T * N, 3).to(batch.src.dtype)).reshape(B, T, N, 3)
+    corr = torch.stack([torch.from_numpy(np.array(h["corr_h"])).argmax(-1)[:, N:] for h in hint_preds], 1)
+    corr = corr.long()
+    return moved, torch.where(corr < N, corr, torch.full_like(corr, -1))  # a target pointing at a target: none

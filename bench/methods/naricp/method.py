@@ -210,31 +210,35 @@ class NARICP(LearnedMethod):
         else:
             T, ok = robust_procrustes(src0, src1, w, sigma=self.readout_sigma_m, kernel=self.readout)
         T = torch.where(finite[:, None, None], T, torch.eye(4, dtype=T.dtype, device=T.device).expand_as(T))
-        trace, trace_steps = self._trace(r, sm)
+        (trace, corr_trace), trace_steps = self._trace(r, ("trace", "corr_trace"))
         ok = ok & finite & teacher_ok.to(ok.device)
         return Registration(
             T_tgt_src=T, ok=ok, src_final=src_final, adj=r["adj"], steps=r["steps"], trace=trace,
-            trace_steps=trace_steps,
+            trace_steps=trace_steps, corr_trace=corr_trace,
             info={"trace_steps": trace_steps, "hint_steps": r["hint_steps"], "stop_prob": r["stop_prob"],
                   "weights": w},
         )
 
-    def _trace(self, r: dict[str, Tensor], sm: Tensor) -> tuple[Tensor, Tensor]:
-        """The predicted moved source after each transform-phase step (every step for
-        ``P2``), up to the terminal step: ``(B, T, N, 3)``, padded by repeating the last
-        entry, and the valid counts ``(B,)``."""
-        tr, ph, hs = r["trace"], r["phase"], r["hint_steps"]
+    def _trace(self, r: dict[str, Tensor], names: tuple[str, ...]) -> tuple[tuple[Tensor, ...], Tensor]:
+        """The rollout's per-step ``names`` (``trace``: the predicted moved source ``(B, S, N, 3)``;
+        ``corr_trace``: the correspondences ``(B, S, M)``) at each transform-phase step (every step for
+        ``P2``), up to the terminal step, padded by repeating the last entry, and the valid counts ``(B,)``."""
+        ph, hs = r["phase"], r["hint_steps"]
         B, S = ph.shape
         within = torch.arange(S, device=ph.device)[None] < hs[:, None]
         keep = within if self.teacher_cfg["hints"] in ("P2", "P1I") else within & (ph == 1)
         counts = keep.sum(1)
         T = max(1, int(counts.max()))
-        out = tr.new_zeros(B, T, *tr.shape[2:])
-        for b in range(B):
-            sel = tr[b, keep[b]]
-            if sel.shape[0] == 0:
-                sel = tr[b, :1]
-            out[b, : sel.shape[0]] = sel
-            out[b, sel.shape[0]:] = sel[-1]
-        return out, counts
+        outs = []
+        for name in names:
+            tr = r[name]
+            out = tr.new_zeros(B, T, *tr.shape[2:])
+            for b in range(B):
+                sel = tr[b, keep[b]]
+                if sel.shape[0] == 0:
+                    sel = tr[b, :1]
+                out[b, : sel.shape[0]] = sel
+                out[b, sel.shape[0]:] = sel[-1]
+            outs.append(out)
+        return tuple(outs), counts
 

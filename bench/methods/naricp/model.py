@@ -138,7 +138,7 @@ class NARModel(TrainingLoss, nn.Module):
         ``weights (B, N)`` of the final positions in the transform recovery (the pointer
         position decoder's confidence; 1 for the offset decoder, 0 on padding),
         ``steps (B,)`` processor steps taken, ``trace (B, S, N, 3)`` the predicted moved
-        source after every step, ``phase (B, S)`` its predicted phase, ``stop_prob (B, S)``,
+        source after every step, ``corr_trace (B, S, M)`` each target's most likely source at every step, ``phase (B, S)`` its predicted phase, ``stop_prob (B, S)``,
         ``hint_steps (B,)`` the number of hint steps before the ground-truth step."""
         cfg = self.cfg
         ctx = self._context(batch)
@@ -158,7 +158,7 @@ class NARModel(TrainingLoss, nn.Module):
         src_out = batch.src.new_zeros(B, N, 3)
         adj_out = batch.src.new_zeros(B, N, M)
         w_out = batch.src.new_zeros(B, N)
-        trace, phase, stop_p = [], [], []
+        trace, corr_trace, phase, stop_p = [], [], [], []
         for s in range(cap + 1):
             hidden, dec = self._step(ctx, state, hidden, hard=True)
             out_src, out_prob, out_w = dec.values["src_final"], dec.values["corr_final"], dec.weights
@@ -171,6 +171,7 @@ class NARModel(TrainingLoss, nn.Module):
             if not active.any():
                 break
             trace.append(dec.values["src_h"])
+            corr_trace.append(dec.values["corr"].argmax(1))  # each target's most likely source
             phase.append(dec.logits["phase"].argmax(-1))
             p = dec.prob("stop")[:, 1]
             stop_p.append(p)
@@ -198,6 +199,7 @@ class NARModel(TrainingLoss, nn.Module):
             "steps": steps,
             "hint_steps": hint_steps,
             "trace": ctx.scale.inv(tr.reshape(B, -1, 3)).reshape(tr.shape),
+            "corr_trace": torch.stack(corr_trace, 1),
             "phase": torch.stack(phase, 1),
             "stop_prob": torch.stack(stop_p, 1),
         }

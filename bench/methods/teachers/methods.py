@@ -85,6 +85,7 @@ class TeacherMethod(Method):
         steps = torch.zeros(B, dtype=torch.long, device=out_dev)
         H = 1 + self.cfg.max_iterations
         trace = batch.src[:, None].expand(B, H - 1, N, 3).clone()
+        corr_trace = None
         run_dev = self.device or out_dev
         for s in range(0, len(good), self.batch_size):
             idx = torch.as_tensor(good[s : s + self.batch_size], dtype=torch.long, device=out_dev)
@@ -102,8 +103,15 @@ class TeacherMethod(Method):
             trace[idx, : moved.shape[1]] = moved
             if moved.shape[1] < H - 1:
                 trace[idx, moved.shape[1]:] = moved[:, -1:]
+            # the correspondences each of those steps was fitted through, beside it
+            corr = tr.corr[:, 1:].to(out_dev).long()
+            if corr_trace is None:
+                corr_trace = torch.full((B, H - 1, corr.shape[-1]), -1, dtype=torch.long, device=out_dev)
+            corr_trace[idx, : corr.shape[1]] = corr
+            if corr.shape[1] < H - 1:
+                corr_trace[idx, corr.shape[1]:] = corr[:, -1:]
         return Registration(T_tgt_src=T, ok=ok, src_final=src_final, adj=adj, steps=steps, trace=trace,
-                            info={"teacher": self.cfg.to_dict(), "skipped_pairs": bad})
+                            corr_trace=corr_trace, info={"teacher": self.cfg.to_dict(), "skipped_pairs": bad})
 
     def _register_scans(self, batch: PairBatch, large: list[int]) -> Registration:
         """A batch holding scans: pair by pair (large pairs prepared, the others as given), with
