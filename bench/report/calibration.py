@@ -31,6 +31,8 @@ from .runs import require_store
 
 #: the tables experiment whose suites this page reports
 NAME = "calibration"
+#: every tables experiment reported on this page: the sweep, and the chosen regime on the four labelled sequences
+NAMES = (NAME, "calibration_semantic")
 
 
 @dataclass

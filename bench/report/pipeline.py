@@ -18,7 +18,7 @@ def render(uri: str | None = None, suite: str = "last", out_dir: str | os.PathLi
     tables experiment, ``experiment=paper``, renders the paper's page) into ``out_dir``; returns the
     paths written (``index.html`` last). ``experiment`` is the MLflow experiment that holds them."""
     uri = resolve_uri(uri)
-    if name == calibration.NAME:  # the teachers' calibration sweep: its own page
+    if name in calibration.NAMES:  # the teachers' calibration sweeps: their own page
         return calibration.render(uri, out_dir, experiment, name)
     if name is not None and experiment_tables(name):
         return render_paper(uri, out_dir, experiment, name)
