@@ -275,4 +275,35 @@ def _fake_rollout(src_final):
     B, N, _ = src_final.shape
     return {"src_final": src_final, "adj": torch.zeros(B, N, N), "weights": torch.ones(B, N),
             "steps": torch.ones(B, dtype=torch.long), "hint_steps": torch.ones(B, dtype=torch.long),
-            "trace": src_final[:, None], "phase": torch.ones(B, 1, dtype=torch.long), "stop_prob": torch.ones(B, 1)}
+            "trace": src_final[:, None], "corr_trace": torch.zeros(B, 1, N, dtype=torch.long),
+            "phase": torch.ones(B, 1, dtype=torch.long), "stop_prob": torch.ones(B, 1)}
+
+
+def test_the_correspondence_readout_fits_the_final_correspondences_alone(data, tmp_path, monkeypatch):
+    """``readout: correspondences`` (CLRS's read-out, issue 25's shared one): the transform is the fit of each
+    target's most likely source, whatever the final positions say. Known answer: a permuted, transformed source
+    with the permutation as the final correspondences and nonsense positions."""
+    from bench import geometry as G
+    from bench.api import PairBatch
+    from bench.metrics import rre_deg, rte_m
+
+    a = fitted("naricp_p2pv1", data, tmp_path)
+    b = create("naricp_p2pv1", **method_config("naricp_p2pv1", "quick", {**TINY, "readout": "correspondences"}))
+    b.load_state_dict(a.state_dict())
+    g = torch.Generator().manual_seed(3)
+    src = torch.rand(2, 10, 3, generator=g, dtype=torch.float64) * 20
+    T = G.make_transform(G.random_rotation(2, 30.0, generator=g, dtype=torch.float64),
+                         torch.tensor([[1.0, -2.0, 0.5], [3.0, 0.0, -1.0]], dtype=torch.float64))
+    perm = torch.stack([torch.randperm(10, generator=g) for _ in range(2)])  # target m is source perm[m]
+    tgt = G.apply_transform(T, torch.gather(src, 1, perm[..., None].expand(-1, -1, 3)))
+    batch = PairBatch(src=src, tgt=tgt)
+    adj = torch.zeros(2, 10, 10, dtype=torch.float64).scatter_(1, perm[:, None], 0.9) + 0.01
+    nonsense = src + 5.0
+
+    def fake(*args, **kw):
+        return {**_fake_rollout(nonsense), "adj": adj}
+    for m in (a, b):
+        monkeypatch.setattr(m.model, "rollout", fake)
+    own, shared = a.register(batch).T_tgt_src.double(), b.register(batch).T_tgt_src.double()
+    assert (rte_m(shared, T) < 1e-6).all() and (rre_deg(shared, T) < 1e-4).all()
+    assert (rte_m(own, T) > 1.0).all()  # the positions' read-out follows the positions

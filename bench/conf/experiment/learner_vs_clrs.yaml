@@ -7,9 +7,12 @@
 #   bench run -m experiment=learner_vs_clrs seed=0,1,2 data_overrides.synthetic.num_points=16,32
 # Logged per cell: RTE/RRE against the teacher (teacher/*) and the ground truth (gt/*), the final correspondences
 # against the teacher's (teacher/precision), and the per-step position error against the teacher (step/mse_*).
-# scripts/learner_probe.py scores the same two learners with one shared read-out (reports/learner.md).
+# Each NAR row is read out twice: on its own read-out (the fit of its final positions) and on the shared one (the
+# *_shared rows: CLRS's, the fit of each target's most likely source; the same trained model). bench report
+# --experiment learner_vs_clrs renders the tables (mean and std over seeds) and the MSE^t curve figure.
 name: learner_vs_clrs
-methods: [identity, icp_one_step, p2p_icp, naricp_p2pv1, nar_p2pv1_last, nar_clrs_reference]
+methods: [identity, icp_one_step, p2p_icp, naricp_p2pv1, nar_p2pv1_last, nar_p2pv1_shared, nar_p2pv1_last_shared,
+          nar_clrs_reference]
 datasets: [synthetic]
 data_overrides:
   synthetic:
@@ -20,3 +23,7 @@ method_overrides:
 method_variants:
   # the teacher's step count, as the reference runs (no learned stop): the like-for-like row
   nar_p2pv1_last: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false}
+  # the shared read-out, CLRS's (each target's most likely source, then the SVD fit): the same trained models as the
+  # two rows above (readout is inference only), read out as the reference is
+  nar_p2pv1_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, readout: correspondences}
+  nar_p2pv1_last_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false, readout: correspondences}

@@ -32,6 +32,25 @@ from ..learned import TRAIN_KEYS, LearnedMethod
 from .compat import upgrade_state_dict
 from .model import NARConfig, NARModel
 
+#: read-outs besides the robust kernels (``readout``)
+READOUTS = ("procrustes", "correspondences")
+
+
+def correspondence_fit(batch: PairBatch, adj: torch.Tensor, direction: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """The transform read off the final correspondences ``adj (B, N, M)`` alone: each real query (every target for
+    ``tgt_to_src``, else every source) paired with its most likely counterpart, then the SVD fit of the sources onto
+    the targets (CLRS's read-out of a pointer output, issue 25's shared read-out)."""
+    sm, tm = batch.masks()
+    src, tgt = torch.nan_to_num(batch.src), torch.nan_to_num(batch.tgt)
+    a = torch.nan_to_num(adj.to(src.dtype))
+    if direction == "tgt_to_src":  # each target's source
+        j = a.masked_fill(~sm[:, :, None], -1.0).argmax(1)  # (B, M)
+        picked = torch.gather(src, 1, j[..., None].expand(-1, -1, 3))
+        return procrustes(picked, tgt, tm.to(src.dtype))
+    j = a.masked_fill(~tm[:, None, :], -1.0).argmax(2)  # (B, N): each source's target
+    picked = torch.gather(tgt, 1, j[..., None].expand(-1, -1, 3))
+    return procrustes(src, picked, sm.to(src.dtype))
+
 Tensor = torch.Tensor
 
 _MODEL_KEYS = {f.name for f in fields(NARConfig)} - {"feat_dim", "plus", "direction", "max_iterations"}
@@ -52,7 +71,9 @@ class NARICP(LearnedMethod):
     ``max_steps`` (inference cap), ``teacher_forcing`` (P_T); ``readout`` (how the transform is read off the
     final positions: ``procrustes``, the paper's weighted SVD, or a robust kernel of
     :data:`bench.geometry.ROBUST_KERNELS` with scale ``readout_sigma_m`` metres, so that source nodes the
-    model moved onto no counterpart do not pull the fit; inference only, :attr:`inference_keys`); training: the keys of
+    model moved onto no counterpart do not pull the fit; or ``correspondences``: the SVD fit of each query's most
+    likely counterpart under the final correspondences, CLRS's read-out and issue 25's shared one;
+    inference only, :attr:`inference_keys`); training: the keys of
     :class:`bench.train.TrainConfig` (``steps``, ``batch_size``, ``lr``, ``grad_clip``,
     ``val_every``, ``checkpoint_every``, ``log_every``, ...)."""
 
@@ -82,8 +103,9 @@ class NARICP(LearnedMethod):
             self.teacher_cfg["max_correspondence_distance"] = float(max_correspondence_distance)
         if gicp_epsilon is not None:
             self.teacher_cfg["gicp_epsilon"] = float(gicp_epsilon)
-        if readout != "procrustes" and readout not in ROBUST_KERNELS:
-            raise ValueError(f"{self.name}: readout must be one of procrustes, {', '.join(ROBUST_KERNELS)}, got {readout!r}")
+        if readout not in READOUTS and readout not in ROBUST_KERNELS:
+            raise ValueError(f"{self.name}: readout must be one of {', '.join((*READOUTS, *ROBUST_KERNELS))}, "
+                             f"got {readout!r}")
         if not (0 < float(readout_sigma_m) < float("inf")):
             raise ValueError(f"{self.name}: readout_sigma_m must be a positive number of metres, got {readout_sigma_m!r}")
         self.readout, self.readout_sigma_m = str(readout), float(readout_sigma_m)
@@ -207,6 +229,8 @@ class NARICP(LearnedMethod):
         src0, src1, w = torch.nan_to_num(batch.src), torch.nan_to_num(src_final), torch.nan_to_num(w)
         if self.readout == "procrustes":
             T, ok = procrustes(src0, src1, w)
+        elif self.readout == "correspondences":
+            T, ok = correspondence_fit(batch, r["adj"], self.teacher_cfg["direction"])
         else:
             T, ok = robust_procrustes(src0, src1, w, sigma=self.readout_sigma_m, kernel=self.readout)
         T = torch.where(finite[:, None, None], T, torch.eye(4, dtype=T.dtype, device=T.device).expand_as(T))
