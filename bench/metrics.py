@@ -82,6 +82,24 @@ def correspondence_scores(
     return {"precision": precision, "recall": recall, "f1": f1, "balanced_acc": (recall + tnr) / 2}
 
 
+def argmax_accuracy(adj: Tensor, adj_ref: Tensor, src_mask: Tensor, tgt_mask: Tensor,
+                    direction: str = "tgt_to_src") -> Tensor:
+    """``(B,)`` the fraction of real queries (targets for ``tgt_to_src``, else sources) whose most likely
+    counterpart under ``adj (B, N, M)`` is the reference's, over the queries the reference matches (issue 25's
+    "correct final correspondences"; NaN for a pair where it matches none)."""
+    a = adj.to(torch.float64) if adj.dtype == torch.bool else adj.double()
+    r = adj_ref.to(torch.float64)
+    if direction != "tgt_to_src":  # queries on dim 2 -> dim 1
+        a, r, src_mask, tgt_mask = a.transpose(1, 2), r.transpose(1, 2), tgt_mask, src_mask
+    cand = src_mask[:, :, None]
+    pred = a.masked_fill(~cand, -1.0).argmax(1)
+    ref = r.masked_fill(~cand, -1.0).argmax(1)
+    has = tgt_mask & (r.masked_fill(~cand, 0.0).amax(1) > 0)
+    hits = ((pred == ref) & has).sum(-1).double()
+    n = has.sum(-1).double()
+    return torch.where(n > 0, hits / n.clamp_min(1), torch.full_like(n, float("nan")))
+
+
 def per_pair(
     src: Tensor,
     tgt: Tensor,
@@ -102,7 +120,8 @@ def per_pair(
     else the nearest neighbours of the moved source (``direction`` as the data).
     The reference moved source / correspondences default to ``T_ref(src)`` and its
     nearest neighbours. Returns ``(B,)`` tensors keyed ``rte_m``, ``rre_deg``,
-    ``mse_x``, ``mse_y``, ``mse_z``, ``precision``, ``recall``, ``f1``, ``balanced_acc``.
+    ``mse_x``, ``mse_y``, ``mse_z``, ``precision``, ``recall``, ``f1``, ``balanced_acc``, and ``corr_acc``
+    (:func:`argmax_accuracy`: each query's most likely counterpart against the reference's).
     """
     T_est = T_est.to(src.dtype)
     T_ref = T_ref.to(src.dtype)
@@ -121,6 +140,7 @@ def per_pair(
         "mse_z": mse[:, 2].double(),
     }
     out.update(correspondence_scores(adj, adj_ref, src_mask, tgt_mask))
+    out["corr_acc"] = argmax_accuracy(adj, adj_ref, src_mask, tgt_mask, direction)
     return out
 
 
@@ -206,7 +226,8 @@ def box_stats(values: np.ndarray) -> dict[str, float]:
     return {"median": float(med), "iqr": float(iqr), "outliers": float(outliers), "mean": float(v.mean()), "count": float(v.size)}
 
 
-PAIR_METRICS = ("rte_m", "rre_deg", "mse_x", "mse_y", "mse_z", "precision", "recall", "f1", "balanced_acc")
+PAIR_METRICS = ("rte_m", "rre_deg", "mse_x", "mse_y", "mse_z", "precision", "recall", "f1", "balanced_acc",
+                "corr_acc")
 
 
 def summarize(
@@ -230,6 +251,8 @@ def summarize(
     rre = np.asarray(table[f"{prefix}rre_deg"], dtype=np.float64)
     reg = registered(rte, rre, ok, (thresholds.rte_m, thresholds.rre_deg))
     for m in PAIR_METRICS:
+        if f"{prefix}{m}" not in table:  # a table from before the metric (corr_acc)
+            continue
         col = np.asarray(table[f"{prefix}{m}"], dtype=np.float64)
         fin = np.isfinite(col)
         out[f"{prefix}{m}"] = float(col[fin].mean()) if fin.any() else float("nan")

@@ -101,3 +101,18 @@ def test_step_corr_acc_counts_real_queries_matched_as_the_teacher_matched_them()
     assert none[0].tolist() == [0.0]
     curve = M.step_curve([np.zeros(3), np.zeros(1)], acc + [np.array([0.5])])
     assert np.allclose(curve["corr_acc"], [(2 / 3 + 0.5) / 2, 1.0, 1.0])
+
+
+def test_argmax_accuracy_is_each_querys_most_likely_counterpart_against_the_reference():
+    ref = torch.zeros(1, 3, 4, dtype=torch.bool)
+    ref[0, [0, 1, 2], [0, 1, 2]] = True  # target 3 has no reference match: not counted
+    adj = torch.full((1, 3, 4), 0.1)
+    adj[0, 0, 0] = adj[0, 2, 1] = adj[0, 2, 2] = 0.4  # target 0 right, 1 wrong (source 2), 2 right; all below 0.5
+    sm, tm = torch.ones(1, 3, dtype=torch.bool), torch.ones(1, 4, dtype=torch.bool)
+    assert M.argmax_accuracy(adj, ref, sm, tm).tolist() == [2 / 3]
+    assert M.correspondence_scores(adj, ref, sm, tm)["recall"].tolist() == [0.0]  # the thresholded scores miss it
+    sm2 = torch.tensor([[True, True, False]])  # source 2 is padding: target 1 falls back to its next best
+    assert M.argmax_accuracy(adj[:, :, :2], ref[:, :, :2], sm2, tm[:, :2]).tolist() == [0.5]
+    # src_to_tgt: the sources are the queries (source 1 ties at 0.1 and takes target 0; source 2 takes target 1)
+    assert M.argmax_accuracy(adj, ref, sm, tm, "src_to_tgt").tolist() == [1 / 3]
+    assert torch.isnan(M.argmax_accuracy(adj, torch.zeros_like(ref), sm, tm)).all()

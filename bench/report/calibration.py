@@ -176,10 +176,10 @@ def failures_table(c: Candidate, teacher: str = "p2l_icp") -> list[str]:
     return lines
 
 
-def markdown(cands: list[Candidate], uri: str) -> str:
+def markdown(cands: list[Candidate], uri: str, name: str = NAME) -> str:
     runs = [s for c in cands for s in c.suites]
     commits = sorted({r.data.tags.get("bench.git_commit", "")[:12] for r in runs} - {""})
-    lines = ["# The teachers against the paper's Table I rows (experiment=calibration)", "",
+    lines = [f"# The teachers against the paper's Table I rows (experiment={name})", "",
              f"- {len(set(r.info.run_id for r in runs))} suites in `{uri}`; commits {', '.join(commits) or '?'}; "
              f"presets {', '.join(sorted({r.data.params.get('preset.name', '?') for r in runs}))}.",
              "- Each cell: our mean RTE^GT (m) or RRE^GT (deg) over every test pair of every seed (failed pairs count "
@@ -229,7 +229,7 @@ def render(uri: str | None = None, out_dir: str | os.PathLike = "reports", exper
     if out.exists() and not out.is_dir():
         raise BenchError(f"bench report --out {out}: that is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    paths = [atomic_write_text(out / "calibration.md", markdown(cands, uri)),
+    paths = [atomic_write_text(out / "calibration.md", markdown(cands, uri, name)),
              atomic_write_text(out / "calibration.csv", csv(cands))]
     runs = list({s.info.run_id: s for c in cands for s in c.suites}.values())
     paths.append(manifest(out, "The teachers against the paper's Table I rows", runs, paths,

@@ -42,6 +42,9 @@ SUITE_TABLES: tuple[SuiteTable, ...] = (
                _cols(("RTE", "teacher/rte_m"), ("RRE", "teacher/rre_deg")), "taught"),
     SuiteTable("Correspondences against the ground truth (paper Tables VII and IX): F1 / balanced accuracy",
                _cols(("F1", "gt/f1"), ("A", "gt/balanced_acc"), lower=False)),
+    SuiteTable("Correspondences against the teacher's: correct final correspondences (each target's most likely source "
+               "against the teacher's final one) / their mean over every model step (issue 25)",
+               _cols(("final", "teacher/corr_acc"), ("per step", "step/corr_acc_mean"), lower=False), "taught"),
     SuiteTable("Predicted moved source against the teacher's, MSE^T (m^2) per axis (paper Table VI)",
                _cols(("x", "teacher/mse_x"), ("y", "teacher/mse_y"), ("z", "teacher/mse_z")), "taught"),
     SuiteTable("Per-step error against the teacher, MSE^t (m^2): median / IQR / outliers (paper Fig. 5)",
