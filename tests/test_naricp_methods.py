@@ -307,3 +307,13 @@ def test_the_correspondence_readout_fits_the_final_correspondences_alone(data, t
     own, shared = a.register(batch).T_tgt_src.double(), b.register(batch).T_tgt_src.double()
     assert (rte_m(shared, T) < 1e-6).all() and (rre_deg(shared, T) < 1e-4).all()
     assert (rte_m(own, T) > 1.0).all()  # the positions' read-out follows the positions
+
+
+def test_never_stop_makes_a_model_run_its_full_max_steps(data, tmp_path):
+    """bench.perf's timing of an untrained NAR model (``never_stop``): its stop head never fires."""
+    from bench.perf.learned import never_stop
+
+    m = fitted("naricp_p2pv1", data, tmp_path)
+    assert never_stop(m) is m.model.decoders.heads["stop"]
+    r = m.register(data[1].batch(slice(0, 2)))
+    assert (r.info["hint_steps"] == m.max_steps).all()

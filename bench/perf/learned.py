@@ -32,6 +32,23 @@ def learned_methods() -> list[str]:
     return [m for m in described("nar") if method_config(m).get("plus")] + described("learned")
 
 
+def never_stop(method):
+    """Set a NAR model's stop head to never fire (an untrained stop flag fires at random), so that it runs its
+    full ``max_steps``, the upper end of its cost; returns the head, or None for a model without one."""
+    import torch
+
+    stop = getattr(getattr(method.model, "decoders", None), "stop", None)
+    if stop is None:
+        heads = getattr(getattr(method.model, "decoders", None), "heads", None)
+        stop = heads["stop"] if heads is not None and "stop" in heads else None
+    if stop is not None:
+        with torch.no_grad():
+            for lin in (stop.l1, stop.l2):
+                lin.weight.zero_()
+                lin.bias.copy_(torch.tensor([10.0, -10.0], dtype=lin.bias.dtype, device=lin.bias.device))
+    return stop
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=16)
@@ -60,12 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
         over = {"steps": 1, "epochs": None, "val_every": 10**6, "checkpoint_every": 10**6}
         m = create(name, "paper", **over)
         m.fit(tiny, None, FitContext(seed=0, progress=False))  # builds the paper-size model (one step)
-        stop = getattr(getattr(m.model, "decoders", None), "stop", None)
-        if stop is not None:  # NAR: an untrained stop flag fires at random; never stop, run max_steps
-            with torch.no_grad():
-                for lin in (stop.l1, stop.l2):
-                    lin.weight.zero_()
-                    lin.bias.copy_(torch.tensor([10.0, -10.0]))
+        stop = never_stop(m)
         m.register(pairs.batch(slice(0, a.batch)))  # warm-up
         best = float("inf")
         steps = None
