@@ -3,6 +3,7 @@
 GeoTransformer 0.13 s, on a GPU).
 
     python -m bench.perf.learned [--pairs 16] [--points 64] [--batch 1] [--repeats 3] [--threads 1] [--profile 5]
+                                 [--throughput 64]
 
 Each model is built at its paper sizes with the seed's initial weights (the architecture's
 cost, not a trained model's accuracy: a paper-scale training is a GPU job) and registers the
@@ -13,7 +14,9 @@ here: their stop head is set to never fire, so each runs its full ``max_steps`` 
 trajectory length at the paper's 30 iterations plus the ground-truth step), the upper end of its
 cost; a trained model that stops earlier is faster (``s_per_step`` gives the cost of one step).
 For NAR models ``top_ops`` names the operators that take most of one register call (torch's
-profiler, self CPU time), i.e. what dominates. Ratios are against ``naricp_p2pv2_plus``.
+profiler, self CPU time), i.e. what dominates. Ratios are against ``naricp_p2pv2_plus``. Beside the latency,
+``pairs_per_s``: the throughput of one call over ``--throughput`` pairs at once (a batch; 0: off), best of
+``--repeats``.
 The last line of output is one JSON object.
 """
 from __future__ import annotations
@@ -57,6 +60,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--methods", nargs="*", default=learned_methods())
+    ap.add_argument("--throughput", type=int, default=64, metavar="B",
+                    help="also time one call over B pairs at once: pairs per second (0: off)")
     ap.add_argument("--profile", type=int, default=5, metavar="K",
                     help="for each NAR model, the K operators that take most of one register call (0: off)")
     a = ap.parse_args(argv)
@@ -70,6 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(a.threads)
     cfg = dict(DEFAULTS, num_points=a.points)
     pairs = make_split(cfg, a.pairs, 0, "test")
+    many = make_split(cfg, a.throughput, 2, "test") if a.throughput > 0 else None
     tiny = make_split(cfg, 8, 1, "train")
     rows: dict[str, dict] = {}
     for name in a.methods:
@@ -88,17 +94,30 @@ def main(argv: list[str] | None = None) -> dict:
             best = min(best, (time.perf_counter() - t0) / len(pairs))
             steps = None if r.steps is None else float(r.steps.double().mean())
         rows[name] = {"s_per_pair": best, "params": m.num_parameters(), "steps": steps}
+        if many is not None:
+            whole = many.batch(slice(0, len(many)))
+            m.register(whole)  # warm-up at the batch's shapes
+            t_batch = float("inf")
+            for _ in range(a.repeats):
+                t0 = time.perf_counter()
+                m.register(whole)
+                t_batch = min(t_batch, time.perf_counter() - t0)
+            rows[name]["pairs_per_s"] = len(many) / t_batch
+            rows[name]["batch_speedup"] = best * len(many) / t_batch  # against one pair a call
         if steps:
             rows[name]["s_per_step"] = best / steps
         if stop is not None and a.profile > 0:
             rows[name]["top_ops"] = _top_ops(lambda: m.register(pairs.batch(slice(0, a.batch))), a.profile)
         print(f"{name:22s} {best * 1e3:9.2f} ms/pair  {m.num_parameters():>12,d} params"
-              + (f"  {steps:.1f} steps" if steps is not None else ""), flush=True)
+              + (f"  {steps:.1f} steps" if steps is not None else "")
+              + (f"  {rows[name]['pairs_per_s']:8.1f} pairs/s at {len(many)} a call" if many is not None else ""),
+              flush=True)
     ref = rows.get("naricp_p2pv2_plus", {}).get("s_per_pair")
     if ref:
         for r in rows.values():
             r["ratio_vs_naricp_p2pv2_plus"] = r["s_per_pair"] / ref
-    out = {"benchmark": "learned", "threads": a.threads, "points": a.points, "batch": a.batch, "methods": rows}
+    out = {"benchmark": "learned", "threads": a.threads, "points": a.points, "batch": a.batch,
+           "throughput_batch": a.throughput, "methods": rows}
     print(json.dumps(out))
     return out
 
