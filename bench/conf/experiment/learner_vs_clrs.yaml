@@ -25,5 +25,6 @@ method_variants:
   nar_p2pv1_last: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false}
   # the shared read-out, CLRS's (each target's most likely source, then the SVD fit): the same trained models as the
   # two rows above (readout is inference only), read out as the reference is
-  nar_p2pv1_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, readout: correspondences}
-  nar_p2pv1_last_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false, readout: correspondences}
+  nar_p2pv1_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, readout: correspondences, model_of: naricp_p2pv1}
+  nar_p2pv1_last_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false, readout: correspondences,
+                          model_of: nar_p2pv1_last}
