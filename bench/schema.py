@@ -50,6 +50,9 @@ class SuiteSchema:
     #: reuse a model another suite trained from the same config, data, seed and commit: auto (only from a
     #: clean git tree) | always (also from a dirty one: the commit is then not the whole code) | never
     share_models: str = "auto"
+    #: each cell's seed: ``per_cell`` (derived from ``seed``, the method and the dataset) or ``suite`` (every cell
+    #: takes ``seed`` itself, so learners compared at one seed see the same batch order: experiment=learner_vs_clrs)
+    cell_seeds: str = "per_cell"
     #: the ``tables`` run this suite is part of (tag ``bench.group``), set by the runner
     group_id: Optional[str] = None
     preset: PresetSchema = field(default_factory=PresetSchema)
@@ -143,6 +146,8 @@ def validate(cfg: Mapping[str, Any]) -> dict[str, Any]:
         raise BenchError(f"config key 'rr_protocol': use one of {sorted(M.RR_PROTOCOLS)}, got {out['rr_protocol']!r}")
     if out["share_models"] not in ("auto", "always", "never"):
         raise BenchError(f"config key 'share_models': use auto, always or never, got {out['share_models']!r}")
+    if out["cell_seeds"] not in ("per_cell", "suite"):
+        raise BenchError(f"config key 'cell_seeds': use per_cell or suite, got {out['cell_seeds']!r}")
     if out["jobs"] < 1:
         raise BenchError(f"config key 'jobs': at least 1, got {out['jobs']}")
     check_device(out["device"])

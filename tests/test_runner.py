@@ -247,3 +247,18 @@ def test_report_renders_several_suites_as_one_table(tmp_path):
     c = run(_cfg(tmp_path, "methods=[identity]"))["suite_run_id"]
     with pytest.raises(BenchError, match="dataset synthetic is in suites"):
         render(default_uri(tmp_path), f"{a},{c}", tmp_path / "rep2")
+
+
+def test_cell_seeds_suite_gives_every_cell_the_suite_seed(tmp_path):
+    """cell_seeds: per_cell derives a seed per method and dataset; suite gives every cell the suite's seed (the
+    learners of experiment=learner_vs_clrs then see one batch order). A bad value names the key."""
+    def seeds(wd, *extra):
+        out = run(_cfg(wd, "methods=[identity,constant_motion]", "seed=3", *extra))
+        tr = Tracker(default_uri(wd), "bench", wd)
+        return {k: tr.client.get_run(c.run_id).data.params["cell_seed"] for k, (c,) in tr.cells(out["suite_run_id"]).items()}
+
+    own = seeds(tmp_path / "a")
+    assert len(set(own.values())) == 2 and "3" not in own.values()
+    assert set(seeds(tmp_path / "b", "cell_seeds=suite").values()) == {"3"}
+    with pytest.raises(BenchError, match="cell_seeds"):
+        run(_cfg(tmp_path / "c", "methods=[identity]", "cell_seeds=shared"))

@@ -42,6 +42,9 @@ method_variants: {}
 # a model trained once serves every suite that would train the same one (same config, data, seed and git commit):
 # auto (only from a clean git tree) | always (also from a dirty one) | never; $BENCH_SHARE_MODELS sets the default
 share_models: ${oc.env:BENCH_SHARE_MODELS,auto}
+# each cell's seed: per_cell (derived from seed, the method and the dataset) or suite (every cell takes seed itself:
+# learners compared at one seed then see the same batch order)
+cell_seeds: per_cell
 # experiment=paper: the table experiments run one after another (see bench/conf/experiment/paper.yaml), with
 # table_overrides.<preset> applied to each, `jobs` of them at once
 tables: null

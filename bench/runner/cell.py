@@ -77,7 +77,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
     key = f"{spec.name}|{vname}"
     tracker, cfg = suite.tracker, suite.cfg
     # a variant that uses another method's model (model_of) takes that method's seed: the shared model is the same
-    seed = cell_seed(int(cfg["seed"]), f"{spec.model_of or spec.name}|{vname}")
+    seed = (int(cfg["seed"]) if cfg.get("cell_seeds") == "suite"
+            else cell_seed(int(cfg["seed"]), f"{spec.model_of or spec.name}|{vname}"))
     seed_everything(seed)
     params = {"method": spec.name, "dataset": vname, "method_cfg": spec.cfg, "data_cfg": cfg_for_log(splits),
               "seed": int(cfg["seed"]), "cell_seed": seed, "preset": cfg["preset"]["name"]}

@@ -11,6 +11,7 @@
 # *_shared rows: CLRS's, the fit of each target's most likely source; the same trained model). bench report
 # --experiment learner_vs_clrs renders the tables (mean and std over seeds) and the MSE^t curve figure.
 name: learner_vs_clrs
+cell_seeds: suite   # every learner at a suite seed takes that seed: the same batch order (bench.train.sample_indices)
 methods: [identity, icp_one_step, p2p_icp, naricp_p2pv1, nar_p2pv1_last, nar_p2pv1_shared, nar_p2pv1_last_shared,
           nar_clrs_reference]
 datasets: [synthetic]
