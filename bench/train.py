@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -152,6 +153,24 @@ def check_gradients(module: torch.nn.Module, step: int, last_good: str = "none")
         )
 
 
+#: training steps timed before the estimate of the rest is said
+ESTIMATE_AFTER = 10
+
+
+def _say(message: str) -> None:
+    import sys
+
+    print(f"bench: {message}", file=sys.stderr, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def train(
     module: torch.nn.Module,
     loss_fn: LossFn,
@@ -192,6 +211,12 @@ def train(
 
     bar = tqdm(range(start, total), desc="train", disable=not cfg.progress, initial=start, total=total,
                leave=False)
+    # say the work before it starts, and the estimate once the first steps are timed (the bar is gone afterwards)
+    probe_at = start + min(ESTIMATE_AFTER, max(1, total - start))
+    if cfg.progress and total > start:
+        _say(f"training: {total - start} steps{f' (resumed at step {start} of {total})' if start else ''}; "
+             f"an estimate after the first {probe_at - start}")
+    t_start = time.perf_counter()
     for step in bar:
         module.train()
         batch = batch_for_step(step)
@@ -216,6 +241,10 @@ def train(
                 group["lr"] = cfg.lr_at(step)
         opt.step()
         done = step + 1
+        if cfg.progress and done == probe_at and done < total:
+            per = (time.perf_counter() - t_start) / (done - start)
+            _say(f"training: {1 / per:.1f} steps/s over the first {done - start}; about "
+                 f"{_duration(per * (total - done))} for the {total - done} left")
         figures = {**{k: float(v) for k, v in metrics.items()}, "grad_norm": float(gnorm)}
         if cfg.schedule != "constant":
             figures["lr"] = cfg.lr_at(step)

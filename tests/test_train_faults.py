@@ -92,3 +92,13 @@ def test_runner_marks_diverged_cell_failed_and_goes_on(tmp_path, monkeypatch):
                               filter_string="tags.`bench.method` = 'toy_translation'")
     assert len(runs) == 1 and runs[0].info.status == "FAILED"
     assert "at step 12" in runs[0].data.tags["bench.error"]
+
+
+def test_training_says_its_steps_before_it_starts_and_an_estimate_after_the_first(capsys):
+    """Issue 30: the step count before training, the rate and time left once the first steps are timed."""
+    train(_Lin(), _loss(10**9, "none"), lambda s: s, None, TrainConfig(steps=25, progress=True))
+    err = capsys.readouterr().err
+    assert "training: 25 steps; an estimate after the first 10" in err
+    assert "steps/s over the first 10; about" in err and "for the 15 left" in err
+    train(_Lin(), _loss(10**9, "none"), lambda s: s, None, TrainConfig(steps=5, progress=False))
+    assert "training:" not in capsys.readouterr().err  # progress=false: quiet
