@@ -433,6 +433,7 @@ def test_clrs_reference_learner_trains_on_our_trajectories_and_registers(tmp_pat
     cfg = dict(DEFAULTS, num_points=16)
     train, test = make_split(cfg, 24, 1, "train"), make_split(cfg, 4, 2, "test")
     m = create("nar_clrs_reference", steps=30, log_every=1)
+    assert m.teacher == "p2p_icp"  # the runner's ^T metrics and MSE^t curve need it
     losses = []
     m.fit(train, None, FitContext(seed=0, progress=False, cache_dir=str(tmp_path),
                                   log=lambda fig, step: losses.append(fig["loss"])))

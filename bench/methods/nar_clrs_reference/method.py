@@ -72,6 +72,7 @@ class NARCLRSReference(Trainable):
         self.steps, self.batch_size, self.log_every = int(steps), int(batch_size), int(log_every)
         self.teacher_cfg = dict(algorithm=algorithm, hints=hints, max_iterations=int(max_iterations),
                                 tolerance=float(tolerance), k_normals=int(k_normals))
+        self.teacher = algorithm  # the runner scores it against this teacher (^T metrics, MSE^t), as NAR-*ICP
         self.model = None
         self.H = 0
         self.device = torch.device("cpu")
