@@ -22,10 +22,11 @@ method_overrides:
   naricp_p2pv1: {steps: 200, hidden: 32}
   nar_clrs_reference: {steps: 200, hidden: 32}
 method_variants:
-  # the teacher's step count, as the reference runs (no learned stop): the like-for-like row
-  nar_p2pv1_last: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false}
+  # the teacher's step count, as the reference runs (no learned stop): the like-for-like row; termination is
+  # inference only, so it is naricp_p2pv1's trained model run for the teacher's step count
+  nar_p2pv1_last: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false, model_of: naricp_p2pv1}
   # the shared read-out, CLRS's (each target's most likely source, then the SVD fit): the same trained models as the
   # two rows above (readout is inference only), read out as the reference is
   nar_p2pv1_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, readout: correspondences, model_of: naricp_p2pv1}
   nar_p2pv1_last_shared: {base: naricp_p2pv1, steps: 200, hidden: 32, termination: false, readout: correspondences,
-                          model_of: nar_p2pv1_last}
+                          model_of: naricp_p2pv1}

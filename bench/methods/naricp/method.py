@@ -73,13 +73,14 @@ class NARICP(LearnedMethod):
     :data:`bench.geometry.ROBUST_KERNELS` with scale ``readout_sigma_m`` metres, so that source nodes the
     model moved onto no counterpart do not pull the fit; or ``correspondences``: the SVD fit of each query's most
     likely counterpart under the final correspondences, CLRS's read-out and issue 25's shared one;
-    inference only, :attr:`inference_keys`); training: the keys of
+    inference only, :attr:`inference_keys`, as ``termination`` is); training: the keys of
     :class:`bench.train.TrainConfig` (``steps``, ``batch_size``, ``lr``, ``grad_clip``,
     ``val_every``, ``checkpoint_every``, ``log_every``, ...)."""
 
     name = "naricp"
-    #: keys that change only inference: a model trained with any value serves them all (bench.runner.models)
-    inference_keys = ("readout", "readout_sigma_m")
+    #: keys that change only inference: a model trained with any value serves them all (bench.runner.models);
+    #: ``termination`` is read by :meth:`register` only (the stop head trains either way)
+    inference_keys = ("readout", "readout_sigma_m", "termination")
     prepares = "fixed node count (the dataset's padding/masking); coordinates min-max scaled per pair"
     teacher = "p2p_icp"
 
