@@ -2,8 +2,9 @@
 
 Per pair (:func:`per_pair`): RTE (m), RRE (deg), MSE per axis of the moved source
 against a reference, correspondence precision / recall / F1 / balanced accuracy.
-Per suite cell (:func:`summarize`): means over all pairs and over registered pairs,
-registration recall under the configured thresholds, and per-step MSE^t statistics.
+Per suite cell (:func:`summarize`): means over all pairs, over the pairs within the failure bound
+(:data:`FAIL_RTE_M`, what the tables show) and over registered pairs, registration recall under the
+configured thresholds, and per-step MSE^t statistics.
 
 The same functions serve both references of the paper: ``gt/`` (ground truth from
 the dataset, superscript GT) and ``teacher/`` (the output of the algorithm a model
@@ -26,6 +27,12 @@ RR_PROTOCOLS: dict[str, tuple[float, float]] = {
     "paper": (2.0, 0.6),
     "geotransformer": (2.0, 5.0),
 }
+
+
+#: a pair whose RTE (m) is beyond this bound has diverged and counts as failed, as does a pair the method did not
+#: return: the tables show the mean over the other pairs (``*_bounded``) with the count beside it
+#: (``failed_bounded``); the means over all pairs (``rte_m``, ...) stay as they are
+FAIL_RTE_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -152,6 +159,40 @@ def registered(rte: np.ndarray, rre: np.ndarray, ok: np.ndarray, thresholds: tup
     return ok & finite & (rte < rte_max) & (rre < rre_max)
 
 
+def within_bound(rte: np.ndarray, ok: np.ndarray, bound: float = FAIL_RTE_M) -> np.ndarray:
+    """A pair within the failure bound: the method returned it (``ok``) and its RTE is finite and at most
+    ``bound`` (m)."""
+    rte = np.asarray(rte, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return np.asarray(ok, dtype=bool) & np.isfinite(rte) & (rte <= bound)
+
+
+def bounded(table: Mapping[str, np.ndarray], prefix: str, bound: float = FAIL_RTE_M) -> dict[str, float]:
+    """``{prefix}{metric}_bounded``: the mean of each per-pair metric of ``table`` (columns ``{prefix}{metric}``
+    and ``ok``, as :func:`summarize`) over the pairs within the bound (:func:`within_bound` on
+    ``{prefix}rte_m``); ``{prefix}failed_bounded``: how many pairs are not (not returned, or diverged)."""
+    keep = within_bound(table[f"{prefix}rte_m"], table["ok"], bound)
+    out: dict[str, float] = {}
+    for m in PAIR_METRICS:
+        if f"{prefix}{m}" not in table:
+            continue
+        col = np.asarray(table[f"{prefix}{m}"], dtype=np.float64)
+        sel = keep & np.isfinite(col)
+        out[f"{prefix}{m}_bounded"] = float(col[sel].mean()) if sel.any() else float("nan")
+    out[f"{prefix}failed_bounded"] = float((~keep).sum())
+    return out
+
+
+def recall_curve(rte: np.ndarray, rre: np.ndarray, ok: np.ndarray, rte_max: np.ndarray, rre_max: np.ndarray
+                 ) -> np.ndarray:
+    """RR (%) of the pairs at each pair of thresholds ``(rte_max[i], rre_max[i])`` (:func:`registered`): the
+    registration-recall curve, ``(K,)``; NaN where there is no pair."""
+    rte_max, rre_max = np.broadcast_arrays(np.asarray(rte_max, float), np.asarray(rre_max, float))
+    if len(rte) == 0:
+        return np.full(rte_max.shape, np.nan)
+    return np.asarray([100.0 * float(registered(rte, rre, ok, (a, b)).mean()) for a, b in zip(rte_max, rre_max)])
+
+
 def step_mse(
     trace: Tensor, steps: Tensor, trace_ref: Tensor, steps_ref: Tensor, mask: Tensor | None = None
 ) -> list[np.ndarray]:
@@ -241,7 +282,9 @@ def summarize(
     register count with their errors; a missing transform counts as NaN and is left
     out of the mean, and the count of such pairs is ``{prefix}failed``);
     ``{prefix}rte_m_registered`` etc. are means over the registered pairs only.
-    ``{prefix}rte_m_median`` / ``{prefix}rre_deg_median`` are medians over all pairs.
+    ``{prefix}rte_m_median`` / ``{prefix}rre_deg_median`` are medians over all pairs;
+    ``{prefix}rte_m_bounded`` etc. means over the pairs within the failure bound, and
+    ``{prefix}failed_bounded`` the pairs that are not (:func:`bounded`).
     ``{prefix}rr`` uses ``thresholds``; ``{prefix}rr_paper`` and
     ``{prefix}rr_geotransformer`` are always both reported. RR is in percent.
     """
@@ -266,4 +309,5 @@ def summarize(
     for name, thr in RR_PROTOCOLS.items():
         out[f"{prefix}rr_{name}"] = 100.0 * float(registered(rte, rre, ok, thr).mean()) if reg.size else float("nan")
     out[f"{prefix}failed"] = float((~ok).sum())
+    out.update(bounded(table, prefix))
     return out

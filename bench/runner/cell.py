@@ -131,7 +131,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
         if errors:
             tracker.log_text(run_id, "\n".join(errors), "pair_errors.txt")
         tracker.set_tags(run_id, {"bench.teacher": teacher_name or "", "bench.rr_protocol": suite.thresholds.name,
-                                  "bench.failed_pairs": str(int((~ev.ok_mask).sum()))})
+                                  "bench.failed_pairs": str(int((~ev.ok_mask).sum())),
+                                  "bench.fail_rte_m": f"{M.FAIL_RTE_M:g}"})  # the bound of the *_bounded means
         tracker.end(run_id, "FINISHED")
         return True, finite(metrics)
     except KeyboardInterrupt:
