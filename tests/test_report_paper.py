@@ -9,7 +9,7 @@ import pytest
 
 from bench.report.html import _table
 from bench.report.paper import paper_tables
-from bench.report.grid import fmt_value
+from bench.report.grid import fmt_value, number_format
 from bench.report.suite_tables import suite_tables
 from bench.report.text import csv_rows, latex_table, markdown_table
 
@@ -66,7 +66,7 @@ def column(t: dict[str, Any], name: str) -> list[tuple[str, Any]]:
 
 DS = ("synthetic", "street_sim@11.3")
 #: RTE^GT per method (the same on both datasets, plus 1 on street_sim); RRE^GT = 2 x RTE
-RTE = {"identity": 0.05, "constant_motion": 2.0, "descriptor_match": 3.0, "p2p_icp": 0.859, "naricp_p2pv1": 0.904,
+RTE = {"identity": 5.0, "constant_motion": 2.0, "descriptor_match": 3.0, "p2p_icp": 0.859, "naricp_p2pv1": 0.904,
        "naricp_p2pv2": 0.822, "p2l_icp": 0.986, "naricp_p2l": 0.346, "g_icp": 0.901, "naricp_gicp": 1.037}
 RTE_T = {"naricp_p2pv1": 0.607, "naricp_p2pv2": 0.637, "naricp_p2l": 0.952, "naricp_gicp": 0.890}
 
@@ -94,11 +94,30 @@ def test_y_good_layout_groups_and_best_within_each_group():
     assert t["table"]["groups"] == [("", 1), ("synthetic", 2), ("street_sim @ 11.3 m", 2)]
     assert t["table"]["header"] == ["Method", "RTE", "RRE", "RTE", "RRE"]
     rte = column(t, "synthetic RTE")
-    # identity (0.05) would be best of all but is a floor: never marked
-    assert rte[0] == ("0.050", False)
+    assert rte[0] == ("5.000", False)  # a floor: never marked
     assert [mark for _, mark in rte[3:]] == [False, False, "best", False, "best", "best", False]
     assert "second" not in {mark for parts in t["table"]["body"] for _, mark in parts}
     assert "street_sim" in t["caption"] and "KITTI" in t["caption"]
+
+
+def test_y_good_marks_no_best_where_a_floor_wins_and_marks_what_does_not_beat_the_identity():
+    rows = algorithms()
+    for r in rows:
+        if r["dataset"] == "synthetic" and r["method"] == "constant_motion":
+            r["gt/rte_m"] = 0.3  # beats every method but NAR-P2L (0.346): no group's best is marked
+        if r["dataset"] == "street_sim@11.3" and r["method"] == "identity":
+            r["gt/rte_m"] = 1.9  # the identity beats NAR-GICP (2.037) and G-ICP is no better (1.901 vs 1.900)
+        if r["dataset"] == "street_sim@11.3" and r["method"] == "g_icp":
+            r["gt/rte_m"] = 1.9
+    t = by_id(paper_tables({"algorithms": rows}))["tab:y_good"]
+    assert [mark for _, mark in column(t, "synthetic RTE")] == [False] * 10
+    street = column(t, "street_sim @ 11.3 m RTE")
+    marks = dict(zip(labels(t), [m for _, m in street]))
+    assert marks["NAR-GICP"] == "worse" and marks["G-ICP"] == "worse"  # equal as shown: not better
+    assert marks["identity"] is False and marks["constant_motion"] is False  # floors are never marked
+    assert marks["NAR-P2L"] == "best"  # its group's best, below every floor
+    md = "\n".join(markdown_table(t["table"]))
+    assert "| NAR-GICP | 1.037 | 2.07 | 2.037\u2020 | 2.07 |" in md
 
 
 def test_numbers_shown_equal_the_input_rows():
@@ -108,10 +127,12 @@ def test_numbers_shown_equal_the_input_rows():
     names = {"identity": "identity", "constant_motion": "constant_motion", "descriptor_match": "descriptor_match",
              "P2P-ICP": "p2p_icp", "NAR-P2Pv1": "naricp_p2pv1", "NAR-P2Pv2": "naricp_p2pv2", "P2L-ICP": "p2l_icp",
              "NAR-P2L": "naricp_p2l", "G-ICP": "g_icp", "NAR-GICP": "naricp_gicp"}
+    fmts = {(ds, k): number_format([r[k] for r in rows if r["dataset"] == ds]) for ds in DS
+            for k in ("gt/rte_m", "gt/rre_deg")}  # one format per column, from its range
     for parts in t["table"]["body"]:
         m = names[parts[0][0]]
         shown = [s for s, _ in parts[1:]]
-        want = [fmt_value(cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
+        want = [fmts[(ds, k)](cells[(m, ds)][k]) for ds in DS for k in ("gt/rte_m", "gt/rre_deg")]
         assert shown == want
     assert {id(r) for r in t["rows"]} == {id(r) for r in rows}
 
@@ -139,7 +160,8 @@ def test_mse_pred_is_times_100_and_scores_in_the_papers_order():
     tabs = by_id(paper_tables({"algorithms": algorithms()}))
     t = tabs["tab:mse_pred"]
     assert t["table"]["header"][1:4] == ["MSE_x (\u00d710^-2)", "MSE_y (\u00d710^-2)", "MSE_z (\u00d710^-2)"]
-    assert t["table"]["body"][0][1:4] == [("1.792", "best"), ("2.386", "best"), ("2.267", "best")]
+    # one format per column: 1.792 beside 301.8 is 1.8
+    assert t["table"]["body"][0][1:4] == [("1.8", "best"), ("2.4", "best"), ("2.3", "best")]
     assert t["table"]["body"][1][1:4] == [("101.8", False), ("102.4", False), ("102.3", False)]
     c = tabs["tab:class_pred"]
     assert c["table"]["header"][1:5] == ["F1", "A", "P", "R"]
@@ -171,10 +193,10 @@ def test_time_groups_teacher_last_stop_and_borrows_the_teacher_from_algorithms()
     assert labels(t) == ["P2P-ICP", "NAR-P2Pv1 (stop)", "P2P-ICP", "NAR-P2Pv2 (last: nar_clrs)", "NAR-P2Pv2 (stop)"]
     assert t["table"]["sections"] == [2]
     body = t["table"]["body"]
-    assert body[0][1:] == [("0.051", "best"), ("10.0", False)]
-    assert body[3][1:] == [("0.172", False), ("37.0", False)]
-    assert body[4][1:] == [("0.069", False), ("15.0", False)]
-    assert body[1][1:] == [("0.060", False), ("7.000", "best")]
+    assert body[0][1:] == [("0.051", "best"), ("10.00", False)]
+    assert body[3][1:] == [("0.172", False), ("37.00", False)]
+    assert body[4][1:] == [("0.069", False), ("15.00", False)]
+    assert body[1][1:] == [("0.060", False), ("7.00", "best")]
     assert "algorithms suite" in t["caption"]
     # without the algorithms rows the teacher is not invented
     t2 = by_id(paper_tables({"termination": term}))["tab:time"]
@@ -236,7 +258,7 @@ def test_absent_experiments_give_no_tables():
 
 
 def benchmark_rows(dataset: str = "street_sim@10") -> list[dict[str, Any]]:
-    vals = {"identity": (0.01, 0.01, 100.0, 0.0, 0.0), "p2p_icp": (0.02, 0.02, 99.9, 0.01, 0.0),
+    vals = {"identity": (9.35, 2.48, 0.0, 1e-6, 0.0), "p2p_icp": (0.02, 0.02, 99.9, 0.01, 0.0),
             "geotransformer_lite": (0.335, 0.512, 85.2, 0.13, 1e6), "predator_lite": (0.433, 0.371, 74.1, 0.34, 22.8e6),
             "difficp": (0.245, 0.375, 98.7, 0.10, 25e3), "dgr": (0.252, 0.371, 98.7, 0.09, 235e6),
             "dcp": (0.147, 0.376, 99.4, 0.03, 5.56e6), "naricp_p2pv2_plus": (0.148, 0.334, 98.2, 0.02, 773e3),
@@ -256,7 +278,7 @@ def test_benchmarks_layout_marks_and_the_cpu_key():
     rte, rr = column(t, "street_sim @ 10 m RTE"), column(t, "street_sim @ 10 m RR")
     assert rte[0][1] is False and rte[1][1] is False  # references: never marked
     assert rte[8][1] == "best" and rte[6][1] == "second"
-    assert rr[6] == ("99.4", "best") and [m for _, m in rr[4:6]] == ["second", "second"]
+    assert rr[6] == ("99.40", "best") and [m for _, m in rr[4:6]] == ["second", "second"]
     assert column(t, "synthetic RTE")[0][0] == M
     r = tabs["tab:learned_runtime_params_transposed"]
     assert r["table"]["header"][1:] == ["GeoTransformer (lite)", "Predator (lite)", "DiffICP", "DGR", "DCP",
@@ -292,8 +314,8 @@ def test_ablation_model_rows_are_processors_in_the_papers_order():
     mpnn = t["table"]["body"][4]  # mpnn came first: i = 0, MSE^GT = mean(0.01, 0.02, 0.03)
     assert mpnn[1] == (fmt_value(0.02), "best") and mpnn[4] == (fmt_value(0.01), "best")
     assert "second" not in {m for parts in t["table"]["body"] for _, m in parts}  # the paper bolds only
-    assert {m for _, m in column(t, "NAR-P2Pv2 F1^T")} == {"best"}  # all tied: all bold, as the paper's ties
-    assert all(m == "best" or m is False for _, m in column(t, "NAR-P2Pv2+ A^GT"))
+    assert {m for _, m in column(t, "NAR-P2Pv2 F1^T")} == {False}  # all tied: nothing is best
+    assert {m for _, m in column(t, "NAR-P2Pv2+ A^GT")} == {False}
 
 
 def test_ablation_hints_best_and_second_and_missing_twin():
@@ -348,28 +370,44 @@ def test_markdown_latex_html_csv_carry_the_marks():
     assert html.count('<tr class="section">') == len(t["sections"])
     rows = csv_rows(t)
     assert rows[-1]["Method"] == "NAR-GICP+" and rows[-1]["street_sim @ 10 m RTE"] == "0.137"
-    assert re.search(r"\\textsuperscript\{GT\}", latex_table(by_id(paper_tables(
+    assert re.search(r"MSE\$\^\{GT\}\$", latex_table(by_id(paper_tables(
         {"ablation_hints": ablation_rows("hints", ["P2", "P12"])}))["tab:ablation_hints"]["table"]))
 
 
 def test_the_suite_tables_are_built_and_marked_as_the_papers():
     """The suite page's wide tables go through the same grid: a flat header, the best marked, floors never."""
-    rows = [row("identity", gt__rte_m=0.1), row("p2p_icp", gt__rte_m=0.5), row("dcp", gt__rte_m=0.3)]
-    t = next(e for e in suite_tables(rows, ["identity", "p2p_icp", "dcp"]) if e["title"].startswith("Registration "
-                                                                                                      "against"))
+    rows = [row("dcp", gt__rte_m=0.3), row("p2p_icp", gt__rte_m=0.5), row("identity", gt__rte_m=1.0)]
+    t = next(e for e in suite_tables(rows) if e["title"].startswith("Registration against"))
     t = t["table"]
     assert t["header"] == ["method", "synthetic RTE", "synthetic RRE"] and t["groups"] == []
-    assert t["body"][2][:2] == [("dcp", False), ("0.300", "best")] and t["body"][0][1] == ("0.100", False)
+    # by group, whatever order the rows came in: the floor, the teacher, the learned baseline
+    assert [parts[0][0] for parts in t["body"]] == ["identity", "p2p_icp", "dcp"] and t["sections"] == [1, 2]
+    assert t["body"][2][:2] == [("dcp", False), ("0.300", "best")] and t["body"][0][1] == ("1.000", False)
     assert markdown_table(t)[-1] == "| dcp | **0.300** | n/a |"
     assert '<td class="best">0.300</td>' in _table(t) and "colspan" not in _table(t)
     assert "\\textbf{0.300}" in latex_table(t)
 
 
-@pytest.mark.parametrize("value,text", [(0.0, "0"), (1234.0, "1.23e+03"), (12.34, "12.3"), (0.5, "0.500")])
-def test_values_are_formatted_as_the_other_tables(value, text):
+@pytest.mark.parametrize("value,other,text", [
+    (0.0, 1.0, "0.000"), (1234.0, 1.0, "1234"), (12.34, 1.0, "12.34"), (0.5, 1.0, "0.500"), (123.45, 1.0, "123.5"),
+    (2.5e5, 1.0, "2.50e+05"), (1.33e-6, 7.498, "0.000"), (1.33e-6, 4e-3, "1.33e-06"), (0.0, 0.0, "0")])
+def test_one_format_per_column_chosen_by_its_range(value, other, text):
     t = by_id(paper_tables({"algorithms": [row("p2p_icp", gt__rte_m=value, gt__rre_deg=value),
-                                           row("naricp_p2pv2", gt__rte_m=1.0, gt__rre_deg=1.0)]}))["tab:y_good"]
+                                           row("naricp_p2pv2", gt__rte_m=other, gt__rre_deg=other)]}))["tab:y_good"]
     assert t["table"]["body"][0][1][0] == text
+    other_text = t["table"]["body"][1][1][0]
+    assert ("e" in other_text) == ("e" in text)  # the whole column in one notation
+
+
+def test_a_x10_column_raises_its_power_rather_than_hold_four_digit_values():
+    rows = [row("naricp_p2pv2", teacher__mse_x=74.9, teacher__mse_y=0.0179, teacher__mse_z=0.0227,
+                teacher__rte_m=1.0, teacher__rre_deg=1.0),
+            row("naricp_p2pv1", teacher__mse_x=12.0, teacher__mse_y=0.0239, teacher__mse_z=0.0229,
+                teacher__rte_m=1.0, teacher__rre_deg=1.0)]
+    t = by_id(paper_tables({"algorithms": rows}))["tab:mse_pred"]
+    assert t["table"]["header"][1:4] == ["MSE_x (\u00d710^1)", "MSE_y (\u00d710^-2)", "MSE_z (\u00d710^-2)"]
+    assert [parts[1][0] for parts in t["table"]["body"]] == ["1.200", "7.490"]  # not 7.49e+03 under x10^-2
+    assert "divided by 10^k" in t["caption"]
 
 
 PLUGIN = '''
@@ -434,8 +472,10 @@ def test_a_described_plugin_appears_in_its_group_and_place_of_every_table(descri
     assert r["table"]["header"][2] == "Mine (learned)" and r["table"]["body"][1][2] == ("10,000", "best")
     md = "\n".join(markdown_table(t["table"]))
     assert "| my_floor | 0.001 |" in md and "| Mine (learned) | 0.200 |" in md
+    assert "**" not in md.split("\n")[2 + 1] and "**" not in "".join(s for s, _ in column(t, "street_sim @ 10 m RTE"))
 
-    suite = next(e for e in suite_tables([floor, base, row("p2p_icp", "street_sim@10", gt__rte_m=0.5)],
-                                         ["my_floor", "my_baseline", "p2p_icp"]) if e["title"].startswith("Registration against"))
+    suite = next(e for e in suite_tables([floor, base, row("p2p_icp", "street_sim@10", gt__rte_m=0.5)])
+                 if e["title"].startswith("Registration against"))
+    assert [parts[0][0] for parts in suite["table"]["body"]] == ["my_floor", "p2p_icp", "my_baseline"]
     assert suite["table"]["body"][0][1] == ("0.001", False)  # the suite page's floor rule is the same one
-    assert suite["table"]["body"][1][1] == ("0.200", "best")
+    assert suite["table"]["body"][2][1] == ("0.200", False)  # and the floor wins: nothing is best

@@ -4,9 +4,23 @@ rendered by :mod:`bench.report.text` (Markdown, LaTeX, CSV) and :mod:`bench.repo
 
 A table is ``{"header": [...], "groups": [(label, span), ...], "body": [[(text, mark), ...], ...],
 "sections": [line index, ...]}``: ``groups`` are the column groups over the header (empty: a flat
-header), a mark is ``"best"``, ``"second"`` or False, and a section starts a new line group (a
-rule above it). A page's entry wraps a table with what the page says about it:
-``{"id", "title", "caption", "table", "rows" (the logged rows it shows), "stat", "note", "experiment"}``.
+header), a mark is ``"best"``, ``"second"``, ``"worse"`` (no better than the identity floor) or False,
+and a section starts a new line group (a rule above it). A page's entry wraps a table with what the
+page says about it: ``{"id", "title", "caption", "table", "rows" (the logged rows it shows), "stat",
+"note", "experiment"}``.
+
+The rules every table follows:
+
+* **Failed pairs.** A column of a per-pair mean (RTE, RRE, MSE, scores) reads the mean over the pairs
+  within the failure bound (``<metric>_bounded``, :func:`bench.metrics.bounded`) where the run logged it,
+  with the count of failed pairs beside the value; the mean over all pairs stays in the CSV.
+* **One number format per column**, chosen by the column's largest value (:func:`number_format`); a
+  column titled ``x10^k`` raises ``k`` where its values would need more than three digits before the point.
+* **Best** is marked only where it means something: not where every candidate ties, not where a floor
+  (in an accuracy column: a ``gt/`` or ``teacher/`` metric) is as good or better, and in a column of
+  per-pair means only among the cells with the fewest failed pairs. Values are compared as shown.
+* **No better than the identity.** In an accuracy column, a method's cell that does not beat the identity
+  floor's (as shown) is marked ``"worse"`` (rendered with :data:`WORSE_SIGN`).
 """
 from __future__ import annotations
 
@@ -14,10 +28,17 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+from ..metrics import PAIR_METRICS
+
 Row = dict[str, Any]
 Mark = str | bool
 #: what a cell with no run shows
 MISSING = "\u2014"
+#: what follows a cell that does not beat the identity floor, and the legend line that says so
+WORSE_SIGN = "\u2020"
+WORSE_LEGEND = f"{WORSE_SIGN}: no better than the identity floor (registering nothing) on that column, as shown"
+#: the metric prefixes of accuracy columns: against the ground truth and against the teacher
+ACCURACY = ("gt/", "teacher/")
 
 
 def num(v: Any) -> float | None:
@@ -30,7 +51,8 @@ def num(v: Any) -> float | None:
 
 
 def fmt_value(v: float | None) -> str:
-    """A value as every table shows it: 3 decimals under 10, 1 under 1000, else scientific."""
+    """One value on its own (a caption, a title): 3 decimals under 10, 1 under 1000, else scientific. A
+    table's columns use :func:`number_format` instead."""
     if v is None:
         return "n/a"
     a = abs(v)
@@ -39,6 +61,18 @@ def fmt_value(v: float | None) -> str:
     if a >= 1000 or a < 1e-3:
         return f"{v:.2e}"
     return f"{v:.3f}" if a < 10 else f"{v:.1f}"
+
+
+def number_format(values: Sequence[float | None]) -> Callable[[float], str]:
+    """The one format of a column holding ``values``, from its largest magnitude: 3 decimals under 10, 2 under
+    100, 1 under 1000, none under 10^5; scientific at or above 10^5, or where every value is under 0.01
+    (``"0"`` for a column of zeros)."""
+    top = max((abs(v) for v in values if v is not None), default=0.0)
+    if top == 0:
+        return "{:.0f}".format
+    if top >= 1e5 or top < 1e-2:
+        return "{:.2e}".format
+    return f"{{:.{3 if top < 10 else 2 if top < 100 else 1 if top < 1000 else 0}f}}".format
 
 
 def fmt_count(v: float) -> str:
@@ -54,41 +88,81 @@ def fmt_with(spec: str) -> Callable[[float], str]:
     return spec.format
 
 
+def bounded_key(key: str) -> tuple[str, str] | None:
+    """``(mean over the pairs within the bound, failed pairs)`` keys of a per-pair mean metric (``gt/rte_m`` ->
+    ``gt/rte_m_bounded``, ``gt/failed_bounded``); None for any other metric."""
+    prefix, _, metric = key.rpartition("/")
+    if f"{prefix}/" not in ACCURACY or metric not in PAIR_METRICS:
+        return None
+    return f"{key}_bounded", f"{prefix}/failed_bounded"
+
+
 @dataclass(frozen=True)
 class Column:
     """One column: a metric (or the mean of several: MSE over x/y/z; with ``joined`` each of them,
-    joined by ``/``), scaled, and which way is better (``ranked``: whether it is marked at all)."""
+    joined by ``/``), which way is better (``ranked``: whether it is marked at all), its format (None:
+    :func:`number_format` over the column) and, for a column titled ``x10^power``, that power (the values
+    are shown divided by 10^power; the power is raised where they would need 4+ digits)."""
 
     title: str
     keys: tuple[str, ...]
     lower: bool = True
-    scale: float = 1.0
+    power: int | None = None
     source: str = ""  # which of a line's cells in the block it reads ("": the block's one)
-    fmt: Callable[[float], str] = fmt_value
+    fmt: Callable[[float], str] | None = None
     ranked: bool = True
     joined: bool = False
 
-    def value(self, row: Row | None) -> float | None:
-        if row is None:
-            return None
-        vals = [num(row.get(k)) for k in self.keys]
-        if any(v is None for v in vals):
-            return None
-        return sum(vals) / len(vals) * self.scale  # type: ignore[arg-type]
+    @property
+    def accuracy(self) -> bool:
+        """A column of errors or scores against a reference (floors compete in it; the identity is its bar)."""
+        return all(k.startswith(ACCURACY) for k in self.keys)
 
-    def text(self, row: Row | None, missing: str = MISSING) -> str:
-        """As shown: ``missing`` (no run), ``n/a`` (not logged), ``mean ± std`` (several seeds;
-        a mean over axes has no std of its own and shows the mean only)."""
+    def key(self, row: Row, key: str) -> str:
+        """The metric ``key`` reads in ``row``: its bounded mean where the run logged one (it logged the
+        failed count), else ``key`` (a run from before, a metric that has none)."""
+        b = bounded_key(key)
+        return b[0] if b is not None and num(row.get(b[1])) is not None else key
+
+    def failed(self, row: Row | None) -> float | None:
+        """Pairs of ``row`` that count as failed in this column (None: not a column of bounded means, or the
+        run did not log the count)."""
+        b = bounded_key(self.keys[0]) if row is not None else None
+        return num(row.get(b[1])) if b is not None else None  # type: ignore[union-attr]
+
+    def values(self, row: Row | None, power: int = 0) -> list[float | None]:
+        """Each key's value as shown (divided by 10^power)."""
+        if row is None:
+            return []
+        return [None if (v := num(row.get(self.key(row, k)))) is None else v / 10.0 ** power for k in self.keys]
+
+    def value(self, row: Row | None, power: int = 0) -> float | None:
+        vals = self.values(row, power)
+        if not vals or any(v is None for v in vals):
+            return None
+        return sum(vals) / len(vals)  # type: ignore[arg-type]
+
+    def text(self, row: Row | None, missing: str = MISSING, fmt: Callable[[float], str] | None = None,
+             power: int = 0) -> str:
+        """As shown: ``missing`` (no run), ``n/a`` (not logged), ``mean ± std`` (several seeds; a mean over
+        axes has no std of its own and shows the mean only), then ``(N failed)`` where pairs failed."""
         if row is None:
             return missing
+        f = fmt or self.fmt or fmt_value
         if self.joined:
-            vals = [num(row.get(k)) for k in self.keys]
-            return "n/a" if any(v is None for v in vals) else "/".join(self.fmt(v * self.scale) for v in vals)
-        v = self.value(row)
-        if v is None:
-            return "n/a"
-        std = num(row.get(f"{self.keys[0]}#std")) if len(self.keys) == 1 else None
-        return f"{self.fmt(v)} ± {self.fmt(std * self.scale)}" if std is not None else self.fmt(v)
+            vals = self.values(row, power)
+            out = "n/a" if any(v is None for v in vals) else "/".join(f(v) for v in vals)  # type: ignore[arg-type]
+        else:
+            v = self.value(row, power)
+            if v is None:
+                return "n/a"
+            std = num(row.get(f"{self.key(row, self.keys[0])}#std")) if len(self.keys) == 1 else None
+            out = f"{f(v)} ± {f(std / 10.0 ** power)}" if std is not None else f(v)
+        n = self.failed(row)
+        return f"{out} ({fmt_count(n)} failed)" if n else out
+
+    def header(self, power: int | None) -> str:
+        return f"{self.title} (\u00d710^{power})" if power else self.title
 
 
 @dataclass(frozen=True)
@@ -110,45 +184,105 @@ class Line:
     group: int = 0  # marks are compared within a group where the table says so; a new group starts a section
     lead: tuple[str, ...] = ()  # text cells after the label (a table's ``lead`` columns)
     failed: str = ""  # a run that did not finish: this text in the first column, the others blank
+    floor: bool = False  # a floor: never marked; a best that does not beat it is not marked either
+    identity: bool = False  # the identity floor: a method's cell that does not beat it is marked "worse"
 
 
-def marks(values: Sequence[float | None], lower: bool, second: bool) -> list[Mark]:
-    """Best (and, with ``second``, second best) of ``values`` (None: not a candidate); ties share
-    a mark; nothing is marked with fewer than two candidates."""
-    vals = sorted({v for v in values if v is not None}, reverse=not lower)
-    if sum(v is not None for v in values) < 2:
+def marks(values: Sequence[float | None], lower: bool, second: bool, bar: float | None = None) -> list[Mark]:
+    """Best (and, with ``second``, second best) of ``values`` (None: not a candidate); ties share a mark;
+    nothing is marked with fewer than two candidates, or where every candidate ties; with ``bar`` (the best
+    floor's value), only a value strictly better than it."""
+    cands = [v for v in values if v is not None]
+    vals = sorted(set(cands), reverse=not lower)
+    if len(cands) < 2 or len(vals) < 2:
         return [False] * len(values)
+
+    def beats(v: float) -> bool:
+        return bar is None or (v < bar if lower else v > bar)
+
     out: list[Mark] = []
     for v in values:
-        if v is not None and v == vals[0]:
+        if v is not None and v == vals[0] and beats(v):
             out.append("best")
-        elif second and v is not None and len(vals) > 1 and v == vals[1]:
+        elif second and v is not None and v == vals[1] and beats(v):
             out.append("second")
         else:
             out.append(False)
     return out
 
 
-def candidate(line: Line, col: Column, row: Row | None) -> float | None:
+def candidate(line: Line, col: Column, row: Row | None, power: int = 0) -> float | None:
     """The value a cell competes with for a mark (None: it does not): floors and references never do,
     nor a column that is not ranked, nor a method without parameters in a parameter count."""
-    v = col.value(row)
-    if line.reference or line.failed or not col.ranked or v is None or (col.keys == ("model/params",) and v == 0):
+    v = col.value(row, power)
+    if (line.reference or line.floor or line.failed or not col.ranked or v is None
+            or (col.keys == ("model/params",) and v == 0)):
         return None
     return v
+
+
+def as_shown(v: float | None, fmt: Callable[[float], str]) -> float | None:
+    """``v`` rounded as the column shows it (marks compare what a reader sees)."""
+    if v is None:
+        return None
+    try:
+        return float(fmt(v).replace(",", ""))
+    except ValueError:
+        return v
+
+
+def column_power(col: Column, rows: Sequence[Row | None]) -> int:
+    """A ``x10^k`` column's power: its own, raised (or lowered) so that the largest value shown is under 1000
+    (and at least 0.01); 0 for any other column."""
+    if col.power is None:
+        return 0
+    top = max((abs(v) for r in rows for v in col.values(r, col.power) if v is not None), default=0.0)
+    if top == 0 or 1e-2 <= top < 1e3:
+        return col.power
+    return col.power + math.floor(math.log10(top))
+
+
+def best_of(values: Sequence[float | None], lower: bool) -> float | None:
+    vals = [v for v in values if v is not None]
+    return (min(vals) if lower else max(vals)) if vals else None
+
+
+def _bar(lines: Sequence[Line], col: Sequence[float | None], idx: Sequence[int], kind: str, lower: bool) -> float | None:
+    """The best value of the ``kind`` lines (``floor`` or ``identity``) a cell of the lines ``idx`` must beat: those
+    among ``idx`` where there are any (a table of one group per dataset), else every one (floors in a group of
+    their own)."""
+    of = [i for i, line in enumerate(lines) if getattr(line, kind) and not line.failed]
+    mine = [i for i in of if i in idx] or of
+    return best_of([col[i] for i in mine], lower)
+
+
+def _fewest_failed(idx: Sequence[int], cand: list[float | None], failed: list[float | None]) -> list[float | None]:
+    """``cand`` of the lines ``idx``, those with more failed pairs than the fewest left out (None)."""
+    least = min((failed[i] or 0.0 for i in idx if cand[i] is not None), default=0.0)
+    return [cand[i] if (failed[i] or 0.0) <= least else None for i in idx]
 
 
 def grid(lines: Sequence[Line], blocks: Sequence[Block], scope: str = "all", second: bool = False,
          missing: str = MISSING, corner: str = "Method", lead: Sequence[str] = (), flat: bool = False) -> dict[str, Any]:
     """The table (see the module's docstring). Marks per column over every line (``scope="all"``), per
     column within each line group (``"group"``), within each block of one line (``"row"``: the paper's
-    last/stop pairs), or none (``"none"``). ``lead``: titles of the lines' text columns after the
-    corner; ``flat``: no column groups, each column titled ``"<block label> <column title>"``."""
+    last/stop pairs), or none (``"none"``; the identity's mark still). ``lead``: titles of the lines' text
+    columns after the corner; ``flat``: no column groups, each column titled ``"<block label> <column title>"``."""
     cols = [(b, c) for b in blocks for c in b.columns]
     rows = [[line.cells.get((b.key, c.source)) for b, c in cols] for line in lines]
-    texts = [[line.failed] + [""] * (len(cols) - 1) if line.failed else [c.text(r, missing) for (_, c), r in zip(cols, rs)]
+    live = [i for i, line in enumerate(lines) if not line.failed]
+    powers = [column_power(c, [rows[i][j] for i in live]) for j, (_, c) in enumerate(cols)]
+    fmts = [c.fmt or number_format([c.value(rows[i][j], powers[j]) for i in live]
+                                   + [v for i in live for v in (c.values(rows[i][j], powers[j]) if c.joined else [])])
+            for j, (_, c) in enumerate(cols)]
+    texts = [[line.failed] + [""] * (len(cols) - 1) if line.failed
+             else [c.text(r, missing, fmts[j], powers[j]) for j, ((_, c), r) in enumerate(zip(cols, rs))]
              for line, rs in zip(lines, rows)]
-    cand = [[candidate(line, c, r) for (_, c), r in zip(cols, rs)] for line, rs in zip(lines, rows)]
+    shown_at = [[as_shown(cols[j][1].value(rows[i][j], powers[j]), fmts[j]) for j in range(len(cols))]
+                for i in range(len(lines))]
+    cand = [[as_shown(candidate(line, c, r, powers[j]), fmts[j]) for j, ((_, c), r) in enumerate(zip(cols, rs))]
+            for line, rs in zip(lines, rows)]
+    groups = [line.group for line in lines]
     mk: list[list[Mark]] = [[False] * len(cols) for _ in lines]
     if scope == "row":
         for i in range(len(lines)):
@@ -159,19 +293,33 @@ def grid(lines: Sequence[Line], blocks: Sequence[Block], scope: str = "all", sec
                     mk[i][j + k] = m
                 j += n
     elif scope != "none":
-        groups = [0] * len(lines) if scope == "all" else [line.group for line in lines]
-        for g in dict.fromkeys(groups):
-            idx = [i for i, gi in enumerate(groups) if gi == g]
-            for j, (_, c) in enumerate(cols):
-                for i, m in zip(idx, marks([cand[i][j] for i in idx], c.lower, second)):
+        scopes = [0] * len(lines) if scope == "all" else groups
+        for j, (_, c) in enumerate(cols):
+            failed = [c.failed(rows[i][j]) for i in range(len(lines))]
+            for g in dict.fromkeys(scopes):
+                idx = [i for i, gi in enumerate(scopes) if gi == g]
+                bar = _bar(lines, [shown_at[i][j] for i in range(len(lines))], idx, "floor", c.lower) if c.accuracy else None
+                col_cand = _fewest_failed(idx, [cand[i][j] for i in range(len(lines))], failed)
+                for i, m in zip(idx, marks(col_cand, c.lower, second, bar)):
                     mk[i][j] = m
+    for j, (_, c) in enumerate(cols):  # the identity's bar, in every scope
+        if not c.accuracy or not c.ranked:
+            continue
+        col = [shown_at[i][j] for i in range(len(lines))]
+        for i, line in enumerate(lines):
+            bar = _bar(lines, col, [k for k, g in enumerate(groups) if g == groups[i]], "identity", c.lower)
+            v = col[i]
+            if bar is not None and not (line.floor or line.failed or v is None or mk[i][j]) \
+                    and not (v < bar if c.lower else v > bar):
+                mk[i][j] = "worse"
     body = [[(line.label, False)] + [(s, False) for s in line.lead] + list(zip(ts, ms))
             for line, ts, ms in zip(lines, texts, mk)]
     sections = [i for i in range(1, len(lines)) if lines[i].group != lines[i - 1].group]
+    heads = [c.header(p) for (_, c), p in zip(cols, powers)]
     if flat:
-        return {"header": [corner, *lead] + [f"{b.label} {c.title}".strip() for b, c in cols], "groups": [],
-                "body": body, "sections": sections}
-    return {"header": [corner, *lead] + [c.title for _, c in cols],
+        return {"header": [corner, *lead] + [f"{b.label} {h}".strip() for (b, _), h in zip(cols, heads)],
+                "groups": [], "body": body, "sections": sections, "lead": len(lead)}
+    return {"header": [corner, *lead] + heads,
             "groups": [("", 1 + len(lead))] + [(b.label, len(b.columns)) for b in blocks],
             "body": body, "sections": sections}
 

@@ -10,7 +10,7 @@ from typing import Any, Sequence
 
 from .. import registry
 from ..api import BenchError
-from ..config import Description, described, method_config, method_description
+from ..config import GROUPS, Description, described, method_config, method_description
 from .grid import Block, Column, Line, num
 
 Row = dict[str, Any]
@@ -38,6 +38,16 @@ def group_of(row: Row) -> str:
 def is_floor(row: Row) -> bool:
     """A floor: a reference every method must beat, never marked best."""
     return group_of(row) == "floor"
+
+
+#: the registered floor that returns the identity transform (registers nothing): a method's value that does
+#: not beat it is marked so in every table
+IDENTITY = "identity"
+
+
+def is_identity(row: Row) -> bool:
+    """The identity floor (a variant of it too)."""
+    return base_of(row) == IDENTITY
 
 
 def is_nar(row: Row) -> bool:
@@ -195,9 +205,19 @@ def cells(rows: Sequence[Row]) -> dict[tuple[str, str], Row]:
 
 def method_line(method: Row, found: dict[tuple[str, str], Row], datasets: Sequence[str], name: str = "",
                 reference: bool = False, group: int = 0) -> Line:
-    """A method's line: its finished row (of ``found``, :func:`cells`) on each dataset."""
+    """A method's line: its finished row (of ``found``, :func:`cells`) on each dataset (a floor's line is
+    a floor's, :class:`bench.report.grid.Line`)."""
     return Line(name or label(method), {(ds, ""): found.get((method["method"], ds)) for ds in datasets},
-                reference, group)
+                reference, group, floor=is_floor(method), identity=is_identity(method))
+
+
+def grouped(rows: Sequence[Row]) -> list[Row]:
+    """One representative row per method (as :func:`methods`), by group (:data:`bench.config.GROUPS`: floors,
+    peers, teachers, NAR models, learned baselines, references; a method of no group last), each group in its
+    described order: the suite page's order, whatever order the suites listed their methods in."""
+    rank = {g: i for i, g in enumerate(GROUPS)}
+    ms = methods(rows)
+    return sorted(ms, key=lambda r: rank.get(group_of(r), len(GROUPS)))  # stable: the described order within
 
 
 def per_dataset(datasets: Sequence[str], columns: Sequence[Column], labels: bool = True) -> list[Block]:

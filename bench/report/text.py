@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import re
+import unicodedata
 from typing import Any
+
+from .grid import WORSE_LEGEND, WORSE_SIGN
 
 
 def mark_of(mark: Any) -> str | None:
-    """A cell's mark as ``"best"``, ``"second"`` or None (unmarked)."""
-    return mark if mark in ("best", "second") else None
+    """A cell's mark as ``"best"``, ``"second"``, ``"worse"`` (no better than the identity) or None (unmarked)."""
+    return mark if mark in ("best", "second", "worse") else None
+
+
+def legend(t: dict[str, Any]) -> list[str]:
+    """The legend lines of the marks a table holds that its caption cannot know of (the identity's bar)."""
+    return [WORSE_LEGEND] if any(mark_of(m) == "worse" for parts in t["body"] for _, m in parts) else []
 
 
 def column_names(t: dict[str, Any]) -> list[str]:
@@ -33,21 +41,43 @@ def markdown_table(t: dict[str, Any]) -> list[str]:
         cells = []
         for s, mark in parts:
             m = mark_of(mark)
-            cells.append(f"**{s}**" if m == "best" else f"<u>{s}</u>" if m == "second" else s)
+            cells.append(f"**{s}**" if m == "best" else f"<u>{s}</u>" if m == "second"
+                         else f"{s}{WORSE_SIGN}" if m == "worse" else s)
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
 #: LaTeX's special characters and the few symbols the tables use, as LaTeX text
 _TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
-        "}": r"\}", "~": r"\textasciitilde{}", "\u00b1": r"$\pm$", "\u00d7": r"$\times$", "\u2014": "---",
-        "\u2193": r"$\downarrow$", "\u2191": r"$\uparrow$"}
+        "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "<": r"$<$", ">": r"$>$", "|": r"$|$",
+        "\u00b1": r"$\pm$", "\u00d7": r"$\times$", "\u2014": "---", "\u2013": "--", "\u2193": r"$\downarrow$",
+        "\u2191": r"$\uparrow$", "\u2020": r"$^\dagger$", "\u2264": r"$\leq$", "\u2265": r"$\geq$",
+        "\u2248": r"$\approx$", "\u2192": r"$\rightarrow$", "\u00b7": r"$\cdot$", "\u00b0": r"$^\circ$",
+        "\u00b2": r"$^2$", "\u00b3": r"$^3$", "\u2212": "-", "\u2019": "'", "\u201c": "``", "\u201d": "''"}
+#: ``X^GT``, ``m^2``, ``10^-2``: a superscript, set in math mode
+_SUP = re.compile(r"\^([A-Za-z0-9+\-]+)")
+
+
+def _tex_char(c: str) -> str:
+    if c in _TEX:
+        return _TEX[c]
+    if ord(c) < 128:
+        return c
+    plain = unicodedata.normalize("NFKD", c).encode("ascii", "ignore").decode()  # an accented letter: its letter
+    return plain or "?"
 
 
 def tex(text: str) -> str:
-    """``text`` as LaTeX: special characters escaped, ``X^GT`` as a superscript."""
-    out = "".join(_TEX.get(c, c) for c in str(text))
-    return re.sub(r"\^([A-Za-z0-9+\-]+)", r"\\textsuperscript{\1}", out)
+    """``text`` as LaTeX that compiles with no package: special characters escaped (a method's name keeps its
+    underscores, ``o3d\\_gicp``), ``X^GT`` as ``X$^{GT}$``, symbols in math mode, any other character that is
+    not ASCII as its letter."""
+    parts, last = [], 0
+    for m in _SUP.finditer(str(text)):
+        parts.append("".join(_tex_char(c) for c in str(text)[last:m.start()]))
+        parts.append(f"$^{{{m.group(1)}}}$")
+        last = m.end()
+    parts.append("".join(_tex_char(c) for c in str(text)[last:]))
+    return "".join(parts)
 
 
 def latex_table(t: dict[str, Any]) -> str:
@@ -55,7 +85,7 @@ def latex_table(t: dict[str, Any]) -> str:
     groups as ``\\multicolumn`` (``||`` after the first, ``|`` between the others), ``\\hline``
     under the header and where a section starts."""
     header, groups = list(t["header"]), list(t.get("groups") or [])
-    first = groups[0][1] if groups else 1
+    first = groups[0][1] if groups else 1 + int(t.get("lead") or 0)  # the label (and text) columns
     spans = [span for _, span in groups[1:]] if groups else [len(header) - first]
     seps = ["||" if i == 0 and len(spans) > 1 else "|" for i in range(len(spans) - 1)] + [""]
     spec = "l" * first + "|" + "".join("c" * span + sep for span, sep in zip(spans, seps))
@@ -74,7 +104,7 @@ def latex_table(t: dict[str, Any]) -> str:
         for s, mark in parts:
             m = mark_of(mark)
             cells.append(f"\\textbf{{{tex(s)}}}" if m == "best" else f"\\underline{{{tex(s)}}}" if m == "second"
-                         else tex(s))
+                         else tex(s + WORSE_SIGN) if m == "worse" else tex(s))
         lines.append(" & ".join(cells) + " \\\\")
     lines.append("\\end{tabular}")
     return "\n".join(lines)
@@ -88,4 +118,5 @@ def csv_rows(t: dict[str, Any]) -> list[dict[str, str]]:
     for n in names:  # a name twice (two groups with one label) gets a count
         seen[n] = seen.get(n, 0) + 1
         keys.append(n if seen[n] == 1 else f"{n} ({seen[n]})")
-    return [{k: s for k, (s, _) in zip(keys, parts)} for parts in t["body"]]
+    return [{k: s + (WORSE_SIGN if mark_of(m) == "worse" else "") for k, (s, m) in zip(keys, parts)}
+            for parts in t["body"]]

@@ -6,19 +6,24 @@ from __future__ import annotations
 from typing import Any, Callable, Sequence
 
 from ..grid import Column, Line, entry, grid, shown
+from ..protocol import PAIR_MEANS
 from ..rows import (Row, cells, datasets_of, is_floor, is_nar, is_plus, is_teacher, method_line, methods,
                     per_dataset, standins, stops, teacher_of, teachers)
 
 MSE_T = ("teacher/mse_x", "teacher/mse_y", "teacher/mse_z")
 MSE_GT = ("gt/mse_x", "gt/mse_y", "gt/mse_z")
-MEANS = "means over all test pairs"
+MEANS = PAIR_MEANS
 RTE_RRE_GT = (Column("RTE", ("gt/rte_m",)), Column("RRE", ("gt/rre_deg",)))
 RTE_RRE_T = (Column("RTE", ("teacher/rte_m",)), Column("RRE", ("teacher/rre_deg",)))
 
 
+#: what a ``x10^k`` column title means, for the captions
+POWER_NOTE = "a column titled \u00d710^k shows the value divided by 10^k"
+
+
 def mse(keys: Sequence[str]) -> tuple[Column, ...]:
-    """MSE per axis, times 100 as the paper's (\u00d710^-2)."""
-    return tuple(Column(f"MSE_{k[-1]} (\u00d710^-2)", (k,), True, 100.0) for k in keys)
+    """MSE per axis, \u00d710^-2 as the paper's (a power raised where the values would need 4+ digits)."""
+    return tuple(Column(f"MSE_{k[-1]}", (k,), True, power=-2) for k in keys)
 
 
 def scores(prefix: str) -> tuple[Column, ...]:
@@ -99,8 +104,8 @@ def nar_only(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[st
                     "RTE^T (m) and RRE^T (deg) of each NAR-*ICP model's final step against its teacher's final step on "
                     "the same pairs; best in bold, second underlined." + note,
                     grid(lines, per_dataset(datasets, RTE_RRE_T), "all", True, missing), lines, MEANS, experiment),
-        paper_entry("tab:mse_pred", "Table VIII (tab:mse_pred): MSE^T per axis (\u00d710^-2)",
-                    "MSE^T (m^2, \u00d710^-2: the logged value times 100) per axis of each NAR-*ICP model's predicted "
+        paper_entry("tab:mse_pred", "Table VIII (tab:mse_pred): MSE^T per axis",
+                    f"MSE^T (m^2; {POWER_NOTE}) per axis of each NAR-*ICP model's predicted "
                     "final moved source against its teacher's; best in bold." + note,
                     grid(lines, per_dataset(datasets, mse(MSE_T)), "all", False, missing), lines, MEANS, experiment),
         paper_entry("tab:class_pred", "Table IX (tab:class_pred): correspondence scores against the teacher",
@@ -129,9 +134,9 @@ def optimisation(rows: Sequence[Row], missing: str, experiment: str) -> list[dic
     note = (" Each model follows its teacher's row (repeated above each model, as the paper). "
             + standins(datasets, rows))
     return [
-        paper_entry("tab:mse_optimisation", "Table XI (tab:mse_optimisation): MSE^GT per axis (\u00d710^-2) after the "
+        paper_entry("tab:mse_optimisation", "Table XI (tab:mse_optimisation): MSE^GT per axis after the "
                     "ground-truth step",
-                    "MSE^GT (m^2, \u00d710^-2: the logged value times 100) per axis of each algorithm's moved source and "
+                    f"MSE^GT (m^2; {POWER_NOTE}) per axis of each algorithm's moved source and "
                     "of its + model's prediction, against the ground truth; best of each pair in bold." + note,
                     grid(lines, per_dataset(datasets, mse(MSE_GT)), "group", False, missing), lines, MEANS, experiment),
         paper_entry("tab:classification", "Table XII (tab:classification): correspondence scores against the ground "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from ..grid import Column, Line, candidate, fmt_thousands, grid, marks
+from ..grid import Column, Line, as_shown, candidate, fmt_thousands, grid, marks, number_format
 from ..rows import (Row, cells, datasets_of, is_floor, is_learned, is_nar, is_plus, is_teacher, label, method_line,
                     methods, per_dataset, setting, standins, stops, teacher_of)
 from .algorithms import MEANS, MSE_T, paper_entry
@@ -110,8 +110,9 @@ def benchmarks(rows: Sequence[Row], missing: str, experiment: str) -> list[dict[
     for title, col in (("Time (s) (\u2193)", Column("", ("time/s_per_pair",))),
                        ("Parameters (\u2193)", Column("", ("model/params",), fmt=fmt_thousands))):
         row_cells = [found.get((m["method"], ds)) for m in shown]
-        mk = marks([candidate(cell_line, col, r) for r in row_cells], col.lower, True)
-        body.append([(title, False)] + [(col.text(r, missing), m) for r, m in zip(row_cells, mk)])
+        fmt = col.fmt or number_format([col.value(r) for r in row_cells])  # a transposed table: one format a row
+        mk = marks([as_shown(candidate(cell_line, col, r), fmt) for r in row_cells], col.lower, True)
+        body.append([(title, False)] + [(col.text(r, missing, fmt), m) for r, m in zip(row_cells, mk)])
     groups = [(g, n) for g, n in (("Learned baselines", len(learned)), ("NAR-*ICP", len(nar))) if n]
     table = {"header": [""] + [label(m) for m in shown], "groups": [("", 1)] + groups, "body": body,
              "sections": [1]}
