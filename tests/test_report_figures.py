@@ -223,6 +223,23 @@ def test_box_groups_clip_and_count(tmp_path):
     assert 600 <= w <= 3000 and 300 <= h <= 1500
 
 
+def test_a_long_title_is_wrapped_inside_the_figure_not_clipped():
+    """The paper page's teacher-forcing figure (two series: the narrowest figure) with its own title: every line of
+    the title lies inside the saved image (it used to lose its first and last characters)."""
+    title = ("Fig. ablation_teacher: MSE^t per teacher-forcing probability (synthetic; the models without the "
+             "ground-truth step)")
+    fig = box_groups_figure([("P_T = 0.0", np.linspace(0, 1, 20)), ("P_T = 0.1", np.linspace(0, 2, 20))], title)
+    try:
+        fig.canvas.draw()
+        box = fig.axes[0].title.get_window_extent(fig.canvas.get_renderer())
+        width, height = fig.canvas.get_width_height()
+        assert 0 <= box.x0 and box.x1 <= width and box.y1 <= height, (box, width, height)
+        text = fig.axes[0].title.get_text()
+        assert text.replace("\n", " ").startswith(title) and "\n" in text.split("\n(box")[0]  # wrapped, nothing cut
+    finally:
+        plt.close(fig)
+
+
 def test_box_groups_empty(tmp_path):
     with pytest.raises(ValueError, match="no series has a finite value.*'P_T = 0.5'"):
         plot_box_groups([("P_T = 0.5", np.array([np.nan, np.inf])), ("none", np.zeros(0))], tmp_path / "x.png", "t")

@@ -84,7 +84,8 @@ def test_page_is_self_contained_with_every_table_and_figure(store, tmp_path):
     pngs = sorted(p for p in paths if p.suffix == ".png")
     # every table and every figure is followed by its protocol, before the next one
     assert "".join({"table": "T", "img": "I"}.get(t, "P") for t in tags.order) == "TP" * n_tables + "IP" * len(pngs)
-    assert {p.name for p in pngs} >= {"rte_rre.png", "rr_vs_rotation.png"}
+    assert {p.name for p in pngs} >= {"rte_rre_boxes.png", "recall_curves.png", "rr_vs_rotation.png"}
+    assert "rte_rre.png" not in {p.name for p in pngs}  # no mean bars on a log axis: the per-pair distributions
     srcs = [a["src"] for t, a in tags.tags if t == "img"]
     assert len(srcs) == len(pngs)
     embedded = [base64.b64decode(s.split(",", 1)[1], validate=True) for s in srcs]
@@ -115,7 +116,8 @@ def test_protocol_names_the_runs_and_the_settings(store, tmp_path):
     for p in protocols:
         assert "synthetic (simulated, 24 test pairs)" in p and "quick" in p and commit in p
         assert "paper (RTE &lt; 2 m and RRE &lt; 0.6 deg)" in p and "seed 0" in p
-        assert runs["p2p_icp"] in p  # every table and figure here shows p2p_icp
+        assert runs["p2p_icp"] in p  # every table and figure here shows p2p_icp (in the collapsed run list)
+        assert ids["s0_again"] in p and "<details><summary>" in p
     assert "medians over all test pairs" in text and "means over all test pairs" in text
 
 
@@ -126,14 +128,14 @@ def test_a_cell_with_no_run_is_a_dash_not_a_number(store, tmp_path):
                           "+data_overrides.street_sim.protocol=geotransformer"]))["suite_run_id"]
     render(uri, f"{ids['s0_again']},{street}", tmp_path / "rep")
     text = (tmp_path / "rep" / "index.html").read_text()
-    row = re.search(r"<tr><td>p2p_icp</td>(.*?)</tr>", text).group(1)  # first paper table: RTE/RRE/RR ... per dataset
+    row = re.search(r"<tr[^>]*><td>p2p_icp</td>(.*?)</tr>", text).group(1)  # first paper table: RTE/RRE/RR ... per dataset
     cells = re.findall(r"<td[^>]*>(.*?)</td>", row)
     header = re.search(r"<thead><tr>(.*?)</tr></thead>", text).group(1)
     heads = re.findall(r"<th>(.*?)</th>", header)[1:]
     street_cells = [c for h, c in zip(heads, cells) if h.startswith("street_sim")]
     synth_cells = [c for h, c in zip(heads, cells) if h.startswith("synthetic")]
     assert street_cells and all(c == "\u2014" for c in street_cells)
-    assert all(re.match(r"^[-0-9.e+]+$", c) for c in synth_cells[:2])
+    assert all(re.match(r"^[-0-9.e+]+\u2020?$", c) for c in synth_cells[:2])
 
 
 def test_seeds_are_averaged_with_their_std(store, tmp_path):

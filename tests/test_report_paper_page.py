@@ -15,7 +15,6 @@ import pytest
 
 from bench.config import compose
 from bench.report import render
-from bench.report.grid import fmt_value
 from bench.runner.tables import run_tables
 from bench.schema import validate
 from bench.tracking import default_uri
@@ -66,6 +65,22 @@ def test_every_table_of_the_run_is_rendered_and_the_rest_are_not(store):
     assert (out / "index.html") == paths[-1]
 
 
+def _shows(cells: list[str], value: float, power: int = 0) -> bool:
+    """One of ``cells`` (table text: a value, maybe with its marks and failed count) is ``value`` divided by
+    10^power, as rounded there."""
+    for c in cells:
+        text = re.sub(r"\s*\(\d+(\.\d+)? failed\)|\u2020", "", c).strip()
+        try:
+            shown = float(text)
+        except ValueError:
+            continue
+        v = value / 10.0 ** power
+        tol = abs(v) * 5e-3 if "e" in text else 0.5 * 10.0 ** -len(text.partition(".")[2])
+        if abs(shown - v) <= tol + 1e-12:
+            return True
+    return False
+
+
 def test_the_numbers_shown_are_the_logged_ones(store):
     wd, out, _, result = store
     algorithms = result["tables"][0]["suite_run_id"]
@@ -73,13 +88,14 @@ def test_the_numbers_shown_are_the_logged_ones(store):
     good = csv[csv["table"] == "tab:y_good"]
     p2p = good[good.iloc[:, 1].str.contains("P2P-ICP")]
     assert len(p2p) == 1
-    values = set(p2p.iloc[0].tolist())
-    for key in ("gt/rte_m", "gt/rre_deg"):
-        assert fmt_value(_metric(wd, algorithms, "p2p_icp", key)) in values, (key, values)
-    # MSE^T is shown x100 (the paper's x10^-2)
-    mse = csv[csv["table"] == "tab:mse_pred"]
-    shown = set(mse.iloc[0].tolist())
-    assert fmt_value(100 * _metric(wd, algorithms, "naricp_p2pv2", "teacher/mse_x")) in shown
+    values = p2p.iloc[0].tolist()
+    for key in ("gt/rte_m_bounded", "gt/rre_deg_bounded"):  # the means over the pairs within the failure bound
+        assert _shows(values, _metric(wd, algorithms, "p2p_icp", key)), (key, values)
+    # MSE^T is shown x10^-2 as the paper's (or the power its column's range needs, named in its title)
+    mse = csv[csv["table"] == "tab:mse_pred"].dropna(axis=1, how="all")
+    name = next(c for c in mse.columns if "MSE_x" in c and mse[c].iloc[0])
+    power = int(re.search(r"\u00d710\^(-?\d+)", name).group(1))
+    assert _shows([mse[name].iloc[0]], _metric(wd, algorithms, "naricp_p2pv2", "teacher/mse_x_bounded"), power)
 
 
 def test_figures_come_from_the_runs(store):

@@ -1,6 +1,7 @@
 """Figures of many runs: box plots of several series (the ablation figures: processors,
-teacher-forcing probability, hint configurations), the per-step MSE^t box plots and the RTE/RRE
-bars of a suite. The qualitative step-by-step figure is :mod:`bench.report.trajectory`'s.
+teacher-forcing probability, hint configurations) and the per-step MSE^t box plots and curves of a
+suite. The per-pair RTE/RRE distributions and recall curves are :mod:`bench.report.distributions`';
+the qualitative step-by-step figure is :mod:`bench.report.trajectory`'s.
 
 Linear axes for the boxes; values far outside the axis are clipped to its edge and marked, never
 allowed to stretch it. PNGs are written atomically (:func:`bench.cache.atomic_write_bytes`).
@@ -32,6 +33,37 @@ def save_png(fig, path: Path) -> Path:
 
 
 
+def wrapped(text: str, width_in: float, fontsize: float = 9.0) -> str:
+    """``text`` with each of its lines wrapped to fit ``width_in`` inches at ``fontsize`` points (a title that
+    would run past the figure's edges, where savefig clips it)."""
+    import textwrap
+
+    chars = max(20, int(width_in * 72 / (0.6 * fontsize)))
+    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
+
+
+def draw_boxes(ax, series: list[tuple[str, np.ndarray]]) -> list[dict[str, Any]]:
+    """Box plots of finite ``(label, values)`` series on ``ax`` (1.5 IQR whiskers, :func:`step_boxes`), the axis
+    ending just past the whiskers: outliers beyond it are drawn at its edge as triangles with their count.
+    Returns the boxes' statistics."""
+    stats, top = step_boxes(series)
+    low = min(s["whislo"] for s in stats)
+    bottom = 0.0 if low >= 0 else 1.15 * low
+    ax.bxp([{k: (np.clip(v, bottom, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
+           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
+    for i, s in enumerate(stats, start=1):
+        for n, y, marker, dy in ((int((s["fliers"] > top).sum()), top, "^", -10),
+                                 (int((s["fliers"] < bottom).sum()), bottom, "v", 4)):
+            if n:
+                ax.plot([i], [y], marker=marker, color=CLIP_COLOR, markersize=7, clip_on=False, zorder=5)
+                ax.annotate(f"+{n} {'>' if marker == '^' else '<'} {y:.3g}", (i, y), textcoords="offset points",
+                            xytext=(7, dy), fontsize=7, color=CLIP_COLOR)
+    ax.set_ylim(bottom, top)
+    ax.set_xticks(range(1, len(series) + 1))
+    ax.grid(axis="y", alpha=0.3)
+    return stats
+
+
 def box_groups_figure(series: list[tuple[str, np.ndarray]], title: str,
                       ylabel: str = "MSE$^t$ per step (m$^2$)"):
     """The matplotlib figure of :func:`plot_box_groups` (the caller closes it)."""
@@ -48,29 +80,14 @@ def box_groups_figure(series: list[tuple[str, np.ndarray]], title: str,
     if not kept:
         names = ", ".join(repr(label) for label, _ in series) or "none given"
         raise ValueError(f"plot_box_groups {title!r}: no series has a finite value ({names})")
-    stats, top = step_boxes(kept)
-    low = min(s["whislo"] for s in stats)
-    bottom = 0.0 if low >= 0 else 1.15 * low
-    fig, ax = plt.subplots(figsize=(max(6.5, 1.4 * len(kept)), 5.0))
-    ax.bxp([{k: (np.clip(v, bottom, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
-           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
-    labels = []
-    for i, s in enumerate(stats, start=1):
-        for n, y, marker, dy in ((int((s["fliers"] > top).sum()), top, "^", -10),
-                                 (int((s["fliers"] < bottom).sum()), bottom, "v", 4)):
-            if n:
-                ax.plot([i], [y], marker=marker, color=CLIP_COLOR, markersize=7, clip_on=False, zorder=5)
-                ax.annotate(f"+{n} {'>' if marker == '^' else '<'} {y:.3g}", (i, y), textcoords="offset points",
-                            xytext=(7, dy), fontsize=7, color=CLIP_COLOR)
-        labels.append(f"{s['label']}\nmedian {s['med']:.3g}\nIQR {s['q3'] - s['q1']:.3g}\n"
-                      f"{len(s['fliers'])} outlier{'' if len(s['fliers']) == 1 else 's'}")
-    ax.set_ylim(bottom, top)
-    ax.set_xticks(range(1, len(kept) + 1))
-    ax.set_xticklabels(labels, fontsize=7)
+    width = max(6.5, 1.4 * len(kept))
+    fig, ax = plt.subplots(figsize=(width, 5.0))
+    stats = draw_boxes(ax, kept)
+    ax.set_xticklabels([f"{s['label']}\nmedian {s['med']:.3g}\nIQR {s['q3'] - s['q1']:.3g}\n"
+                        f"{len(s['fliers'])} outlier{'' if len(s['fliers']) == 1 else 's'}" for s in stats], fontsize=7)
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{title}\n(box: IQR, line: median, whiskers: 1.5 IQR;\n\u25b2: outliers beyond the axis, "
-                 "drawn at its edge, with their count)", fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
+    ax.set_title(wrapped(f"{title}\n(box: IQR, line: median, whiskers: 1.5 IQR;\n\u25b2: outliers beyond the axis, "
+                         "drawn at its edge, with their count)", width - 1.0), fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -138,23 +155,12 @@ def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path
             drawn.append(r)
     if not series:
         return None, []
-    stats, top = step_boxes(series)
     fig, ax = plt.subplots(figsize=(max(7, 1.1 * len(series)), 4.5))
-    ax.bxp([{k: (np.minimum(v, top) if k == "fliers" else v) for k, v in s.items()} for s in stats],
-           showfliers=True, flierprops={"marker": "o", "markersize": 3, "alpha": 0.5})
-    for i, s in enumerate(stats, start=1):
-        over = int((s["fliers"] > top).sum())
-        if over:
-            ax.plot([i], [top], marker="^", color="crimson", markersize=7, clip_on=False, zorder=5)
-            ax.annotate(f"+{over} > {top:.3g}", (i, top), textcoords="offset points", xytext=(7, -10), fontsize=7,
-                        color="crimson")
-    ax.set_ylim(0, top)
-    ax.set_xticks(range(1, len(series) + 1))
+    draw_boxes(ax, series)
     ax.set_xticklabels([s for s, _ in series], rotation=45, ha="right", fontsize=7)
     ax.set_ylabel("MSE$^t$ per step (m$^2$)")
     ax.set_title("Per-step error against the teacher\n(box: IQR, whiskers: 1.5 IQR, "
                  "\u25b2: outliers above the axis, with their count)", fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return save_png(fig, path), drawn
 
@@ -242,34 +248,3 @@ def plot_step_curves(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[P
     axes[0, -1].legend(fontsize=7, loc="best")
     fig.tight_layout()
     return save_png(fig, path), drawn
-
-
-def plot_rte_rre(rows: list[dict[str, Any]], path: Path) -> Path | None:
-    """Bars of RTE^GT (top) and RRE^GT (bottom) per method, one bar per dataset (log axis); None: no
-    finished cell logged them."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ok = [r for r in rows if r["status"] == "FINISHED" and "gt/rte_m" in r]
-    if not ok:
-        return None
-    datasets = sorted({r["dataset"] for r in ok})
-    methods = sorted({r["method"] for r in ok})
-    width = min(16.0, max(7.0, 1.5 + 0.3 * len(methods) * len(datasets)))
-    fig, axes = plt.subplots(2, 1, figsize=(width, 7.5), sharex=True)
-    width = 0.8 / max(1, len(datasets))
-    for ax, key, title in ((axes[0], "gt/rte_m", "RTE$^{GT}$ (m)"), (axes[1], "gt/rre_deg", "RRE$^{GT}$ (deg)")):
-        for d_i, ds in enumerate(datasets):
-            vals = [next((r.get(key, np.nan) for r in ok if r["method"] == m and r["dataset"] == ds), np.nan)
-                    for m in methods]
-            ax.bar(np.arange(len(methods)) + d_i * width, vals, width, label=ds)
-        ax.set_xticks(np.arange(len(methods)) + width * (len(datasets) - 1) / 2)
-        ax.set_xticklabels(methods, rotation=30, ha="right", fontsize=8)
-        ax.set_yscale("log")
-        ax.grid(axis="y", alpha=0.3)
-        ax.set_title(title + " (mean over all pairs, lower is better)", fontsize=9)
-    axes[0].legend(fontsize=7, ncol=min(4, len(datasets)))
-    fig.tight_layout()
-    return save_png(fig, path)

@@ -4,7 +4,8 @@ rendered by :mod:`bench.report.text` (Markdown, LaTeX, CSV) and :mod:`bench.repo
 
 A table is ``{"header": [...], "groups": [(label, span), ...], "body": [[(text, mark), ...], ...],
 "sections": [line index, ...]}``: ``groups`` are the column groups over the header (empty: a flat
-header), a mark is ``"best"``, ``"second"``, ``"worse"`` (no better than the identity floor) or False,
+header; a flat table has ``"lead"``, its count of text columns after the label), a mark is ``"best"``,
+``"second"``, ``"worse"`` (no better than the identity floor) or False,
 and a section starts a new line group (a rule above it). A page's entry wraps a table with what the
 page says about it: ``{"id", "title", "caption", "table", "rows" (the logged rows it shows), "stat",
 "note", "experiment"}``.

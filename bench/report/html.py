@@ -10,8 +10,8 @@ from html import escape
 from pathlib import Path
 from typing import Any, Sequence
 
-from .grid import MISSING
-from .protocol import facts
+from .grid import MISSING, WORSE_SIGN
+from .protocol import facts, run_ids, runs_text
 from .text import mark_of
 
 CSS = """
@@ -21,14 +21,15 @@ h1 { font-size: 1.5em; } h2 { margin-top: 2em; border-bottom: 1px solid #ccc; } 
 table { border-collapse: collapse; margin: .5em 0; font-variant-numeric: tabular-nums; }
 th, td { border: 1px solid #d0d0d0; padding: .2em .5em; text-align: right; white-space: nowrap; }
 th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
-td.best { font-weight: bold; } td.second { text-decoration: underline; }
+td.best { font-weight: bold; } td.second { text-decoration: underline; } td.worse { color: #8a6d00; }
 td.missing { color: #999; text-align: center; }
 th.group { text-align: center; } tr.section td { border-top: 2px solid #777; }
 tr.failed td { color: #a00; }
 .scroll { overflow-x: auto; }
 .protocol { font-size: .85em; color: #444; margin: .2em 0 1.5em; }
 .protocol dt { display: inline; font-weight: 600; } .protocol dd { display: inline; margin: 0 .8em 0 .2em; }
-.protocol dd.runs { font-family: ui-monospace, monospace; font-size: .9em; word-break: break-all; }
+.protocol details { display: inline-block; vertical-align: top; }
+.protocol details code { display: block; font-size: .9em; word-break: break-all; max-width: 1100px; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption, p.caption { font-size: .9em; } p.caption { max-width: 1100px; }
 nav ol { columns: 2; font-size: .9em; }
@@ -78,17 +79,19 @@ def _table(t: dict[str, Any]) -> str:
         for s, mark in parts:
             c = mark_of(mark) or ("missing" if s in (MISSING, "n/a") else "")
             attr = f' class="{c}"' if c else ""
-            cells.append(f"<td{attr}>{escape(s)}</td>")
+            cells.append(f"<td{attr}>{escape(s + (WORSE_SIGN if c == 'worse' else ''))}</td>")
         cls = f' class="{" ".join(row_cls)}"' if row_cls else ""
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
     return f'<div class="scroll"><table><thead>{head}</thead><tbody>{"".join(body)}</tbody></table></div>'
 
 
 def _protocol(rows: Sequence[dict[str, Any]], stat: str) -> str:
-    items = []
-    for k, v in facts(rows, stat):
-        cls = ' class="runs"' if k == "MLflow runs" else ""
-        items.append(f"<dt>{escape(k)}:</dt><dd{cls}>{escape(v)}</dd>")
+    """The protocol (:func:`bench.report.protocol.facts`), the MLflow run ids collapsed in a ``<details>`` block."""
+    items = [f"<dt>{escape(k)}:</dt><dd>{escape(v)}</dd>" for k, v in facts(rows, stat)]
+    ids = run_ids(rows)
+    if ids:
+        items.append(f'<dt>runs:</dt><dd><details><summary>{escape(runs_text(rows, "runs.csv"))}</summary>'
+                     f'<code>{escape(" ".join(ids))}</code></details></dd>')
     return f'<dl class="protocol">{"".join(items)}</dl>'
 
 

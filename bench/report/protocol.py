@@ -7,6 +7,12 @@ from typing import Any, Iterable, Sequence
 from .. import metrics as M
 
 
+#: what a table of per-pair means shows (:mod:`bench.report.grid`'s failed-pairs rule)
+PAIR_MEANS = "means over the test pairs within the failure bound, the failed pairs counted beside the value"
+#: the same, for a table with RR columns
+PAIR_MEANS_RR = PAIR_MEANS + " (RR: percentage of all test pairs)"
+
+
 def statistic(keys: Iterable[str]) -> str:
     """What a table's values are over, from its metric keys."""
     keys = list(keys)
@@ -16,7 +22,27 @@ def statistic(keys: Iterable[str]) -> str:
         return "medians over all test pairs"
     if keys and all(k.startswith("step/") for k in keys):
         return "statistics of every model step of every test pair"
-    return "means over all test pairs (RR: percentage of all test pairs)"
+    if keys and not any(k.startswith(("gt/", "teacher/")) for k in keys):
+        return "means over all test pairs"
+    return PAIR_MEANS_RR if any(k.endswith("/rr") or "/rr_" in k for k in keys) else PAIR_MEANS
+
+
+def _values(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
+    """The ``values`` field, and the failure bound where the values are bounded means: read off the rows (a cell
+    that logged no bound shows its mean over all pairs, and is named)."""
+    if not stat.startswith(PAIR_MEANS):
+        return [("values", stat)]
+    bound = [r for r in rows if r.get("gt/failed_bounded") is not None or r.get("teacher/failed_bounded") is not None]
+    if not bound:
+        return [("values", "means over all test pairs" + stat[len(PAIR_MEANS):])]
+    limits = _join(r.get("fail_rte_m") for r in bound)
+    out = [("values", stat), ("failure bound", f"a pair whose RTE is beyond {limits} m, or that the method did not "
+                                               "return, counts as failed; the means over all pairs are suite.csv's")]
+    has = {id(r) for r in bound}
+    raw = sorted({f"{r['method']} on {r['dataset']}" for r in rows if id(r) not in has})
+    if raw:
+        out.append(("means over all pairs", "; ".join(raw) + " (no per-pair table logged)"))
+    return out
 
 
 def thresholds(protocols: Iterable[str]) -> str:
@@ -52,10 +78,25 @@ def _pooled(row: dict[str, Any]) -> str:
     return f", pooled over {', '.join(over)}" + (f"; {', '.join(without)}: no pairs" if without else "")
 
 
+def suites(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The suite ids behind the cells ``rows``."""
+    return list(dict.fromkeys(sid for r in rows for sid in (r.get("suites") or [r.get("suite")]) if sid))
+
+
+def run_ids(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Every MLflow run behind the cells ``rows`` (each seed's), once each."""
+    return list(dict.fromkeys(rid for r in rows for rid in r.get("run_ids", [r.get("run_id")]) if rid))
+
+
+def overrides(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Every override and variant that changed one of the cells ``rows`` (:func:`bench.report.select.cell_overrides`)."""
+    return list(dict.fromkeys(o for r in rows for o in r.get("overrides") or []))
+
+
 def facts(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
-    """``[(field, value), ...]`` of the protocol of the cells ``rows``."""
+    """``[(field, value), ...]`` of the protocol of the cells ``rows`` (the run ids apart: :func:`run_ids`)."""
     if not rows:
-        return [("runs", "none")]
+        return [("cells", "none")]
     by_ds: dict[str, dict[str, Any]] = {}
     for r in rows:
         by_ds.setdefault(r["dataset"], r)
@@ -67,21 +108,29 @@ def facts(rows: Sequence[dict[str, Any]], stat: str) -> list[tuple[str, str]]:
                  else f"one run per cell, seed {', '.join(seeds) or 'not logged'}")
     commits = [f"{r.get('commit', '')[:12]}{' (dirty)' if r.get('dirty') == 'true' else ''}" for r in rows
                if r.get("commit")]
-    run_ids = [rid for r in rows for rid in r.get("run_ids", [r.get("run_id")]) if rid]
     elsewhere = [f"{r['method']} on {r['train_dataset']}" for r in rows
                  if r.get("train_dataset") and r["train_dataset"] != r.get("dataset_name", r["dataset"])]
     trained = [("trained elsewhere", "; ".join(dict.fromkeys(elsewhere)))] if elsewhere else []
+    changed = overrides(rows)
     return [*trained,
         ("dataset", datasets),
         ("preset", _join(r.get("preset") for r in rows)),
+        *([("overrides", " ".join(changed))] if changed else []),
         ("RR", thresholds(r.get("rr_protocol", "") for r in rows)),
-        ("values", stat),
+        *_values(rows, stat),
         ("seeds", seed_text),
+        ("suite", _join(suites(rows))),
         ("commit", _join(commits)),
-        ("MLflow runs", ", ".join(dict.fromkeys(run_ids))),
     ]
 
 
-def line(rows: Sequence[dict[str, Any]], stat: str) -> str:
-    """The protocol as one Markdown line."""
-    return "Protocol: " + "; ".join(f"{k}: {v}" for k, v in facts(rows, stat)) + "."
+def runs_text(rows: Sequence[dict[str, Any]], csv_name: str) -> str:
+    """How many MLflow runs are behind ``rows`` and where the list is."""
+    n = len(run_ids(rows))
+    return f"{n} MLflow run{'' if n == 1 else 's'} (each listed in {csv_name})"
+
+
+def line(rows: Sequence[dict[str, Any]], stat: str, note: str = "", csv_name: str = "runs.csv") -> str:
+    """The protocol as one Markdown line; the run ids behind it go to footnote ``note`` (``[^note]``)."""
+    runs = runs_text(rows, csv_name) + (f"[^{note}]" if note and run_ids(rows) else "")
+    return "Protocol: " + "; ".join(f"{k}: {v}" for k, v in [*facts(rows, stat), ("runs", runs)]) + "."

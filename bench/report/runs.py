@@ -2,11 +2,14 @@
 rows, and the rendered files attached to the suites' runs."""
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from .. import metrics as M
 from ..api import BenchError
+from .select import cell_overrides
 
 
 def require_store(uri: str) -> None:
@@ -18,9 +21,47 @@ def require_store(uri: str) -> None:
                              "(or --tracking-uri / MLFLOW_TRACKING_URI) to the store that holds the suite")
 
 
+def store_label(uri: str) -> str:
+    """The store as a reader can use it: a server's address as it is; a local store (SQLite, a folder) by its
+    file's name only, since its path is the rendering machine's."""
+    if uri.startswith(("http://", "https://", "databricks")):
+        return uri
+    name = Path(uri.split("://", 1)[-1].lstrip("/") or uri).name
+    return f"local store {name}" if name else "local store"
+
+
+def pair_table(tracker, run_id: str):
+    """A cell's ``pairs.csv`` (None: not logged), ``ok`` as booleans."""
+    try:
+        t = tracker.load_table(run_id, "pairs.csv")
+    except Exception:  # noqa: BLE001 - a cell without its table
+        return None
+    if t is None or "ok" not in t:
+        return None
+    t["ok"] = t["ok"].astype(str).str.lower().isin(["true", "1", "1.0"])
+    return t
+
+
+def with_bound(tracker, row: dict[str, Any]) -> dict[str, Any]:
+    """The ``*_bounded`` means and ``failed_bounded`` counts of a finished cell logged before the runner logged
+    them, computed from its ``pairs.csv`` with the bound of today (:data:`bench.metrics.FAIL_RTE_M`)."""
+    if row["status"] != "FINISHED" or "gt/rte_m" not in row or "gt/failed_bounded" in row:
+        return row
+    t = pair_table(tracker, row["run_id"])
+    if t is None:
+        return row
+    for prefix in ("gt/", "teacher/"):
+        if f"{prefix}rte_m" in t:
+            row.update({k: v for k, v in M.bounded(t, prefix).items() if math.isfinite(v)})
+    row["fail_rte_m"] = f"{M.FAIL_RTE_M:g}"
+    return row
+
+
 def cell_rows(tracker, suite_id: str) -> list[dict[str, Any]]:
     """One row per cell of suite ``suite_id``: its tags, params and metrics (the finished, not superseded,
-    run of a cell that ran more than once)."""
+    run of a cell that ran more than once), the suite's overrides that changed it (``overrides``), and the
+    bounded means of a cell from before they were logged (:func:`with_bound`)."""
+    suite_params = dict(tracker.client.get_run(suite_id).data.params)
     rows = []
     for key, cells in tracker.cells(suite_id).items():
         runs = [tracker.client.get_run(c.run_id) for c in cells]
@@ -50,8 +91,11 @@ def cell_rows(tracker, suite_id: str) -> list[dict[str, Any]]:
             "rr_protocol": tags.get("bench.rr_protocol", ""),
             "commit": tags.get("bench.git_commit", ""),
             "dirty": tags.get("bench.git_dirty", ""),
+            "fail_rte_m": tags.get("bench.fail_rte_m", ""),
             **dict(chosen.data.metrics),
         })
+        rows[-1]["overrides"] = cell_overrides(suite_params, rows[-1]["method"], rows[-1]["dataset"])
+        with_bound(tracker, rows[-1])
     return rows
 
 

@@ -50,6 +50,23 @@ def data_signature(params: dict[str, str], dataset: str) -> dict[str, str]:
     return out
 
 
+#: the suite params that change a cell away from its method's and dataset's config files, as Hydra spells them
+OVERRIDE_GROUPS = ("method_variants", "method_overrides", "data_overrides")
+
+
+def cell_overrides(params: dict[str, str], method: str, dataset: str) -> list[str]:
+    """Every override and variant of a suite's params (:func:`bench.tracking.flatten`ed) that changed the cell of
+    ``method`` on ``dataset`` (a variant ``name@band``), as the command line spells it:
+    ``+method_overrides.difficp.steps=300``, ``+method_variants.naricp_p2pv2_mpnn.processor=mpnn``,
+    ``+data_overrides.synthetic.num_points=24``."""
+    owners = {"method_variants": method, "method_overrides": method, "data_overrides": dataset.partition("@")[0]}
+    out = []
+    for group in OVERRIDE_GROUPS:
+        head = f"{group}.{owners[group]}."
+        out += [f"+{k}={v}" for k, v in sorted(params.items()) if k.startswith(head)]
+    return out
+
+
 def label_datasets(runs: list, rows: list[dict[str, Any]]) -> None:
     """Set each row's ``dataset`` to a label that tells apart one dataset built with different
     settings in different suites (``synthetic[noise_std_m=0.5]``); ``dataset_name`` keeps the

@@ -5,23 +5,30 @@
 ``suite.tex`` (the main table), the figures and ``index.html``."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from ..api import BenchError
 from ..tracking import SUITE_TAG, Tracker, resolve_uri
+from .. import metrics as M
 from . import robustness
-from .figures import STEP_CURVE_CAPTION, STEP_MSE_CAPTION, plot_rte_rre, plot_step_curves, plot_step_mse
-from .grid import MISSING
+from .distributions import BOX_CAPTION, RECALL_CAPTION, plot_pair_boxes, plot_recall_curves
+from .figures import STEP_CURVE_CAPTION, STEP_MSE_CAPTION, plot_step_curves, plot_step_mse
+from .grid import MISSING, WORSE_SIGN
 from .page import Page, Section, output_folder, write
-from .runs import cell_rows, require_store
+from .protocol import overrides
+from .rows import grouped
+from .runs import cell_rows, require_store, store_label
 from .select import label_datasets, merge_seeds, suites_of_experiment
 from .suite_tables import dataset_tables, latex, suite_tables
 
 #: what the paper-style tables' marks and dashes mean
-TABLES_NOTE = ("Best value of each column in bold (floor rows, the references every method must beat, are never "
-               f"marked); {MISSING}: no run of that method on that dataset; n/a: the run did not log that metric. "
+TABLES_NOTE = ("Rows by group: floors, peers, teachers, NAR models, learned baselines, references. Best value of each "
+               "column in bold: never a floor's (the references every method must beat), nowhere every value ties, "
+               "nowhere a floor is as good or better (in the accuracy columns), and among the cells with the fewest "
+               f"failed pairs; {WORSE_SIGN}: no better than the identity floor. \"(N failed)\": N pairs failed (not "
+               "returned, or diverged beyond the failure bound) and are left out of that mean. "
+               f"{MISSING}: no run of that method on that dataset; n/a: the run did not log that metric. "
                "Datasets marked simulated in the per-dataset tables below are not real scans.")
 
 
@@ -65,38 +72,40 @@ def load_suites(uri: str | None = None, suites: str = "last", experiment: str = 
     return tracker, runs, rows
 
 
-def method_order(runs) -> list[str]:
-    """The methods in the order the suites list them."""
-    methods: list[str] = []
-    for r_ in runs:
-        try:
-            methods += [m for m in json.loads(r_.data.params.get("methods", "[]")) if m not in methods]
-        except ValueError:
-            pass
-    return methods
-
-
 def title_of(runs) -> str:
     return f"Suite {runs[0].info.run_id}" if len(runs) == 1 else f"Suites {', '.join(r_.info.run_id for r_ in runs)}"
 
 
 def suite_lines(runs, rows: list[dict[str, Any]], uri: str) -> list[str]:
-    """One line per suite (what, where, status, seed, preset, commit), then what the columns mean."""
+    """One line per suite (what, where, status, seed, preset, overrides, commit), a warning where the cells ran
+    at several commits or from a dirty tree, then what the columns mean."""
     params = runs[0].data.params
     protocol = params.get("rr_protocol", "paper")
     thr = {"paper": "RTE < 2 m and RRE < 0.6 deg", "geotransformer": "RTE < 2 m and RRE < 5 deg"}.get(protocol, protocol)
     lines = []
     for r_ in runs:
         tags, ps = r_.data.tags, r_.data.params
-        datasets = sorted({row["dataset"] for row in rows
-                           if r_.info.run_id in (row.get("suites") or [row.get("suite", r_.info.run_id)])})
+        mine = [row for row in rows if r_.info.run_id in (row.get("suites") or [row.get("suite", r_.info.run_id)])]
+        datasets = sorted({row["dataset"] for row in mine})
+        changed = overrides(mine)
         lines.append(f"{'suite ' + r_.info.run_id + ' (' + ', '.join(datasets) + '): ' if len(runs) > 1 else ''}"
-                     f"{r_.info.run_name or ''}; store: `{uri}`; status {r_.info.status}; seed {tags.get('bench.seed', '?')}; "
-                     f"preset {ps.get('preset.name', '?')}; commit {tags.get('bench.git_commit', '?')[:12]}")
+                     f"{r_.info.run_name or ''}; store: {store_label(uri)}; status {r_.info.status}; "
+                     f"seed {tags.get('bench.seed', '?')}; preset {ps.get('preset.name', '?')}"
+                     f"{'; overrides: ' + ' '.join(changed) if changed else ''}; "
+                     f"commit {tags.get('bench.git_commit', '?')[:12]}")
+    commits = sorted({f"{r.get('commit', '')[:12]}{' (dirty)' if r.get('dirty') == 'true' else ''}"
+                      for r in rows if r.get("commit")})
+    if len(commits) > 1 or any(c.endswith("(dirty)") for c in commits):
+        lines.append(f"**Warning:** these cells ran at {'commits ' if len(commits) > 1 else 'commit '}"
+                     f"{', '.join(commits)}: " + ("numbers from different code, " if len(commits) > 1 else "")
+                     + ("a dirty tree ran uncommitted code; " if any(c.endswith("(dirty)") for c in commits) else "")
+                     + "compare with care.")
+    bound = sorted({str(r.get("fail_rte_m")) for r in rows if r.get("fail_rte_m")}) or [f"{M.FAIL_RTE_M:g}"]
     return lines + [
         f"RR^GT: percentage of test pairs with {thr} ({protocol} protocol).",
-        "Means are over **all** test pairs (a pair a method could not register keeps its error); "
-        "means over registered pairs only are the `*_registered` columns of `suite.csv`.",
+        f"A pair **fails** where the method returned no transform or its RTE^GT is beyond {', '.join(bound)} m (it "
+        "diverged): the tables' means are over the other pairs, with the failed count beside the value; the means "
+        "over **all** pairs are the `gt/rte_m` etc. columns of `suite.csv`, the medians the `*_median` columns.",
         "^GT: against the dataset's ground truth; ^T: against the teacher (the algorithm a NAR model was trained on, "
         "on the same pairs); MSE^t: per-step error of a model's trajectory against the teacher's.",
     ]
@@ -105,12 +114,18 @@ def suite_lines(runs, rows: list[dict[str, Any]], uri: str) -> list[str]:
 def figures(tracker, runs, rows: list[dict[str, Any]], out: Path) -> list[dict[str, Any]]:
     """The suite's figures, drawn into ``out``: ``[{"path", "title", "caption", "rows", "stat"}]``."""
     made: list[dict[str, Any]] = []
-    done = [r for r in rows if r["status"] == "FINISHED"]
-    p = plot_rte_rre(rows, out / "rte_rre.png")
+    order = {m["method"]: i for i, m in enumerate(grouped(rows))}
+    rows = sorted(rows, key=lambda r: order.get(r["method"], len(order)))
+    pairs = robustness.PairCache(tracker)
+    p, drawn = plot_pair_boxes(pairs, rows, out / "rte_rre_boxes.png")
     if p is not None:
-        made.append({"path": p, "title": "RTE and RRE per method and dataset", "rows": done,
-                     "stat": "means over all test pairs", "caption": "RTE^GT (m, top) and RRE^GT (deg, bottom), "
-                     "mean over all test pairs, one bar per dataset; log axis."})
+        made.append({"path": p, "title": "RTE and RRE of every test pair, per method and dataset", "rows": drawn,
+                     "stat": "every test pair of each cell (seeds pooled); failed pairs counted, not drawn",
+                     "caption": BOX_CAPTION})
+    p, drawn = plot_recall_curves(pairs, rows, out / "recall_curves.png")
+    if p is not None:
+        made.append({"path": p, "title": "Registration recall against the RTE and RRE thresholds", "rows": drawn,
+                     "stat": "percentage of all test pairs of each cell (seeds pooled)", "caption": RECALL_CAPTION})
     p, step_rows = plot_step_mse(tracker, rows, out / "step_mse.png")
     if p is not None:
         made.append({"path": p, "title": "Per-step error against the teacher, MSE^t", "rows": step_rows,
@@ -120,7 +135,7 @@ def figures(tracker, runs, rows: list[dict[str, Any]], out: Path) -> list[dict[s
         made.append({"path": p, "title": "The MSE^t curve and the correspondences, step by step", "rows": curve_rows,
                      "stat": "mean over the test pairs reaching each step; band: range over seeds",
                      "caption": STEP_CURVE_CAPTION})
-    return made + robustness.figures(tracker, rows, out, method_order(runs))
+    return made + robustness.figures(tracker, rows, out, list(order))
 
 
 def render_suite(uri: str | None = None, suite: str = "last", out_dir: str | Path = "reports",
@@ -132,14 +147,14 @@ def render_suite(uri: str | None = None, suite: str = "last", out_dir: str | Pat
     if not rows:
         raise BenchError(f"suite {runs[0].info.run_id} has no cells to report")
     out = output_folder(out_dir)
-    methods = method_order(runs)
     title = title_of(runs)
     page = Page("suite", title, f"bench report: {title}" if len(runs) <= 3 else f"bench report: {len(runs)} suites",
                 suite_lines(runs, rows, uri),
-                [Section("Paper-style tables", suite_tables(rows, methods), TABLES_NOTE),
-                 Section("Per dataset", dataset_tables(rows, methods))],
+                [Section("Paper-style tables", suite_tables(rows), TABLES_NOTE),
+                 Section("Per dataset", dataset_tables(rows))],
                 title, "bench report " + (f"--experiment {name}" if name else
                                           f"--runs {','.join(r.info.run_id for r in runs)}"),
-                tex=latex(rows), csv=[{k: v for k, v in r.items() if k not in ("data_setting", "method_cfg")} for r in rows],
+                tex=latex(rows, title),
+                csv=[{k: v for k, v in r.items() if k not in ("data_setting", "method_cfg")} for r in rows],
                 figures=figures(tracker, runs, rows, out))
     return write(out, page, tracker, runs)

@@ -19,12 +19,12 @@ from ...config import experiment_tables
 from ...tracking import SUITE_TAG, Tracker
 from .. import robustness
 from ..figures import plot_box_groups, plot_step_mse, step_values
-from ..grid import MISSING
+from ..grid import MISSING, WORSE_SIGN
 from ..page import Page, Section, output_folder, write
 from ..rows import is_plus, setting
-from ..runs import cell_rows, require_store
+from ..runs import cell_rows, require_store, store_label
 from ..select import label_datasets, merge_seeds, suites_of_experiment
-from ..text import csv_rows, latex_table
+from ..text import csv_rows, latex_table, legend
 from ..text import tex as tex_escape
 from ..trajectory import plot_trajectory, trajectory_caption
 from . import paper_tables
@@ -146,6 +146,17 @@ def figures(tracker, by_table: dict[str, list[dict[str, Any]]], out: Path) -> li
     return made
 
 
+def paper_tex(tables: list[dict[str, Any]], comment: str) -> str:
+    """``paper.tex``: each table (page entries, :func:`bench.report.paper.paper_tables`) as a LaTeX ``table`` with
+    its caption, its legend and its paper label, under a comment line; plain LaTeX, no package."""
+    tex = [f"% {comment}"]
+    for t in tables:
+        tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{tex_escape(t['caption'])}}}",
+                latex_table(t["table"]), *[tex_escape(text) + "\\par" for text in legend(t["table"])],
+                f"\\label{{{t['id']}}}", "\\end{table}"]
+    return "\n".join(tex) + "\n"
+
+
 def paper_page(tracker, uri: str, name: str, out_dir: str | Path) -> tuple[Path, Page, list]:
     """The output folder, the page of tables experiment ``name`` (its figures drawn into that folder) and
     the suite runs it reads."""
@@ -162,21 +173,22 @@ def paper_page(tracker, uri: str, name: str, out_dir: str | Path) -> tuple[Path,
     all_runs = [r for runs in suites.values() for r in runs]
     commits = sorted({r.data.tags.get("bench.git_commit", "?")[:12] for r in all_runs})
     presets = sorted({r.data.params.get("preset.name", "?") for r in all_runs})
-    intro = [f"tables experiment `{name}`" + (f", tables run {group}" if group else "") + f"; store: `{uri}`",
+    intro = [f"tables experiment `{name}`" + (f", tables run {group}" if group else "") + f"; store: {store_label(uri)}",
              f"preset {', '.join(presets)}; commit {', '.join(commits)}",
              "suites: " + "; ".join(f"{t}: {', '.join(r.info.run_id for r in runs)}" for t, runs in suites.items()),
              "not run: " + (", ".join(t for t in names if t not in suites) or "none of its tables"),
              "Titles number the tables as the paper's source does; every cell is read from a logged run, a cell with no "
              f"run shows {MISSING}, a run that did not log the metric n/a. Best in bold, second underlined where the "
-             "paper marks both.",
+             "paper marks both; never a floor's, nowhere every value ties, nowhere a floor is as good or better, and "
+             f"among the cells with the fewest failed pairs; {WORSE_SIGN}: no better than the identity floor. Means are "
+             "over the test pairs within the failure bound, \"(N failed)\" beside a value where N pairs failed (not "
+             "returned, or diverged); the means over all pairs are the runs' metrics.",
              "Not here: the contrastive-features tables (no contrastive-features method exists in this harness yet)."]
-    tex = [f"% bench report --experiment {name}: every table, from the logged runs (commit {', '.join(commits)})"]
-    for t in tables:
-        tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{tex_escape(t['caption'])}}}",
-                latex_table(t["table"]), f"\\label{{{t['id']}}}", "\\end{table}"]
+    tex = paper_tex(tables, f"bench report --experiment {name}: every table, from the logged runs (commit "
+                            f"{', '.join(commits)})")
     page = Page("paper", f"The paper's tables and figures ({name})", f"bench report: the paper's tables ({name})", intro,
                 [Section("", tables)], f"the paper's tables and figures (experiment={name})",
-                f"bench report --experiment {name}", tex="\n".join(tex) + "\n",
+                f"bench report --experiment {name}", tex=tex,
                 csv=[{"table": t["id"], **r} for t in tables for r in csv_rows(t["table"])],
                 figures=figures(tracker, by_table, out))
     return out, page, all_runs
