@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Install what is missing into the project's virtual environment (or the active one).
 #   scripts/install.sh [test]      TORCH_SPEC=torch==2.13.0 by default; TORCH_SPEC=skip keeps any torch
+#   (test: also a LaTeX engine, pdflatex, where apt-get can install it; elsewhere it says how)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extra="${1:-}"
@@ -21,6 +22,21 @@ if ! { ldconfig -p 2>/dev/null | grep -q 'libusb-1\.0\.so\.0'; } && [ ! -e /usr/
     say "  Arch: sudo pacman -S libusb     conda: conda install -c conda-forge libusb"
     say "then run this command again."
     exit 1
+  fi
+fi
+
+# 1b. The test extra: a LaTeX engine, for the test that compiles the rendered suite.tex and paper.tex
+# (tests/test_report_rules.py; it skips, saying so, without one). Never a reason to stop the install.
+if [[ ",$extra," == *",test,"* ]] && ! command -v pdflatex >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "installing texlive-latex-base (pdflatex, for the LaTeX compile test) with apt-get"
+    tex() { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends texlive-latex-base >/dev/null 2>&1; }
+    tex || { apt-get update -qq >/dev/null 2>&1 && tex; } \
+      || say "texlive-latex-base did not install: the LaTeX compile test will skip"
+  else
+    say "no pdflatex here: the test that compiles the rendered .tex will skip. To run it, install a TeX engine:"
+    say "  Debian/Ubuntu: sudo apt-get install -y --no-install-recommends texlive-latex-base"
+    say "  Fedora: sudo dnf install texlive-latex     macOS: brew install --cask basictex     conda: conda install -c conda-forge texlive-core"
   fi
 fi
 
