@@ -32,7 +32,8 @@ def test_run_prints_one_json_line_and_report(tmp_path):
     assert rep.returncode == 0, rep.stderr
     md = (tmp_path / "rep" / "suite.md").read_text()
     assert out["suite_run_id"] in md and "| o3d_p2p |" in md and "RTE < 2 m and RRE < 0.6 deg" in md
-    assert (tmp_path / "rep" / "rte_rre.png").stat().st_size > 1000
+    for png in ("rte_rre_boxes.png", "recall_curves.png"):  # per-pair distributions, not mean bars
+        assert (tmp_path / "rep" / png).stat().st_size > 1000
 
 
 def test_list_shows_every_method_with_kind():

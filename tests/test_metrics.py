@@ -71,6 +71,33 @@ def test_summarize_all_pairs_vs_registered_and_both_protocols():
     assert s["gt/rte_m_median"] == pytest.approx(0.15)
 
 
+def test_bounded_means_leave_out_the_diverged_and_the_unreturned_pairs():
+    table = {"ok": np.array([True, True, True, False, True]),
+             "gt/rte_m": np.array([0.5, 1.5, 1e10, 0.25, np.inf]),
+             "gt/rre_deg": np.array([1.0, 3.0, 90.0, 0.5, 2.0])}
+    for m in M.PAIR_METRICS[2:]:
+        table[f"gt/{m}"] = np.array([1.0, 2.0, 1e20, 4.0, 5.0])
+    s = M.summarize(table, "gt/", M.RRThresholds(2.0, 0.6))
+    assert s["gt/failed_bounded"] == 3.0  # beyond the bound, not returned, not finite
+    assert s["gt/rte_m_bounded"] == pytest.approx(1.0) and s["gt/rre_deg_bounded"] == pytest.approx(2.0)
+    assert s["gt/mse_x_bounded"] == pytest.approx(1.5) and s["gt/f1_bounded"] == pytest.approx(1.5)
+    assert s["gt/rte_m"] > 1e9  # the mean over all pairs is as it was
+    assert M.bounded(table, "gt/", bound=2e10)["gt/failed_bounded"] == 2.0
+    assert M.within_bound(np.array([M.FAIL_RTE_M, M.FAIL_RTE_M * 1.01]), np.array([True, True])).tolist() == [True, False]
+
+
+def test_recall_curve_at_the_protocol_thresholds_is_rr():
+    rte = np.array([0.1, 0.5, 1.9, 2.5, 0.1])
+    rre = np.array([0.1, 0.5, 0.5, 0.1, 0.7])
+    ok = np.array([True, True, True, True, False])
+    curve = M.recall_curve(rte, rre, ok, np.array([0.2, 1.0, 2.0, 3.0]), 0.6)
+    assert curve.tolist() == [20.0, 40.0, 60.0, 80.0]
+    assert M.recall_curve(rte, rre, ok, 2.0, np.array([0.6]))[0] == pytest.approx(
+        M.summarize({"ok": ok, "gt/rte_m": rte, "gt/rre_deg": rre, **{f"gt/{m}": np.ones(5) for m in M.PAIR_METRICS[2:]}},
+                    "gt/")["gt/rr"])
+    assert np.isnan(M.recall_curve(rte[:0], rre[:0], ok[:0], 2.0, np.array([0.6]))).all()
+
+
 def test_per_pair_perfect_and_step_mse():
     g = torch.Generator().manual_seed(0)
     src = torch.rand(2, 16, 3, generator=g, dtype=torch.float64) * 10
