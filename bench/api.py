@@ -19,16 +19,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import torch
 
+from .errors import BenchError, InputError
+
 Tensor = torch.Tensor
-
-
-class BenchError(Exception):
-    """A user's mistake (bad input, bad config, unknown name). The CLI prints the
-    message and exits with code 2, without a traceback."""
-
-
-class InputError(BenchError, ValueError):
-    """A point cloud, file or tensor that cannot be registered as given."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .api import BenchError
+from .errors import BenchError
 
 DATASETS = ("kitti", "street_sim", "synthetic")
 #: the SemanticKITTI copy beside the repository (../shared/data/semantickitti), when there is one

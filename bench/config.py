@@ -16,7 +16,9 @@
   file here: ``<name>.yaml`` beside the module that defines its class is used, else
   the constructor's defaults.
 * ``describe: {label, group, order}`` in a method file says how tables show the method
-  (:class:`Description`, :func:`method_description`); it is never a constructor argument.
+  (:class:`Description`, :func:`method_description`), plus ``extra: <name>`` where the method needs an
+  optional extra of bench (``pip install -e '.[<name>]'``); it is never a constructor argument. The first
+  sentence of a file's leading comment is what it is (:func:`summary`: ``bench list``, ``bench run --help``).
 
 * ``experiment/<name>.yaml``: one suite (or, with ``tables:``, a list of suites); an experiment says only what
   differs from the experiment it names first in its defaults list (``defaults: [naricp_claim, ...]``).
@@ -39,13 +41,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping, Sequence
-
-from omegaconf import DictConfig, OmegaConf
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from . import registry
-from .api import BenchError
+from .errors import BenchError
 from .schema import validate
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
 
 
 def conf_dir() -> Path:
@@ -79,18 +82,33 @@ def experiment_tables(name: str) -> list[str]:
     return out
 
 
-def _read(path: Path, seen: tuple[Path, ...] = ()) -> Any:
-    """A config file with its ``include:`` chain merged in (included first)."""
+def _chain(path: Path, load: Callable[[Path], Any], seen: tuple[Path, ...] = ()) -> list[Any]:
+    """A config file and the files its ``include:`` names, each read by ``load`` (its ``include`` key
+    removed), included first."""
     if path in seen:
         raise BenchError(f"config {path}: include cycle through {', '.join(str(p) for p in seen)}")
-    cfg = OmegaConf.load(path)
+    cfg = load(path)
     inc = cfg.pop("include", None) if "include" in cfg else None
     if inc is None:
-        return cfg
+        return [cfg]
     base_path = conf_dir() / str(inc)
     if not base_path.exists():
         raise BenchError(f"config {path}: include {inc!r} not found (looked for {base_path})")
-    return OmegaConf.merge(_read(base_path, (*seen, path)), cfg)
+    return [*_chain(base_path, load, (*seen, path)), cfg]
+
+
+def _read(path: Path) -> Any:
+    """A config file with its ``include:`` chain merged in (included first)."""
+    from omegaconf import OmegaConf  # imported where a config is merged: describing a method reads YAML alone
+
+    return OmegaConf.merge(*_chain(path, OmegaConf.load))
+
+
+def _yaml(path: Path) -> dict:
+    """A YAML file as plain data (libyaml's parser where it is built in: ``bench list`` reads every method file)."""
+    import yaml
+
+    return yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
 
 
 def _plugin_config(name: str) -> Path | None:
@@ -104,7 +122,7 @@ def _plugin_config(name: str) -> Path | None:
     return path if path.exists() else None
 
 
-def _method_file(name: str) -> Path | None:
+def method_file(name: str) -> Path | None:
     """Method ``name``'s config file: ``bench/conf/method/<name>.yaml``, else a plugin's own file
     (None: a plugin without one, or no such file)."""
     path = conf_dir() / "method" / f"{name}.yaml"
@@ -123,6 +141,8 @@ def _load_group(group: str, name: str, preset: str, overrides: Mapping[str, Any]
     if not path.exists():
         known = sorted(p.stem for p in (conf_dir() / group).glob("*.yaml"))
         raise BenchError(f"no config {path} for {group} {name!r}; known: {', '.join(known)}")
+    from omegaconf import OmegaConf
+
     cfg = _read(path)
     if group == "method" and DESCRIBE in cfg:  # how tables show it: not a constructor argument
         cfg.pop(DESCRIBE)
@@ -150,6 +170,10 @@ DESCRIBE = "describe"
 #: (another implementation of a classical algorithm), a teacher (an algorithm NAR models imitate), a NAR model, a
 #: learned baseline, or a reference learner
 GROUPS = ("floor", "peer", "teacher", "nar", "learned", "reference")
+#: a group's :attr:`bench.api.Method.kind` (what ``bench list`` shows without importing the method;
+#: tests/test_configs.py checks it against every built-in class)
+KINDS = {"floor": "floor", "peer": "classical", "teacher": "teacher", "nar": "learned", "learned": "learned",
+         "reference": "learned"}
 
 
 @dataclass(frozen=True)
@@ -161,12 +185,19 @@ class Description:
     label: str = ""
     group: str = ""
     order: float | None = None
+    #: the optional extra of bench the method needs (``pip install -e '.[<extra>]'``), '' for none
+    extra: str = ""
+
+    @property
+    def kind(self) -> str:
+        """The method's kind (:data:`KINDS`), '' where no group is said."""
+        return KINDS.get(self.group, "")
 
 
 def method_description(name: str) -> Description:
     """The ``describe:`` block of method ``name``'s config file, its ``include:`` chain merged (an unknown
     name, or a file without the block, describes nothing: ``Description()``)."""
-    path = _method_file(name)
+    path = method_file(name)
     return Description() if path is None else _describe_file(path, path.stat().st_mtime_ns)
 
 
@@ -174,17 +205,19 @@ def method_description(name: str) -> Description:
 def _describe_file(path: Path, stamp: int) -> Description:
     """:func:`method_description` of one file (cached per file and modification time: a table asks
     for every row's method)."""
-    block = _read(path).get(DESCRIBE)
-    if block is None:
+    blocks = [f.get(DESCRIBE) for f in _chain(path, _yaml)]
+    if all(b is None for b in blocks):
         return Description()
-    d = OmegaConf.to_container(block, resolve=True) if OmegaConf.is_config(block) else block
-    if not isinstance(d, dict) or set(d) - {"label", "group", "order"}:
-        raise BenchError(f"config {path}: {DESCRIBE}: expected a mapping of label, group and order, got {d!r}")
+    d = {}
+    for b in blocks:  # the including file's keys win
+        d = {**d, **b} if isinstance(d, dict) and isinstance(b, dict) else (d if b is None else b)
+    if not isinstance(d, dict) or set(d) - {"label", "group", "order", "extra"}:
+        raise BenchError(f"config {path}: {DESCRIBE}: expected a mapping of label, group, order and extra, got {d!r}")
     group = str(d.get("group") or "")
     if group and group not in GROUPS:
         raise BenchError(f"config {path}: {DESCRIBE}.group {group!r}: expected one of {', '.join(GROUPS)}")
     order = d.get("order")
-    return Description(str(d.get("label") or ""), group, None if order is None else float(order))
+    return Description(str(d.get("label") or ""), group, None if order is None else float(order), str(d.get("extra") or ""))
 
 
 def described(group: str | None = None) -> list[str]:
@@ -193,3 +226,39 @@ def described(group: str | None = None) -> list[str]:
     found = [(n, method_description(n)) for n in registry.list_methods()]
     found = [(n, d) for n, d in found if group is None or d.group == group]
     return [n for n, d in sorted(found, key=lambda nd: (nd[1].order is None, nd[1].order or 0.0, nd[0]))]
+
+
+#: words whose full stop ends no sentence
+_ABBREVIATIONS = ("e.g.", "i.e.", "et al.", "cf.", "vs.", "approx.", "Fig.", "Eq.", "No.")
+
+
+def first_sentence(text: str) -> str:
+    """The first whole sentence of ``text`` (whitespace joined): up to the first ``.``, ``!`` or ``?`` outside
+    brackets and quotes that ends the text or is followed by a capital letter (abbreviations such as "e.g."
+    end nothing); the whole text, with a full stop added, where no sentence ends."""
+    text = " ".join(text.split())
+    depth, quoted = 0, False
+    for i, ch in enumerate(text):
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth = max(0, depth - 1)
+        elif ch == '"':
+            quoted = not quoted
+        elif ch in ".!?" and depth == 0 and not quoted:
+            head, rest = text[: i + 1], text[i + 1 :]
+            if not rest or (rest[0] == " " and rest[1:2].isupper() and not head.endswith(_ABBREVIATIONS)):
+                return head
+    return text if not text or text.endswith((".", "!", "?")) else text + "."
+
+
+def summary(path: Path) -> str:
+    """What a config file is: the first sentence of its leading comment block (``# @package`` lines skipped),
+    '' where it opens with no comment. Read as text: nothing is composed or imported."""
+    lines = []
+    for line in Path(path).read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        if not line.startswith("# @package"):
+            lines.append(line.lstrip("#").strip())
+    return first_sentence(" ".join(lines))

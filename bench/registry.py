@@ -10,9 +10,12 @@ import difflib
 import importlib
 from functools import lru_cache
 from importlib import metadata
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
-from .api import BenchError, Method
+from .errors import BenchError
+
+if TYPE_CHECKING:
+    from .api import Method
 
 ENTRY_POINT_GROUP = "bench.methods"
 
@@ -111,6 +114,8 @@ def list_methods() -> list[str]:
 
 def resolve(name: str) -> type[Method]:
     """The class registered under ``name``; unknown names fail with the closest ones."""
+    from .api import Method  # torch: listing and config reading never resolve a class
+
     cls = METHODS.resolve(name)
     if not (isinstance(cls, type) and issubclass(cls, Method)):
         raise BenchError(f"registry entry {name!r} -> {available()[name]!r} is not a bench.api.Method")

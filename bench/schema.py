@@ -7,7 +7,7 @@ import difflib
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, Mapping, Optional, Union, get_args, get_origin, get_type_hints
 
-from .api import BenchError
+from .errors import BenchError
 
 
 @dataclass

@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-from .api import BenchError
+from .errors import BenchError
 from .tracking.stores import (ORIGIN_RUN_TAG, ORIGIN_URI_TAG, SYNCED_FROM_TAG, SYNCED_TO_TAG, _quiet_mlflow,
                               fallback_dir, fallback_uri, is_remote, server_alive)
 

@@ -75,6 +75,28 @@ def mlflow_server(tmp_path):
     stop(proc)
 
 
+PLUGIN = Path(__file__).resolve().parent / "plugins" / "soft_match"
+
+
+def installed_plugin(tmp_path: Path) -> dict:
+    """The soft_match plugin as an installed distribution (package + dist-info with its
+    ``bench.methods`` entry point) on PYTHONPATH: what `pip install` leaves behind. Returns the
+    environment for :func:`run_cli` (this checkout stays on the path after the plugin)."""
+    import shutil
+
+    site = tmp_path / "site"
+    pkg = site / "softmatch_pkg"
+    pkg.mkdir(parents=True)
+    shutil.copy(PLUGIN / "soft_match.py", pkg / "soft_match.py")
+    shutil.copy(PLUGIN / "soft_match.yaml", pkg / "soft_match.yaml")
+    (pkg / "__init__.py").write_text("")
+    info = site / "softmatch_pkg-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: softmatch-pkg\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[bench.methods]\nsoft_match = softmatch_pkg.soft_match:SoftMatch\n")
+    return {"PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+
+
 def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None, timeout: int = 600) -> subprocess.CompletedProcess:
     """``bench ARGS`` in a subprocess, as a user runs it."""
     full_env = {**os.environ, **(env or {})}

@@ -41,6 +41,7 @@ def test_every_method_is_described_and_the_description_is_no_constructor_argumen
     for name in registry.BUILTIN:
         d = method_description(name)
         assert d.group in GROUPS and d.order is not None, (name, d)
+        assert d.kind == registry.resolve(name).kind, (name, d)  # what bench list shows without importing it
         orders.setdefault(d.order, []).append(name)
         assert "describe" not in method_config(name, "paper")
     assert all(len(v) == 1 for v in orders.values()), orders

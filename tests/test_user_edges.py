@@ -4,7 +4,6 @@ non-zero, MLflow used the way its users expect."""
 from __future__ import annotations
 
 import json
-import shutil
 import warnings
 from pathlib import Path
 
@@ -12,33 +11,16 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import run_cli
+from conftest import installed_plugin, run_cli
 
-PLUGIN = Path(__file__).resolve().parent / "plugins" / "soft_match"
 TINY_DATA = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 8, val: 2, test: 6}",
              "+data_overrides.synthetic.num_points=16", "progress=false"]
-
-
-def _installed_plugin(tmp_path: Path) -> dict:
-    """The soft_match plugin as an installed distribution (package + dist-info with its
-    ``bench.methods`` entry point) on PYTHONPATH: what `pip install` leaves behind."""
-    site = tmp_path / "site"
-    pkg = site / "softmatch_pkg"
-    pkg.mkdir(parents=True)
-    shutil.copy(PLUGIN / "soft_match.py", pkg / "soft_match.py")
-    shutil.copy(PLUGIN / "soft_match.yaml", pkg / "soft_match.yaml")
-    (pkg / "__init__.py").write_text("")
-    info = site / "softmatch_pkg-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: softmatch-pkg\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[bench.methods]\nsoft_match = softmatch_pkg.soft_match:SoftMatch\n")
-    return {"PYTHONPATH": str(site)}
 
 
 # ----------------------------------------------------------------------------- 1. plugins bring their config
 @pytest.mark.slow
 def test_1_an_installed_plugin_runs_with_its_own_yaml(tmp_path):
-    env = _installed_plugin(tmp_path)
+    env = installed_plugin(tmp_path)
     listed = run_cli("list", "--json", env=env)
     assert listed.returncode == 0, listed.stderr
     row = next(r for r in json.loads(listed.stdout) if r["name"] == "soft_match")
@@ -176,11 +158,11 @@ def test_11_evaluation_progress_counts_pairs(tmp_path):
 # ----------------------------------------------------------------------------- 12: list
 @pytest.mark.slow  # make test-slow (CI); the default run stays under 5 minutes
 def test_12_list_shows_a_description_and_how_each_method_prepares():
-    r = run_cli("list", "--json")
+    r = run_cli("list", "--json", "--prepares")
     rows = {row["name"]: row for row in json.loads(r.stdout)}
     assert rows["naricp_p2pv1"]["description"].startswith("NAR-P2Pv1")
     assert rows["o3d_gicp"]["prepares"].startswith("clouds over 5000 points")
-    text = run_cli("list").stdout
+    text = run_cli("list", "--prepares").stdout
     assert "prepares:" in text and "NAR-GICP+" in text
 
 

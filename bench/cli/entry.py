@@ -1,5 +1,9 @@
-"""The parser and ``main``: a subcommand to its handler (``_HOOKS``: the subcommands that live in
-other modules); a user's mistake is one line and exit code 2.
+"""The parser and ``main``: a subcommand to its handler (``HANDLERS``; ``_HOOKS``: the subcommands that
+live in other modules); a user's mistake is one line and exit code 2.
+
+A handler's module is imported only when its subcommand runs, and a hook's parser only when the hook
+runs (``bench --help`` and the other subcommands see its one help line): ``bench list`` and
+``bench --help`` import no torch, hydra or mlflow.
 """
 from __future__ import annotations
 
@@ -9,11 +13,14 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from ..api import BenchError
-from .listing import cmd_list
-from .register import cmd_register
-from .report import cmd_report
-from .run import EXIT_USER, cmd_run
+from ..errors import EXIT_USER, BenchError
+
+#: subcommand -> its handler, ``"module:function"`` imported when the subcommand runs
+HANDLERS: dict[str, str] = {
+    "list": "bench.cli.listing:cmd_list",
+    "register": "bench.cli.register:cmd_register",
+    "report": "bench.cli.report:cmd_report",
+}
 
 
 def _err(msg: str) -> int:
@@ -21,13 +28,17 @@ def _err(msg: str) -> int:
     return EXIT_USER
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``bench`` parser; a hook's own arguments are added only where ``command`` is that hook (any other
+    command, or none, gets its help line)."""
     p = argparse.ArgumentParser(prog="bench", description="Benchmark NAR-*ICP against learned and classical registration.")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("run", help="run a suite: bench run [hydra overrides] (e.g. methods=[o3d_gicp] datasets=[synthetic])",
                    add_help=False)
-    lst = sub.add_parser("list", help="registered methods: name, kind, a one-line description, how each prepares clouds")
-    lst.add_argument("--json", action="store_true", help="one JSON list of {name, kind, prepares, description, target}")
+    lst = sub.add_parser("list", help="registered methods, one a line: name, kind and what it is")
+    lst.add_argument("--json", action="store_true", help="one JSON list of {name, kind, description, target}")
+    lst.add_argument("--prepares", action="store_true",
+                     help="also how each method prepares clouds (builds every method: a few seconds)")
     r = sub.add_parser("register", help="register SOURCE onto TARGET and print T_tgt_src")
     r.add_argument("source")
     r.add_argument("target")
@@ -53,7 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="rebuild the index section of DIR/README.md from the report.json of every report under DIR "
                           "(what, preset, commit), then stop")
     rep.add_argument("--mlflow-experiment", default="bench", help="the MLflow experiment holding the suites (default: bench)")
-    for module in _HOOKS.values():
+    for hook, (module, line) in _HOOKS.items():
+        if hook != command:
+            sub.add_parser(hook, help=line, add_help=False)
+            continue
         try:
             importlib.import_module(module).add_parser(sub)
         except ModuleNotFoundError as e:
@@ -62,24 +76,31 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-#: subcommands that live in other modules: command -> module with add_parser(sub) and run(args) -> int
-_HOOKS: dict[str, str] = {
-    "calibrate": "bench.calibrate",
-    "data": "bench.data.cli",
-    "sync": "bench.sync",
+#: subcommands that live in other modules: command -> (module with add_parser(sub) and run(args) -> int,
+#: the help line ``bench --help`` shows for it)
+_HOOKS: dict[str, tuple[str, str]] = {
+    "calibrate": ("bench.calibrate", "the teachers against the paper's Table I rows (experiment=calibration), then its report"),
+    "data": ("bench.data.cli", "build datasets from raw files (bench data kitti | stats)"),
+    "sync": ("bench.sync", "copy runs from the local fallback store to the tracking server once it is back"),
 }
+
+
+def _handler(command: str):
+    module, _, attr = HANDLERS[command].partition(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] == "run":
+            from .run import cmd_run
+
             return cmd_run(argv[1:])
-        args = build_parser().parse_args(argv)
-        handler = {"list": cmd_list, "register": cmd_register, "report": cmd_report}.get(args.command)
-        if handler is None:
-            return int(importlib.import_module(_HOOKS[args.command]).run(args))
-        return handler(args)
+        args = build_parser(argv[0] if argv else None).parse_args(argv)
+        if args.command in _HOOKS:
+            return int(importlib.import_module(_HOOKS[args.command][0]).run(args))
+        return _handler(args.command)(args)
     except BenchError as e:
         return _err(str(e))
     except FileNotFoundError as e:

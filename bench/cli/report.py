@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..api import BenchError
+from ..errors import BenchError
 
 
 def cmd_report(args: argparse.Namespace) -> int:

@@ -10,10 +10,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from ..api import BenchError
 from ..config import compose
-
-EXIT_USER = 2
+from ..errors import EXIT_USER, BenchError
 
 
 def _print_result(result: dict) -> None:

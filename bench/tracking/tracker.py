@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..api import BenchError
+from ..errors import BenchError
 from .client import _FallbackClient, _Open, _warn
 from .runs import CELL_TAG, SUITE_TAG, Cell, flatten
 from .stores import _unreachable

@@ -1,4 +1,5 @@
-# Nearest neighbour in shape-descriptor space (centroid distance + k nearest-neighbour distances), then one
-# Procrustes: a floor that learns nothing (what the NAR descriptor options give with no learning).
+# Each source point to the target point nearest in shape-descriptor space, then one Procrustes: a floor that learns nothing.
+# Descriptors: the centroid distance and the k nearest-neighbour distances (what the NAR descriptor options give
+# with no learning).
 describe: {group: floor, order: 30}
 k: 8

@@ -1,5 +1,6 @@
-# DGR (Choy et al. 2020), adapted to tens of points (bench/methods/dgr): point-based k-NN features in FCGF's
-# role (MinkowskiEngine unavailable), mutual matches (>= 10 or 10%), 6-D inlier net, weighted Procrustes + safeguard.
+# DGR (Choy et al. 2020), Deep Global Registration adapted to tens of points (bench/methods/dgr).
+# Point-based k-NN features in FCGF's role (MinkowskiEngine unavailable), mutual matches (>= 10 or 10%), 6-D inlier
+# net, weighted Procrustes + safeguard.
 describe: {label: DGR, group: learned, order: 430}
 hidden: 32                 # feature network width
 blocks: 2                  # residual k-NN blocks

@@ -1,4 +1,4 @@
-# DiffICP (the paper's own small one-shot baseline): see bench/methods/difficp/method.py.
+# DiffICP, the paper's one-pass differentiable ICP: MLP features, softmax matching, weighted SVD (bench/methods/difficp).
 describe: {label: DiffICP, group: learned, order: 420}
 hidden: 64               # MLP widths hidden / 2*hidden: the paper's 64 / 128
 k: 8                     # neighbours of the k-NN channels

@@ -1,5 +1,5 @@
-# GeoTransformer-lite (bench/methods/geotransformer_lite): GeoTransformer adapted to object centroids
-# as the paper's "Learned Baselines" says: every point a superpoint, direct point-to-point matching.
+# GeoTransformer adapted to object centroids as the paper's "Learned Baselines" says (bench/methods/geotransformer_lite).
+# Every point a superpoint, direct point-to-point matching.
 # Base keys = the paper preset's model; `presets.quick` shrinks it to a few CPU minutes.
 describe: {label: 'GeoTransformer (lite)', group: learned, order: 400}
 # model

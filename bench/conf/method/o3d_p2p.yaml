@@ -1,4 +1,4 @@
-# Open3D registration pipeline (legacy API), pair by pair from the identity.
+# Open3D's point-to-point ICP (its registration pipeline, legacy API), pair by pair from the identity.
 describe: {group: peer, order: 500}
 max_iterations: 30
 relative_fitness: 1.0e-6

@@ -1,5 +1,5 @@
-# Predator (Huang et al. 2021) adapted to tens of points (bench/methods/predator_lite): KPFCNN encoder without
-# subsampling, overlap-attention GNN (self, cross, self), overlap + saliency scores, circle + BCE losses with
+# Predator (Huang et al. 2021) adapted to tens of points (bench/methods/predator_lite).
+# KPFCNN encoder without subsampling, overlap-attention GNN (self, cross, self), overlap + saliency scores, circle + BCE losses with
 # closest-match labels; inference: overlap*saliency sampling, mutual descriptor matches, weighted Procrustes + IRLS
 # (in place of RANSAC).
 describe: {label: 'Predator (lite)', group: learned, order: 410}
