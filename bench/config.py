@@ -61,12 +61,31 @@ def compose(overrides: Sequence[str]) -> DictConfig:
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
+    from hydra.errors import MissingConfigException
+
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             return h_compose("config", overrides=list(overrides))
+    except MissingConfigException as e:  # preset=fast, experiment=algoritms: say what there is
+        raise BenchError(_no_such_option(e)) from None
     except Exception as e:  # hydra's override / composition errors
         raise BenchError(f"bad override: {str(e).splitlines()[0]}") from None
+
+
+def _no_such_option(e) -> str:
+    """The message of hydra's missing-option error: the override, the file it looked for, the close names and
+    every option of the group."""
+    import difflib
+
+    group, _, option = str(e.missing_cfg_file or "").rpartition("/")
+    options = sorted(e.options or [])
+    if not group or not options:
+        return f"bad override: {str(e).splitlines()[0]}"
+    close = difflib.get_close_matches(option, options, n=3, cutoff=0.5)
+    hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    return (f"{group}={option}: no such {group} (no file bench/conf/{group}/{option}.yaml).{hint} "
+            f"Valid {group} values: {', '.join(options)}")
 
 
 def experiment_tables(name: str) -> list[str]:
@@ -217,7 +236,8 @@ def _describe_file(path: Path, stamp: int) -> Description:
     if group and group not in GROUPS:
         raise BenchError(f"config {path}: {DESCRIBE}.group {group!r}: expected one of {', '.join(GROUPS)}")
     order = d.get("order")
-    return Description(str(d.get("label") or ""), group, None if order is None else float(order), str(d.get("extra") or ""))
+    return Description(str(d.get("label") or ""), group, None if order is None else float(order),
+                       str(d.get("extra") or ""))
 
 
 def described(group: str | None = None) -> list[str]:

@@ -99,8 +99,35 @@ METHODS = Registry("method", BUILTIN, lambda: _entry_points(), UnknownMethodErro
 
 
 @lru_cache(maxsize=1)
+def _entry_point_objects() -> dict[str, metadata.EntryPoint]:
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
 def _entry_points() -> dict[str, str]:
-    return {ep.name: ep.value for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return {name: ep.value for name, ep in _entry_point_objects().items()}
+
+
+def origin(name: str) -> dict[str, str]:
+    """Where a method that is not bench's own comes from (a plugin): ``module`` and ``target`` of its registry
+    entry, and the ``distribution`` and ``version`` installed that provides it (its entry point's, else the
+    one that installed its top-level package; '' where none is installed). Empty for bench's own methods."""
+    table = available()
+    if name not in table:
+        return {}
+    module = table[name].partition(":")[0]
+    if module == "bench" or module.startswith("bench."):
+        return {}
+    dist = getattr(_entry_point_objects().get(name), "dist", None) if name not in BUILTIN else None
+    if dist is not None:
+        dist_name, version = str(dist.metadata["Name"] or ""), str(dist.version or "")
+    else:
+        found = metadata.packages_distributions().get(module.split(".")[0]) or [""]
+        dist_name = found[0]
+        try:
+            version = metadata.version(dist_name) if dist_name else ""
+        except metadata.PackageNotFoundError:
+            version = ""
+    return {"module": module, "target": table[name], "distribution": dist_name, "version": version}
 
 
 def available() -> dict[str, str]:
@@ -122,13 +149,51 @@ def resolve(name: str) -> type[Method]:
     return cls
 
 
+class MethodConfigError(BenchError):
+    """A config that does not construct method ``name``; ``reason`` says what was wrong (the key and its
+    value where they can be told), without the method's name, for callers that add where the config came from."""
+
+    def __init__(self, name: str, reason: str):
+        super().__init__(f"method {name!r}: bad config: {reason}")
+        self.reason = reason
+
+
+#: what a constructor's simple annotations accept, and how a message names them
+_KINDS = {int: ("an integer", lambda v: isinstance(v, int) and not isinstance(v, bool)),
+          float: ("a number", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)),
+          bool: ("true or false", lambda v: isinstance(v, bool)),
+          str: ("a string", lambda v: isinstance(v, str))}
+
+
+def _wrong_keys(cls: type, cfg: Mapping[str, Any]) -> list[str]:
+    """``key: expected <kind>, got <value>`` for each key whose value its constructor's annotation (int, float,
+    bool, str, optionally None) does not accept; empty where none can be told."""
+    import typing
+
+    try:
+        hints = typing.get_type_hints(cls.__init__)
+    except Exception:  # noqa: BLE001 - annotations that do not evaluate: nothing can be told
+        return []
+    out = []
+    for key, value in cfg.items():
+        args = typing.get_args(hints.get(key)) or (hints.get(key),)
+        kinds = [a for a in args if a in _KINDS]
+        if not kinds or (value is None and type(None) in args) or any(_KINDS[k][1](value) for k in kinds):
+            continue
+        out.append(f"{key}: expected {' or '.join(_KINDS[k][0] for k in kinds)}"
+                   f"{' or null' if type(None) in args else ''}, got {value!r}")
+    return out
+
+
 def build(name: str, cfg: Mapping[str, Any]) -> Method:
     """Method ``name`` from its complete config ``cfg`` (what :func:`bench.config.method_config` gives;
-    :func:`bench.factory.create` reads it and calls this)."""
+    :func:`bench.factory.create` reads it and calls this). A config that does not construct it raises
+    :class:`MethodConfigError` naming the key where its annotation tells which."""
     cls = resolve(name)
     try:
         method = cls(**cfg)
     except (TypeError, ValueError) as e:
-        raise BenchError(f"method {name!r}: bad config: {e}") from None
+        wrong = _wrong_keys(cls, cfg)
+        raise MethodConfigError(name, "; ".join(wrong) if wrong else str(e)) from None
     method.name = name
     return method

@@ -35,6 +35,8 @@ class SuiteSchema:
     workdir: str = "."
     tracking_uri: Optional[str] = None
     progress: bool = True
+    #: render the suite's report at its end and attach it to the parent run (``report/``)
+    attach_report: bool = True
     method_overrides: dict = field(default_factory=dict)
     data_overrides: dict = field(default_factory=dict)
     #: methods that are another method with some settings changed (the ablation rows):

@@ -14,6 +14,8 @@ import pytest
 # Suites in tests train their own models: whether a checkout is a clean commit (CI) or not (a working tree)
 # must not change what a test sees. Sharing is tested where it is asked for (share_models=always).
 os.environ.setdefault("BENCH_SHARE_MODELS", "never")
+# Rendering each suite's report onto its run costs seconds a suite; tests/test_tracking_panels.py asks for it.
+os.environ.setdefault("BENCH_ATTACH_REPORT", "false")
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"

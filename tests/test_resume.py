@@ -72,8 +72,17 @@ def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch)
     assert len(cells["identity|synthetic"]) == 1  # finished before the interrupt: not redone
     killed = [r for r in cells["slow_identity|synthetic"] if r.info.status == "KILLED"]
     assert len(killed) == 1 and killed[0].data.tags.get("bench.superseded") == "true"
+    assert killed[0].data.tags["bench.error"].startswith("killed by Ctrl-C")  # a KILLED cell says why
     for key, runs in cells.items():
         assert len(_live(runs)) == 1, key
+
+
+def test_a_killed_run_says_which_signal():
+    from bench.runner.log import killed_reason
+
+    assert killed_reason(KeyboardInterrupt("signal 15")).startswith("killed by signal 15 (SIGTERM) while it ran")
+    assert killed_reason(KeyboardInterrupt()).startswith("killed by Ctrl-C")
+    assert "resume" in killed_reason(KeyboardInterrupt())
 
 
 def test_resume_of_unknown_suite_is_a_clear_error(tmp_path, monkeypatch):
@@ -150,8 +159,10 @@ def test_sigkill_in_training_and_sigterm_in_evaluation_then_resume(tmp_path):
     live_toy = _live(toy_runs)[0]
     assert live_toy.data.metrics["fit/resumed_from_step"] == 15.0  # continued from the checkpoint
     assert live_toy.data.metrics["fit/steps"] == 30.0
+    assert "SIGKILL" in next(r for r in toy_runs if r.info.status == "KILLED").data.tags["bench.error"]
     slow_runs = cells["slow_identity|synthetic"]
     assert sorted(r.info.status for r in slow_runs) == ["FINISHED", "KILLED"]
+    assert "(SIGTERM)" in next(r for r in slow_runs if r.info.status == "KILLED").data.tags["bench.error"]
     for key, runs in cells.items():
         assert len(_live(runs)) == 1, key
     from mlflow.tracking import MlflowClient

@@ -177,7 +177,9 @@ def test_14_to_18_runs_tell_themselves_apart_and_fill_mlflows_panels(tmp_path):
     out = run(cfg)
     tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
     suite = tr.get_suite(out["suite_run_id"])
-    assert suite.info.run_name == "peers: identity,o3d_p2p,constant_motion on synthetic, seed 0"  # 14
+    # 14; issue 29 item 10: the suite's own id in its name, so a second suite of the same config is told apart
+    name = "peers: identity,o3d_p2p,constant_motion on synthetic, seed 0"
+    assert suite.info.run_name == f"{name} ({suite.info.run_id[:8]})"
     summary = json.loads(Path(tr.client.download_artifacts(suite.info.run_id, "summary.json", str(tmp_path))).read_text())
     assert {"method", "dataset", "gt/rte_m"} <= set(summary["columns"]) and len(summary["data"]) == 3
     render(default_uri(tmp_path), out["suite_run_id"], tmp_path / "rep")

@@ -32,6 +32,9 @@ workdir: .
 # MLflow tracking URI; null: $MLFLOW_TRACKING_URI if set, else sqlite:///<workdir>/mlflow.db
 tracking_uri: null
 progress: true
+# at the suite's end, render its report (bench report's page) and attach it to the suite's MLflow run (report/);
+# false skips it (a few seconds); $BENCH_ATTACH_REPORT sets the default (the tests set false)
+attach_report: ${oc.decode:${oc.env:BENCH_ATTACH_REPORT,true}}
 # per-method / per-dataset config overrides: +method_overrides.o3d_gicp.max_iterations=50
 method_overrides: {}
 data_overrides: {}

@@ -19,7 +19,7 @@ from ..data import PairSet, Splits
 from ..tracking import finite
 from . import models
 from .evaluate import cell_metrics, evaluate, pair_table
-from .log import cell_seed, log, seed_everything
+from .log import cell_seed, killed_reason, log, seed_everything
 from .plan import MethodSpec
 
 
@@ -90,7 +90,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                                  "bench.dataset": vname,
                                  "bench.method_kind": spec.cls.kind,
                                  "bench.train_dataset": train_name if learned else "",
-                                 "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
+                                 "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower(),
+                                 **plugin_tags(spec)},
                                 params)
     try:
         why = getattr(spec.cls, "unavailable", lambda: "")()  # an optional extra that is not installed
@@ -134,7 +135,9 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                                   "bench.failed_pairs": str(int((~ev.ok_mask).sum()))})
         tracker.end(run_id, "FINISHED")
         return True, finite(metrics)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        log(f"{key} KILLED: {killed_reason(e)}")
+        tracker.set_tags(run_id, {"bench.error": killed_reason(e)})
         tracker.end(run_id, "KILLED")
         raise
     except Exception as e:  # noqa: BLE001 - a crashing method never stops the suite
@@ -189,6 +192,19 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
                                  {"method_cfg": spec.cfg})
     if model_id:
         tracker.set_tags(run_id, {"bench.model_id": model_id})
+
+
+def plugin_tags(spec: MethodSpec) -> dict[str, str]:
+    """``bench.plugin.*``: the distribution, version, module and file of a method another package provides
+    (empty for bench's own)."""
+    found = registry.origin(spec.base)
+    if not found:
+        return {}
+    try:
+        found["file"] = inspect.getfile(spec.cls)
+    except TypeError:  # a class without a source file
+        pass
+    return {f"bench.plugin.{k}": v for k, v in found.items()}
 
 
 def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: bool, test: bool = True) -> None:

@@ -19,6 +19,22 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def killed_reason(e: KeyboardInterrupt) -> str:
+    """Why a run was KILLED (its ``bench.error`` tag): the signal the suite's handler turned into ``e``
+    (``signal 15``: SIGTERM, a cluster pre-emption or ``kill``), else Ctrl-C."""
+    import signal
+
+    what = str(e)
+    if what.startswith("signal "):
+        try:
+            what = f"{what} ({signal.Signals(int(what.split()[1])).name})"
+        except (ValueError, IndexError):
+            pass
+    else:
+        what = "Ctrl-C (KeyboardInterrupt)"
+    return f"killed by {what} while it ran; `bench run resume=<suite_run_id>` redoes it"
+
+
 def cell_seed(seed: int, key: str) -> int:
     """A per-cell seed independent of the order cells run in (so resumes match)."""
     h = int(hashlib.sha256(key.encode()).hexdigest()[:8], 16)

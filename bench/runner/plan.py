@@ -111,11 +111,17 @@ def as_dict(cfg: Any) -> dict[str, Any]:
 
 def check_method_config(name: str, cls: type, kwargs: Mapping[str, Any], where: str | None = None) -> None:
     """The config must bind to the constructor and construct (no model is built yet)."""
+    where = where or f"bench/conf/method/{name}.yaml"
+    params = inspect.signature(cls).parameters
+    unknown = sorted(set(kwargs) - set(params))
+    if unknown and not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        raise BenchError(f"method {name!r}: bad config in {where} or overrides: unknown key(s) {', '.join(unknown)}; "
+                         f"known: {', '.join(params)}")
     try:
-        inspect.signature(cls).bind(**kwargs)
         registry.build(name, kwargs)
     except (TypeError, BenchError) as e:
-        raise BenchError(f"method {name!r}: bad config in {where or f'method/{name}.yaml'} or overrides: {e}") from None
+        reason = e.reason if isinstance(e, registry.MethodConfigError) else str(e)  # said once, with where it came from
+        raise BenchError(f"method {name!r}: bad config in {where} or overrides: {reason}") from None
 
 
 def check_model_of(methods: list[MethodSpec]) -> None:

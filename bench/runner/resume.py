@@ -51,11 +51,14 @@ class ResumeState:
             else:  # killed (running when the suite died), or failed: redone, the old run superseded
                 state.redo[key] = [c.run_id for c in runs]
         tracker.reopen_suite(suite_id)
+        tracker.set_tags(suite_id, {"bench.error": ""})  # why it was killed no longer holds: it runs again
         log(f"resuming suite {suite_id}: {len(state.done)} finished cell(s) kept, {len(state.redo)} to redo")
         return state
 
     def supersede(self, tracker, key: str) -> None:
         for old in self.redo.get(key, []):
             tracker.set_tags(old, {"bench.superseded": "true"})
-            if tracker.status(old) == "RUNNING":
+            if tracker.status(old) == "RUNNING":  # its process died without a word (SIGKILL, a crash, a lost machine)
+                tracker.set_tags(old, {"bench.error": "killed: the suite's process ended while this cell ran (SIGKILL, "
+                                                      "a crash or a lost machine); redone by the resume"})
                 tracker.end(old, "KILLED")

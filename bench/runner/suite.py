@@ -2,15 +2,16 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any, Mapping
 
 from .. import metrics as M
 from ..api import BenchError
 from ..schema import validate
-from ..tracking import Tracker, provenance, resolve_uri
+from ..tracking import Tracker, finite, is_remote, provenance, resolve_uri, ui_url
 from .cell import Suite, run_cell
-from .log import log, seed_everything
+from .log import killed_reason, log, seed_everything
 from .plan import as_dict, plan
 from .resume import ResumeState, open_resumed
 
@@ -97,8 +98,9 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
                 state.supersede(tracker, key)
                 _, row = run_cell(suite, spec, vname, splits, the_plan.training_for(vname, spec))
                 results.setdefault(spec.name, {})[vname] = row
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         status = "KILLED"
+        tracker.set_tags(suite_id, {"bench.error": killed_reason(e)})
         raise
     except BaseException:
         status = "FAILED"
@@ -111,11 +113,16 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         if results:
             _log_summary(tracker, suite_id, results)
         tracker.end(suite_id, status)
+        if status == "FINISHED" and results and cfg.get("attach_report", True):
+            _attach_report(tracker, suite_id, cfg)
         if tracker.notice():
             log(tracker.notice())
     hint = "bench report" if workdir.resolve() == Path.cwd().resolve() else f"bench report --workdir {workdir}"
     total = sum(len(per) for per in results.values())
     log(f"suite {suite_id} finished; store: {tracker.uri}; `{hint}` renders its tables into {workdir / 'reports'}")
+    serve = "" if is_remote(tracker.uri) else f"`mlflow ui --backend-store-uri {tracker.uri}`, then "
+    log(f"MLflow: {serve}{ui_url(tracker.uri, tracker.experiment_id, suite_id)} (the suite's run, its cells nested "
+        "under it in the runs table)")
     if failed_keys:
         log(f"suite {suite_id}: {len(failed_keys)} of {total} cell(s) FAILED: {', '.join(failed_keys)} "
             f"(errors in each cell's error.txt and in the JSON below)")
@@ -139,12 +146,46 @@ def suite_name(cfg: Mapping[str, Any], methods: list[str], datasets: list[str]) 
     return f"{cfg.get('name') or 'suite'}: {few(methods, 'methods')} on {few(datasets, 'datasets')}, seed {cfg['seed']}"
 
 
+def summary_metric(metric: str, method: str, dataset: str) -> str:
+    """The parent run's name for one cell's summary metric: ``<metric>/<method>/<dataset>``
+    (``gt/rte_m/o3d_p2p/street_sim_at_11.3``: MLflow's names take no ``@``, and nothing else outside
+    letters, digits, ``_ - . / :`` and spaces)."""
+    return re.sub(r"[^\w\-./: ]", "_", f"{metric}/{method}/{dataset}".replace("@", "_at_"))
+
+
 def _log_summary(tracker, suite_id: str, results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> None:
+    """The suite's results on its parent run: the table ``summary.json`` and one metric per summary column,
+    method and dataset (:func:`summary_metric`), so MLflow's runs table and charts compare suites."""
     import pandas as pd
 
     rows = [{"method": m, "dataset": d, "status": "FAILED" if "error" in row else "FINISHED",
              **{k: row.get(k) for k in SUMMARY}} for m, per in results.items() for d, row in per.items()]
+    metrics = {summary_metric(k, m, d): row[k] for m, per in results.items() for d, row in per.items()
+               for k in SUMMARY if "error" not in row and isinstance(row.get(k), (int, float))}
     try:
         tracker.log_mlflow_table(suite_id, pd.DataFrame(rows), "summary.json")
+        tracker.log_metrics(suite_id, finite(metrics))
     except Exception as e:  # noqa: BLE001 - a summary is a convenience, never a reason to lose the suite
-        log(f"warning: could not log the suite summary table ({type(e).__name__}: {e})")
+        log(f"warning: could not log the suite summary ({type(e).__name__}: {e})")
+
+
+def _attach_report(tracker, suite_id: str, cfg: Mapping[str, Any]) -> None:
+    """The suite's rendered report (bench.report's page, rendered into a temporary folder) attached to its
+    parent run as ``report/`` (``attach_report: false`` skips it: a few seconds). A failure is a warning:
+    the suite's results are logged whatever happens here."""
+    import tempfile
+    import time
+
+    if tracker.fell_back:
+        log("the suite went to the fallback store: `bench report` attaches its report once `bench sync` copied it")
+        return
+    t0 = time.perf_counter()
+    try:
+        from ..report import render
+
+        with tempfile.TemporaryDirectory(prefix="bench-report-") as out:
+            render(uri=tracker.uri, suite=suite_id, out_dir=out, experiment=tracker.experiment_name)
+        log(f"suite {suite_id}: its report is attached to its run (report/index.html; {time.perf_counter() - t0:.1f} s)")
+    except Exception as e:  # noqa: BLE001 - the report is a convenience, never a reason to lose the suite
+        log(f"warning: could not render the suite's report for its run ({type(e).__name__}: {str(e)[:300]}); "
+            f"`bench report --suite {suite_id}` renders it")

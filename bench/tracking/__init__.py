@@ -9,6 +9,7 @@ Layout: what a run records beside its results (params, identity, provenance) :mo
 store addresses, the fallback store and error triage :mod:`.stores`; the fault-tolerant
 client :mod:`.client`; the :class:`Tracker` of suites and cells :mod:`.tracker`.
 """
+from .client import KIND, KIND_TAG, ui_url
 from .runs import CELL_TAG, NOT_IDENTITY, PARAM_MAX, SUITE_TAG, Cell, finite, flatten, identity, provenance
 from .stores import (
     ORIGIN_RUN_TAG,
@@ -25,7 +26,7 @@ from .stores import (
 from .tracker import Tracker
 
 __all__ = [
-    "CELL_TAG", "NOT_IDENTITY", "ORIGIN_RUN_TAG", "ORIGIN_URI_TAG", "PARAM_MAX", "SUITE_TAG", "SYNCED_FROM_TAG",
-    "SYNCED_TO_TAG", "Cell", "Tracker", "default_uri", "fallback_dir", "fallback_uri", "finite", "flatten", "identity",
-    "is_remote", "provenance", "resolve_uri", "server_alive",
+    "CELL_TAG", "KIND", "KIND_TAG", "NOT_IDENTITY", "ORIGIN_RUN_TAG", "ORIGIN_URI_TAG", "PARAM_MAX", "SUITE_TAG",
+    "SYNCED_FROM_TAG", "SYNCED_TO_TAG", "Cell", "Tracker", "default_uri", "fallback_dir", "fallback_uri", "finite",
+    "flatten", "identity", "is_remote", "provenance", "resolve_uri", "server_alive", "ui_url",
 ]

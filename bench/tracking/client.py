@@ -26,6 +26,23 @@ from .stores import (
 )
 
 
+#: the experiment tag MLflow 3's UI reads (and writes, from its experiment-type selector) for what an experiment
+#: is: "custom_model_development" ("Machine learning") opens the runs table where the UI goes by the tag; the
+#: default, "genai_development", opens the GenAI overview. MLflow 3.18's UI goes by its sidebar switch
+#: (GenAI / Model training, remembered by the browser) or the link's ``workflowType`` (:func:`ui_url`) instead.
+KIND_TAG = "mlflow.experimentKind"
+KIND = "custom_model_development"
+
+
+def ui_url(uri: str, experiment_id: str, run_id: str | None = None) -> str:
+    """The MLflow UI's page of an experiment's runs table (or of one run), with ``workflowType=machine_learning``
+    so that MLflow 3's UI opens it in its "Model training" view, not the GenAI start page. A local store is
+    served by ``mlflow ui`` on its default address."""
+    base = uri.rstrip("/") if uri.startswith(("http://", "https://")) else "http://127.0.0.1:5000"
+    page = f"runs/{run_id}" if run_id else "runs"
+    return f"{base}/#/experiments/{experiment_id}/{page}?workflowType=machine_learning"
+
+
 @dataclass
 class _Open:
     """What has been logged to a run that is still open: replayed into the fallback
@@ -78,11 +95,12 @@ class _FallbackClient:
             try:
                 exp = self.client.get_experiment_by_name(name)
                 if exp is not None:
+                    self._mark_kind(exp)
                     return exp.experiment_id
                 location = None
                 if uri.startswith("sqlite:") or uri.startswith("file:") or "://" not in uri:
                     location = artifacts.resolve().as_uri()
-                return self.client.create_experiment(name, artifact_location=location)
+                return self.client.create_experiment(name, artifact_location=location, tags={KIND_TAG: KIND})
             except Exception as e:  # created concurrently by another suite, or locked
                 exp = None
                 try:
@@ -95,6 +113,16 @@ class _FallbackClient:
                     raise
                 time.sleep(0.2 * 2**attempt)
         raise AssertionError("unreachable")
+
+    def _mark_kind(self, exp) -> None:
+        """An experiment made before bench marked its kind (or by another tool) is marked now; a kind someone
+        chose in the UI is kept. A store that refuses the tag (read-only) is only read."""
+        if KIND_TAG in (exp.tags or {}):
+            return
+        try:
+            self.client.set_experiment_tag(exp.experiment_id, KIND_TAG, KIND)
+        except Exception:  # noqa: BLE001 - the landing page is a convenience
+            pass
 
     @property
     def fell_back(self) -> bool:

@@ -30,7 +30,12 @@ class Tracker(_FallbackClient):
 
     # ---------------------------------------------------------------- suites
     def start_suite(self, name: str, tags: Mapping[str, str], params: Mapping[str, Any]) -> str:
+        """A suite's parent run, named ``<name> (<the first 8 characters of its run id>)``: two suites of the
+        same config (a rerun, another checkout) never share a name in MLflow's run list."""
         run_id = self._create(name, {**tags, SUITE_TAG: "suite"}, None)
+        unique = f"{name} ({run_id[:8]})"
+        self._do(lambda rid: self.client.update_run(rid, name=unique), run_id)
+        self._open[run_id].name = unique
         self.log_params(run_id, params)
         return run_id
 
@@ -184,8 +189,13 @@ class Tracker(_FallbackClient):
         self.client.log_inputs(rid, [DatasetInput(ds, tags=[InputTag("mlflow.data.context", context)])])
 
     def _op_model(self, rid: str, name: str, local: str, tags: dict, params: dict) -> str:
+        from mlflow.entities import LoggedModelOutput
+
         model = self.client.create_logged_model(self.experiment_id, name=name, source_run_id=rid, tags=tags,
                                                 params=params, model_type="bench")
         self.client.log_model_artifact(model.model_id, local)
         self.client.finalize_logged_model(model.model_id, "READY")
+        # the run's outputs name the model, as mlflow.<flavor>.log_model does (Model.log): the run page's
+        # "Logged models" lists it (source_run_id alone leaves that panel empty)
+        self.client.log_outputs(rid, [LoggedModelOutput(model.model_id, step=0)])
         return model.model_id
