@@ -157,6 +157,29 @@ def test_user_mistakes_write_nothing(tmp_path):
     assert not (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.parametrize("override, message", [
+    ("preset=fast", "preset=fast: no such preset (no file bench/conf/preset/fast.yaml). Valid preset values: paper, quick"),
+    ("experiment=algoritms", "Did you mean 'algorithms'?"),
+])
+def test_an_unknown_option_lists_the_valid_ones(override, message):
+    with pytest.raises(BenchError) as e:
+        compose([override])
+    assert message in str(e.value)
+
+
+@pytest.mark.parametrize("key, value, reason", [
+    ("max_iterations", "abc", "max_iterations: expected an integer, got 'abc'"),
+    ("max_correspondence_distance", "far", "max_correspondence_distance: expected a number or null, got 'far'"),
+    ("nope", "1", "unknown key(s) nope; known: max_iterations, tolerance"),
+])
+def test_a_bad_method_value_is_said_once_with_its_key(tmp_path, key, value, reason):
+    with pytest.raises(BenchError) as e:
+        run(_cfg(tmp_path, "methods=[p2p_icp]", f"+method_overrides.p2p_icp.{key}={value}"))
+    msg = str(e.value)
+    assert msg.startswith("method 'p2p_icp': bad config in bench/conf/method/p2p_icp.yaml or overrides: ")
+    assert msg.count("method 'p2p_icp'") == 1 and msg.count("bad config") == 1 and reason in msg
+
+
 def test_resume_skips_finished_cells(tmp_path):
     first = run(_cfg(tmp_path, "methods=[identity,o3d_p2p]"))
     tr = Tracker(default_uri(tmp_path), "bench", tmp_path)
