@@ -273,12 +273,16 @@ def first_sentence(text: str) -> str:
 
 
 def summary(path: Path) -> str:
-    """What a config file is: the first sentence of its leading comment block (``# @package`` lines skipped),
-    '' where it opens with no comment. Read as text: nothing is composed or imported."""
+    """What a config file is: the first sentence of the first paragraph of its leading comment block
+    (``# @package`` lines skipped; a paragraph ends at an empty ``#`` line or an indented one, a command shown
+    as an example; a colon that introduced it ends the sentence), '' where the file opens with no comment.
+    Read as text: nothing is composed or imported."""
     lines = []
     for line in Path(path).read_text().splitlines():
-        if not line.startswith("#"):
+        if line.startswith("# @package"):
+            continue
+        if not line.startswith("#") or not line.strip("# ") or line.startswith("#  "):
             break
-        if not line.startswith("# @package"):
-            lines.append(line.lstrip("#").strip())
-    return first_sentence(" ".join(lines))
+        lines.append(line.lstrip("#").strip())
+    text = " ".join(lines).strip()
+    return first_sentence(text[:-1] + "." if text.endswith(":") else text)

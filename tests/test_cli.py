@@ -141,3 +141,21 @@ def test_trained_cell_model_registers_from_the_cli_as_in_the_suite(tmp_path):
     assert t_err == pytest.approx(pairs["gt/rte_m"].iloc[0], abs=1e-3)
     r = run_cli("register", str(tmp_path / "s.npy"), str(tmp_path / "t.npy"), "--method", m)
     assert r.returncode == 2 and "--checkpoint" in r.stderr
+
+
+def test_run_help_puts_the_projects_own_page_before_hydras(tmp_path):
+    r = run_cli("run", "--help", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    text = r.stdout
+    assert text.startswith("bench run [KEY=VALUE ...]: one suite")
+    five = text.index("== Five commands to start with ==")
+    for command in ("bench run  ", "bench run experiment=algorithms", "bench report", "bench list", "bench register"):
+        assert command in text[five:text.index("== What a suite")], command
+    experiments = text.index("== Experiments (experiment=NAME) ==")
+    hydra = text.index("== Hydra's page ==")
+    assert five < experiments < hydra
+    own = text[experiments:hydra]
+    assert "  algorithms " in own and "Paper Tables I, III, VI, VII" in own and "naricp_claim" in own
+    assert "preset: paper, quick" in text[hydra:] and "methods:" in text[hydra:]  # hydra's groups and config
+    assert "${" not in text[:hydra] and "$APP_CONFIG_GROUPS" not in text  # every placeholder filled in
+    assert not (tmp_path / "mlflow.db").exists()

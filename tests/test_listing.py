@@ -70,6 +70,10 @@ def test_summary_skips_the_package_line(tmp_path):
     assert summary(p) == "What it is: a study of two lines."
     p.write_text("name: x\n")
     assert summary(p) == ""
+    p.write_text("# Every table, one command (tables.py):\n#   bench run experiment=paper  # quick\n# More.\n")
+    assert summary(p) == "Every table, one command (tables.py)."  # an example command ends the paragraph
+    p.write_text("# Robustness against the noise std\n#\n# Then more\n")
+    assert summary(p) == "Robustness against the noise std."
 
 
 def test_a_missing_extra_is_said_with_its_install_command(monkeypatch):

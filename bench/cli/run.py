@@ -74,10 +74,39 @@ def _exit_code(result: dict) -> int:
     return 1 if cells and all("error" in row for row in cells) else 0
 
 
+def experiments_help() -> str:
+    """``bench run --help``'s experiments: the paper's tables (``experiment=paper`` runs them all), each with what it
+    is (the first sentence of its file's comment), then the names of the other studies."""
+    import textwrap
+
+    from ..config import _yaml, conf_dir, summary
+
+    folder = conf_dir() / "experiment"
+    tables = [e if isinstance(e, str) else e["experiment"] for e in _yaml(folder / "paper.yaml").get("tables") or []]
+    tables = ["paper", *dict.fromkeys(tables)]
+    width = max(len(t) for t in tables) + 4
+    lines = []
+    for t in tables:
+        lines += textwrap.wrap(summary(folder / f"{t}.yaml"), 116, initial_indent=f"  {t:{width - 2}s}",
+                               subsequent_indent=" " * width)
+    others = sorted(p.stem for p in folder.glob("*.yaml") if p.stem not in tables)
+    lines += ["", "  More studies (what each is: the comment at the top of bench/conf/experiment/NAME.yaml):"]
+    lines += textwrap.wrap(", ".join(others), 116, initial_indent="    ", subsequent_indent="    ")
+    return "\n".join(lines)
+
+
+def _hydra(argv: list[str]) -> None:
+    """Hydra's own entry point on ``argv`` (with the resolver bench's help page uses)."""
+    from omegaconf import OmegaConf
+
+    OmegaConf.register_new_resolver("bench_experiments", experiments_help, replace=True)
+    sys.argv = ["bench", *argv]
+    _hydra_task()
+
+
 def cmd_run(args: list[str]) -> int:
     if any(a.split("=", 1)[0] in HYDRA_FLAGS for a in args):  # hydra's own flags, through hydra's own entry point
-        sys.argv = ["bench", *args]
-        _hydra_task()
+        _hydra(args)
         return 0
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
@@ -103,6 +132,5 @@ def cmd_run(args: list[str]) -> int:
 
     sweep = uuid.uuid4().hex[:12]
     print(f"bench: sweep {sweep}: every suite of this multirun is tagged bench.sweep={sweep}", file=sys.stderr)
-    sys.argv = ["bench", "-m", *overrides, f"+sweep_id={sweep}"]
-    _hydra_task()
+    _hydra(["-m", *overrides, f"+sweep_id={sweep}"])
     return 0

@@ -55,6 +55,46 @@ table_overrides: {}
 jobs: 1
 
 hydra:
+  # `bench run --help`: the project's own page first, then hydra's ($APP_CONFIG_GROUPS, $CONFIG: hydra fills
+  # them in; ${bench_experiments:} is bench run's list of experiments with what each is)
+  help:
+    app_name: bench run
+    template: |-
+      bench run [KEY=VALUE ...]: one suite, every method on every dataset, logged to MLflow (one parent run,
+      one child run per method and dataset); `bench run -m KEY=A,B ...` runs a sweep of suites.
+
+      == Five commands to start with ==
+        bench run                              the quick suite: the floors, the Open3D peers and our teachers
+                                               on synthetic and street_sim (minutes on a CPU)
+        bench run experiment=algorithms        one paper table (the experiments below; preset=paper: the
+                                               paper's sizes, a GPU job)
+        bench report                           the last suite's tables and figures, into reports/ (index.html)
+        bench list                             the registered methods (names for methods=[...])
+        bench register src.ply tgt.ply --method o3d_gicp   your own scans: prints T_tgt_src
+
+      == What a suite is made of (KEY=VALUE) ==
+        experiment=NAME        a study or paper table, bench/conf/experiment/NAME.yaml (listed below)
+        preset=quick|paper     the sizes: quick (a CPU, the default) or the paper's
+        methods=[a,b]          registry names (bench list); each has bench/conf/method/<name>.yaml
+        datasets=[a,b]         synthetic, street_sim (simulated), kitti_objects (with kitti_root=PATH);
+                               each has bench/conf/data/<name>.yaml
+        seed=N  workdir=DIR  device=cpu|cuda  resume=last  attach_report=false  tracking_uri=URI
+        +method_overrides.<method>.<key>=VALUE    one method's setting, e.g. +method_overrides.o3d_gicp.max_iterations=50
+        +data_overrides.<dataset>.<key>=VALUE     one dataset's, e.g. +data_overrides.synthetic.num_points=128
+
+      == Experiments (experiment=NAME) ==
+      ${bench_experiments:}
+
+      == Hydra's page ==
+      Config groups (group=option; bands, base, calibration, method and protocol are files the experiments
+      include, not choices of their own):
+
+      $APP_CONFIG_GROUPS
+
+      The composed config (override anything: key=value):
+
+      $CONFIG
+      Powered by Hydra (https://hydra.cc); `bench run --hydra-help` shows hydra's own flags.
   # hydra's own log lines go to stderr: stdout holds the JSON result lines only
   hydra_logging:
     handlers:
