@@ -73,6 +73,12 @@ def test_a_suite_fills_the_panels_of_its_runs(tmp_path, plugin, capsys):
     model_id = learned.data.tags["bench.model_id"]
     assert [o.model_id for o in learned.outputs.model_outputs] == [model_id]
     assert c.get_logged_model(model_id).source_run_id == learned.info.run_id
+    # 9: model.pt says what its training clouds were (bench register gives a user's clouds the same)
+    from bench.checkpoint import load_checkpoint
+
+    saved = load_checkpoint(c.download_artifacts(learned.info.run_id, "model.pt", str(tmp_path)))
+    assert saved["trained_on"]["dataset"] == "synthetic" and saved["trained_on"]["clouds"] == "points"
+    assert saved["trained_on"]["nodes"] == 16
     # 16: the plugin's cell names its distribution, version, module and file; bench's own cells name none
     tags = cells["still|synthetic"].data.tags
     assert tags["bench.plugin.distribution"] == "tinyplug-dist" and tags["bench.plugin.version"] == "0.3"

@@ -26,7 +26,7 @@ def cmd_register(args: argparse.Namespace) -> int:
     cls = registry.resolve(args.method)
     T_init = read_init(args.init) if args.init else None
     cfg = method_config(args.method, args.preset, parse_settings(args.set or []))
-    state = None
+    state = trained_on = None
     if args.checkpoint:
         if not issubclass(cls, Trainable):
             raise BenchError(f"--checkpoint: method {args.method!r} is not trainable")
@@ -37,6 +37,7 @@ def cmd_register(args: argparse.Namespace) -> int:
             if state.get("bench_method") != args.method:
                 raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
                                  f"not {args.method!r}")
+            trained_on = state.get("trained_on")
             cfg, state = {**dict(state["method_cfg"]), **parse_settings(args.set or [])}, state["state"]
     elif issubclass(cls, Trainable):
         raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
@@ -44,12 +45,17 @@ def cmd_register(args: argparse.Namespace) -> int:
     method = registry.build(args.method, cfg)
     if state is not None:
         method.load_state_dict(state)
+    names = (os.path.basename(args.source), os.path.basename(args.target))
+    if issubclass(cls, Trainable):  # as its training clouds were: object centroids or as many points, said here
+        batch = _as_trained(args, trained_on, src, tgt, bool(cfg.get("use_features", False)), names)
+    else:
+        batch = PairBatch(src=torch.as_tensor(src, dtype=torch.float64)[None],
+                          tgt=torch.as_tensor(tgt, dtype=torch.float64)[None], ids=names[:1])
     if T_init is not None:  # start from the guess: register the moved source, then compose
-        src = src @ T_init[:3, :3].T + T_init[:3, 3]
-    dtype = torch.float32 if issubclass(cls, Trainable) else torch.float64  # models run in float32
-    batch = PairBatch(src=torch.as_tensor(src, dtype=dtype)[None],
-                      tgt=torch.as_tensor(tgt, dtype=dtype)[None], ids=(os.path.basename(args.source),))
-    print(f"bench: registering {len(src):,} onto {len(tgt):,} points with {args.method} "
+        T = torch.as_tensor(T_init, dtype=batch.src.dtype)
+        batch = batch.replace(src=batch.src @ T[:3, :3].T + T[:3, 3])
+    print(f"bench: registering {batch.src.shape[1]:,} onto {batch.tgt.shape[1]:,} "
+          f"{'nodes' if issubclass(cls, Trainable) else 'points'} with {args.method} "
           f"(prepares: {method.prepares})...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     reg = method.register(batch)
@@ -65,6 +71,45 @@ def cmd_register(args: argparse.Namespace) -> int:
         print(f"T_tgt_src ({args.method}, {seconds:.3f} s):")
         print(np.array2string(T, precision=6, suppress_small=True))
     return 0
+
+
+def _as_trained(args: argparse.Namespace, trained_on, src, tgt, features: bool, names: tuple[str, str]) -> PairBatch:
+    """The pair as a learned model's training clouds were (:mod:`bench.data.model_inputs`), said on stderr. A
+    model.pt that records no training data (saved before it was recorded) gets clouds as given, and no scan."""
+    import numpy as np
+    import torch
+
+    from ..data.model_inputs import SCAN_ABOVE, describe, prepare
+
+    def say(msg: str) -> None:
+        print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+    if not trained_on:
+        big = max(len(src), len(tgt))
+        if big > SCAN_ABOVE:
+            raise BenchError(f"--checkpoint {args.checkpoint}: it records no training data (a model.pt saved before "
+                             f"bench recorded it), and the clouds hold {len(src):,} and {len(tgt):,} points; a learned "
+                             "model trained on tens of nodes is not given a scan: train it again with `bench run` (its "
+                             f"model.pt then says what it was trained on), or pass clouds of at most {SCAN_ABOVE:,} "
+                             "points (e.g. object centroids)")
+        say(f"--checkpoint {args.checkpoint} records no training data: the clouds are given as they are "
+            f"({len(src):,} and {len(tgt):,} points)")
+        return PairBatch(src=torch.as_tensor(src, dtype=torch.float32)[None],
+                         tgt=torch.as_tensor(tgt, dtype=torch.float32)[None], ids=names[:1])
+    say(f"{args.method} was trained on {describe(trained_on)}; each cloud is given to it the same way:")
+    ready = []
+    for name, cloud in zip(names, (src, tgt)):
+        p = prepare(trained_on, cloud, name, features)
+        say(f"  {name}: {p.said}")
+        ready.append(p)
+    s, t = ready
+
+    def stack(a) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a))[None]
+
+    return PairBatch(src=stack(s.points).float(), tgt=stack(t.points).float(), src_mask=stack(s.mask),
+                     tgt_mask=stack(t.mask), src_feat=None if s.feat is None else stack(s.feat).float(),
+                     tgt_feat=None if t.feat is None else stack(t.feat).float(), ids=names[:1])
 
 
 def parse_settings(items: Sequence[str]) -> dict:

@@ -220,7 +220,10 @@ def class_index(classes: Sequence[str]) -> dict[int, int]:
     return out
 
 
-def _fix(obj: Objects, n: int, mode: str, rng: np.random.Generator, cols: dict[int, int], F: int):
+def fix_nodes(obj: Objects, n: int, mode: str, rng: np.random.Generator, cols: dict[int, int], F: int):
+    """The centroid sets' node rule: ``obj``'s centroids as ``n`` nodes (a seeded random subset of more, the
+    rest repeated or masked out of fewer). Returns points ``(n, 3)``, mask ``(n,)`` and one-hot features
+    ``(n, F)`` (columns ``cols`` of the class ids)."""
     K = len(obj)
     if K == 0:
         raise InputError("a scan with no objects cannot be a registration pair")
@@ -260,8 +263,8 @@ def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int =
     sf = np.zeros((P, n, F), np.float32); tf = np.zeros((P, n, F), np.float32)
     T = np.zeros((P, 4, 4))
     for k, p in enumerate(pairs):
-        src[k], sm[k], sf[k] = _fix(p.src, n, mode, rng, cols, F)
-        tgt[k], tm[k], tf[k] = _fix(p.tgt, n, mode, rng, cols, F)
+        src[k], sm[k], sf[k] = fix_nodes(p.src, n, mode, rng, cols, F)
+        tgt[k], tm[k], tf[k] = fix_nodes(p.tgt, n, mode, rng, cols, F)
         order = rng.permutation(n)  # node order must not hint at correspondences (both scans list objects alike)
         tgt[k], tm[k], tf[k] = tgt[k][order], tm[k][order], tf[k][order]
         T[k] = p.T_tgt_src

@@ -16,6 +16,8 @@ from ..api import BenchError, FitContext, Registration, Trainable
 from ..checkpoint import save_checkpoint
 from ..config import method_config
 from ..data import PairSet, Splits
+from ..data.model_inputs import describe as describe_training
+from ..data.model_inputs import training_record
 from ..tracking import finite
 from . import models
 from .evaluate import cell_metrics, evaluate, pair_table
@@ -106,7 +108,7 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                 _log_datasets(tracker, run_id, train_name, train_splits, learned=True, test=False)
             else:
                 _log_datasets(tracker, run_id, vname, splits, learned=True, test=False)
-            _fit(suite, run_id, key, spec, vname, method, train_splits, seed)
+            _fit(suite, run_id, key, spec, vname, method, train_splits, seed, train_name)
         ev = evaluate(method, splits.test, suite.eval_batch_size, suite.device, suite.progress,
                       desc=f"{spec.name} on {vname}")
         suite.own[(spec.name, vname)] = ev
@@ -150,9 +152,11 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
 
 
 def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, method: Trainable, splits: Splits,
-         seed: int) -> None:
+         seed: int, train_name: str) -> None:
     """Train on the cell's train split (checkpoints under the suite's id, so a resume continues
-    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``). A model
+    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``), with what its
+    training clouds were (``trained_on``, :func:`bench.data.model_inputs.training_record`: register gives a
+    user's clouds the same object extraction or node count). A model
     another suite already trained from the same config, data, seed and commit is loaded instead
     (:mod:`bench.runner.models`; tag ``bench.model_reused_from`` names the run that trained it)."""
     tracker = suite.tracker
@@ -183,13 +187,15 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
                                                             "suite_id": suite.suite_id})
                 tracker.set_tags(run_id, {"bench.model_key": shared})
     tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()}, "time/fit_s": fit_s}))
+    trained_on = training_record(train_name, splits.train)
     model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.base, "method_cfg": spec.cfg,
-                                                     "state": method.state_dict()}, key=key)
+                                                     "state": method.state_dict(), "trained_on": trained_on}, key=key)
     tracker.log_file(run_id, model_path)
     model_id = tracker.log_model(run_id, f"{spec.name}-{vname}".replace('@', '_at_').replace('.', '_'), model_path,
                                  {"bench.method": spec.name, "bench.dataset": vname,
+                                  "bench.trained_on": describe_training(trained_on),
                                   "bench.load": "bench register --checkpoint model.pt (torch.load weights_only=True)"},
-                                 {"method_cfg": spec.cfg})
+                                 {"method_cfg": spec.cfg, "trained_on": trained_on})
     if model_id:
         tracker.set_tags(run_id, {"bench.model_id": model_id})
 

@@ -185,7 +185,8 @@ def _attach_report(tracker, suite_id: str, cfg: Mapping[str, Any]) -> None:
 
         with tempfile.TemporaryDirectory(prefix="bench-report-") as out:
             render(uri=tracker.uri, suite=suite_id, out_dir=out, experiment=tracker.experiment_name)
-        log(f"suite {suite_id}: its report is attached to its run (report/index.html; {time.perf_counter() - t0:.1f} s)")
+        log(f"suite {suite_id}: its report is attached to its run (report/index.html; "
+            f"{time.perf_counter() - t0:.1f} s)")
     except Exception as e:  # noqa: BLE001 - the report is a convenience, never a reason to lose the suite
         log(f"warning: could not render the suite's report for its run ({type(e).__name__}: {str(e)[:300]}); "
             f"`bench report --suite {suite_id}` renders it")
