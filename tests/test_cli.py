@@ -65,6 +65,40 @@ def test_register_small_gicp_outdoor_pair(shared_data):
     assert t_err < 0.05 and r_err < 0.5
 
 
+def test_register_times_the_registration_apart_from_its_start_up(shared_data):
+    """g_icp's first call in a process loads Open3D and its compiled kernels (seconds; issue 29 item 12): that goes
+    to ``startup_seconds``, after an untimed warm-up on a subset; ``seconds`` is the registration's own."""
+    d = shared_data / "pairs" / "small_gicp_outdoor"
+    r = run_cli("register", str(d / "source.ply"), str(d / "target.ply"), "--method", "g_icp", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert 0 < out["seconds"] < out["startup_seconds"], out
+    assert "untimed warm-up on 6,000 and 6,000" in r.stderr
+    t_err, r_err = _err_T(out["T_tgt_src"], np.loadtxt(d / "T_target_source.txt"))
+    assert t_err < 0.05 and r_err < 0.6
+
+
+def test_the_warm_up_pair_is_a_seeded_subset_on_the_same_path():
+    import torch
+
+    from bench.api import PairBatch
+    from bench.cli.register import SCAN_POINTS, WARM_SCAN, WARM_SMALL, warm_up_batch
+
+    g = torch.Generator().manual_seed(1)
+    nodes = PairBatch(src=torch.rand(1, 16, 3, generator=g), tgt=torch.rand(1, 20, 3, generator=g),
+                      src_mask=torch.ones(1, 16, dtype=torch.bool), tgt_mask=torch.ones(1, 20, dtype=torch.bool))
+    assert warm_up_batch(nodes) is nodes  # a learned model's nodes: the pair itself
+    scan = PairBatch(src=torch.rand(1, SCAN_POINTS + 2000, 3, generator=g), tgt=torch.rand(1, 900, 3, generator=g),
+                     src_feat=torch.rand(1, SCAN_POINTS + 2000, 4, generator=g))
+    w = warm_up_batch(scan)
+    assert w.src.shape[1] == WARM_SCAN and w.tgt.shape[1] == 900 and w.src_feat.shape[1] == WARM_SCAN
+    i = (scan.src[0, :, None] == w.src[0, None]).all(-1).nonzero()[:, 0]  # the subset's rows, in the pair's order
+    assert torch.equal(scan.src_feat[0, i], w.src_feat[0]) and bool((i.diff() > 0).all())
+    assert torch.equal(warm_up_batch(scan).src, w.src)  # seeded
+    small = PairBatch(src=torch.rand(1, 1000, 3, generator=g), tgt=torch.rand(1, 1200, 3, generator=g))
+    assert warm_up_batch(small).src.shape[1] == warm_up_batch(small).tgt.shape[1] == WARM_SMALL
+
+
 def _kitti_T(seq, i, j):
     lines = (seq / "poses.txt").read_text().split("\n")
     P = [np.vstack([np.array(l.split(), float).reshape(3, 4), [0, 0, 0, 1]]) for l in lines if l.strip()]

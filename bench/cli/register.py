@@ -1,5 +1,9 @@
 """``bench register SOURCE TARGET --method M``: one pair registered, ``T_tgt_src`` printed; its
 ``--set`` and ``--init`` parsers.
+
+The reported ``seconds`` are the registration's own: the method is first warmed up, untimed, on a subset of the
+pair (:func:`warm_up_batch`: imports, compiled kernels loaded from their cache, Open3D's first call), and what
+came before the timed call (reading the clouds, building the method, the warm-up) is ``startup_seconds``.
 """
 from __future__ import annotations
 
@@ -15,7 +19,13 @@ from ..api import BenchError, PairBatch, Trainable
 from ..config import method_config
 
 
+#: the warm-up subset's size (:func:`warm_up_batch`): a scan's is above the 5,000 points beyond which the classical
+#: methods take their scan path (``downsample_above``), so its warm-up takes that path too; a small cloud's is tiny
+WARM_SCAN, WARM_SMALL, SCAN_POINTS = 6000, 256, 5000
+
+
 def cmd_register(args: argparse.Namespace) -> int:
+    t_start = time.perf_counter()
     import numpy as np
     import torch
 
@@ -54,10 +64,17 @@ def cmd_register(args: argparse.Namespace) -> int:
     if T_init is not None:  # start from the guess: register the moved source, then compose
         T = torch.as_tensor(T_init, dtype=batch.src.dtype)
         batch = batch.replace(src=batch.src @ T[:3, :3].T + T[:3, 3])
+    warm = warm_up_batch(batch)
     print(f"bench: registering {batch.src.shape[1]:,} onto {batch.tgt.shape[1]:,} "
           f"{'nodes' if issubclass(cls, Trainable) else 'points'} with {args.method} "
-          f"(prepares: {method.prepares})...", file=sys.stderr, flush=True)
+          f"(prepares: {method.prepares}), after an untimed warm-up on {warm.src.shape[1]:,} and "
+          f"{warm.tgt.shape[1]:,} of them...", file=sys.stderr, flush=True)
+    try:
+        method.register(warm)
+    except Exception:  # noqa: BLE001 - the timed call says what is wrong
+        pass
     t0 = time.perf_counter()
+    startup = t0 - t_start
     reg = method.register(batch)
     seconds = time.perf_counter() - t0
     if not bool(reg.ok_mask[0]):
@@ -66,11 +83,34 @@ def cmd_register(args: argparse.Namespace) -> int:
     if T_init is not None:
         T = T @ T_init
     if args.json:
-        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "method": args.method}))
+        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "startup_seconds": startup,
+                          "method": args.method}))
     else:
-        print(f"T_tgt_src ({args.method}, {seconds:.3f} s):")
+        print(f"T_tgt_src ({args.method}, {seconds:.3f} s; start-up {startup:.1f} s: reading, building, warm-up):")
         print(np.array2string(T, precision=6, suppress_small=True))
     return 0
+
+
+def warm_up_batch(batch: PairBatch, seed: int = 0) -> PairBatch:
+    """The pair a method is warmed up on before the timed call: ``batch`` itself where both clouds hold at most
+    :data:`WARM_SMALL` points (a learned model's nodes), else a seeded random subset of each cloud (its masks and
+    features with it) of :data:`WARM_SCAN` points where a cloud is a scan (over :data:`SCAN_POINTS`), else of
+    :data:`WARM_SMALL`: the same code path as the pair's, at a fraction of its cost."""
+    import torch
+
+    n = max(batch.src.shape[1], batch.tgt.shape[1])
+    if n <= WARM_SMALL:
+        return batch
+    k = WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
+    g = torch.Generator().manual_seed(seed)
+    fields = {}
+    for side in ("src", "tgt"):
+        x = getattr(batch, side)
+        keep = torch.randperm(x.shape[1], generator=g)[:k].sort().values.to(x.device)
+        for name in (side, f"{side}_mask", f"{side}_feat"):
+            v = getattr(batch, name)
+            fields[name] = None if v is None else v[:, keep]
+    return PairBatch(**fields, ids=batch.ids)
 
 
 def _as_trained(args: argparse.Namespace, trained_on, src, tgt, features: bool, names: tuple[str, str]) -> PairBatch:
