@@ -7,7 +7,7 @@ import difflib
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, Mapping, Optional, Union, get_args, get_origin, get_type_hints
 
-from .api import BenchError
+from .errors import BenchError
 
 
 @dataclass
@@ -35,6 +35,8 @@ class SuiteSchema:
     workdir: str = "."
     tracking_uri: Optional[str] = None
     progress: bool = True
+    #: render the suite's report at its end and attach it to the parent run (``report/``)
+    attach_report: bool = True
     method_overrides: dict = field(default_factory=dict)
     data_overrides: dict = field(default_factory=dict)
     #: methods that are another method with some settings changed (the ablation rows):

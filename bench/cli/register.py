@@ -1,5 +1,9 @@
 """``bench register SOURCE TARGET --method M``: one pair registered, ``T_tgt_src`` printed; its
 ``--set`` and ``--init`` parsers.
+
+The reported ``seconds`` are the registration's own: the method is first warmed up, untimed, on a subset of the
+pair (:func:`warm_up_batch`: imports, compiled kernels loaded from their cache, Open3D's first call), and what
+came before the timed call (reading the clouds, building the method, the warm-up) is ``startup_seconds``.
 """
 from __future__ import annotations
 
@@ -15,7 +19,13 @@ from ..api import BenchError, PairBatch, Trainable
 from ..config import method_config
 
 
+#: the warm-up subset's size (:func:`warm_up_batch`): a scan's is above the 5,000 points beyond which the classical
+#: methods take their scan path (``downsample_above``), so its warm-up takes that path too; a small cloud's is tiny
+WARM_SCAN, WARM_SMALL, SCAN_POINTS = 6000, 256, 5000
+
+
 def cmd_register(args: argparse.Namespace) -> int:
+    t_start = time.perf_counter()
     import numpy as np
     import torch
 
@@ -26,7 +36,7 @@ def cmd_register(args: argparse.Namespace) -> int:
     cls = registry.resolve(args.method)
     T_init = read_init(args.init) if args.init else None
     cfg = method_config(args.method, args.preset, parse_settings(args.set or []))
-    state = None
+    state = trained_on = None
     if args.checkpoint:
         if not issubclass(cls, Trainable):
             raise BenchError(f"--checkpoint: method {args.method!r} is not trainable")
@@ -37,6 +47,7 @@ def cmd_register(args: argparse.Namespace) -> int:
             if state.get("bench_method") != args.method:
                 raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
                                  f"not {args.method!r}")
+            trained_on = state.get("trained_on")
             cfg, state = {**dict(state["method_cfg"]), **parse_settings(args.set or [])}, state["state"]
     elif issubclass(cls, Trainable):
         raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
@@ -44,14 +55,26 @@ def cmd_register(args: argparse.Namespace) -> int:
     method = registry.build(args.method, cfg)
     if state is not None:
         method.load_state_dict(state)
+    names = (os.path.basename(args.source), os.path.basename(args.target))
+    if issubclass(cls, Trainable):  # as its training clouds were: object centroids or as many points, said here
+        batch = _as_trained(args, trained_on, src, tgt, bool(cfg.get("use_features", False)), names)
+    else:
+        batch = PairBatch(src=torch.as_tensor(src, dtype=torch.float64)[None],
+                          tgt=torch.as_tensor(tgt, dtype=torch.float64)[None], ids=names[:1])
     if T_init is not None:  # start from the guess: register the moved source, then compose
-        src = src @ T_init[:3, :3].T + T_init[:3, 3]
-    dtype = torch.float32 if issubclass(cls, Trainable) else torch.float64  # models run in float32
-    batch = PairBatch(src=torch.as_tensor(src, dtype=dtype)[None],
-                      tgt=torch.as_tensor(tgt, dtype=dtype)[None], ids=(os.path.basename(args.source),))
-    print(f"bench: registering {len(src):,} onto {len(tgt):,} points with {args.method} "
-          f"(prepares: {method.prepares})...", file=sys.stderr, flush=True)
+        T = torch.as_tensor(T_init, dtype=batch.src.dtype)
+        batch = batch.replace(src=batch.src @ T[:3, :3].T + T[:3, 3])
+    warm = warm_up_batch(batch)
+    print(f"bench: registering {batch.src.shape[1]:,} onto {batch.tgt.shape[1]:,} "
+          f"{'nodes' if issubclass(cls, Trainable) else 'points'} with {args.method} "
+          f"(prepares: {method.prepares}), after an untimed warm-up on {warm.src.shape[1]:,} and "
+          f"{warm.tgt.shape[1]:,} of them...", file=sys.stderr, flush=True)
+    try:
+        method.register(warm)
+    except Exception:  # noqa: BLE001 - the timed call says what is wrong
+        pass
     t0 = time.perf_counter()
+    startup = t0 - t_start
     reg = method.register(batch)
     seconds = time.perf_counter() - t0
     if not bool(reg.ok_mask[0]):
@@ -60,11 +83,73 @@ def cmd_register(args: argparse.Namespace) -> int:
     if T_init is not None:
         T = T @ T_init
     if args.json:
-        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "method": args.method}))
+        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "startup_seconds": startup,
+                          "method": args.method}))
     else:
-        print(f"T_tgt_src ({args.method}, {seconds:.3f} s):")
+        print(f"T_tgt_src ({args.method}, {seconds:.3f} s; start-up {startup:.1f} s: reading, building, warm-up):")
         print(np.array2string(T, precision=6, suppress_small=True))
     return 0
+
+
+def warm_up_batch(batch: PairBatch, seed: int = 0) -> PairBatch:
+    """The pair a method is warmed up on before the timed call: ``batch`` itself where both clouds hold at most
+    :data:`WARM_SMALL` points (a learned model's nodes), else a seeded random subset of each cloud (its masks and
+    features with it) of :data:`WARM_SCAN` points where a cloud is a scan (over :data:`SCAN_POINTS`), else of
+    :data:`WARM_SMALL`: the same code path as the pair's, at a fraction of its cost."""
+    import torch
+
+    n = max(batch.src.shape[1], batch.tgt.shape[1])
+    if n <= WARM_SMALL:
+        return batch
+    k = WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
+    g = torch.Generator().manual_seed(seed)
+    fields = {}
+    for side in ("src", "tgt"):
+        x = getattr(batch, side)
+        keep = torch.randperm(x.shape[1], generator=g)[:k].sort().values.to(x.device)
+        for name in (side, f"{side}_mask", f"{side}_feat"):
+            v = getattr(batch, name)
+            fields[name] = None if v is None else v[:, keep]
+    return PairBatch(**fields, ids=batch.ids)
+
+
+def _as_trained(args: argparse.Namespace, trained_on, src, tgt, features: bool, names: tuple[str, str]) -> PairBatch:
+    """The pair as a learned model's training clouds were (:mod:`bench.data.model_inputs`), said on stderr. A
+    model.pt that records no training data (saved before it was recorded) gets clouds as given, and no scan."""
+    import numpy as np
+    import torch
+
+    from ..data.model_inputs import SCAN_ABOVE, describe, prepare
+
+    def say(msg: str) -> None:
+        print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+    if not trained_on:
+        big = max(len(src), len(tgt))
+        if big > SCAN_ABOVE:
+            raise BenchError(f"--checkpoint {args.checkpoint}: it records no training data (a model.pt saved before "
+                             f"bench recorded it), and the clouds hold {len(src):,} and {len(tgt):,} points; a learned "
+                             "model trained on tens of nodes is not given a scan: train it again with `bench run` (its "
+                             f"model.pt then says what it was trained on), or pass clouds of at most {SCAN_ABOVE:,} "
+                             "points (e.g. object centroids)")
+        say(f"--checkpoint {args.checkpoint} records no training data: the clouds are given as they are "
+            f"({len(src):,} and {len(tgt):,} points)")
+        return PairBatch(src=torch.as_tensor(src, dtype=torch.float32)[None],
+                         tgt=torch.as_tensor(tgt, dtype=torch.float32)[None], ids=names[:1])
+    say(f"{args.method} was trained on {describe(trained_on)}; each cloud is given to it the same way:")
+    ready = []
+    for name, cloud in zip(names, (src, tgt)):
+        p = prepare(trained_on, cloud, name, features)
+        say(f"  {name}: {p.said}")
+        ready.append(p)
+    s, t = ready
+
+    def stack(a) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a))[None]
+
+    return PairBatch(src=stack(s.points).float(), tgt=stack(t.points).float(), src_mask=stack(s.mask),
+                     tgt_mask=stack(t.mask), src_feat=None if s.feat is None else stack(s.feat).float(),
+                     tgt_feat=None if t.feat is None else stack(t.feat).float(), ids=names[:1])
 
 
 def parse_settings(items: Sequence[str]) -> dict:

@@ -16,10 +16,12 @@ from ..api import BenchError, FitContext, Registration, Trainable
 from ..checkpoint import save_checkpoint
 from ..config import method_config
 from ..data import PairSet, Splits
+from ..data.model_inputs import describe as describe_training
+from ..data.model_inputs import training_record
 from ..tracking import finite
 from . import models
 from .evaluate import cell_metrics, evaluate, pair_table
-from .log import cell_seed, log, seed_everything
+from .log import cell_seed, killed_reason, log, seed_everything
 from .plan import MethodSpec
 
 
@@ -90,7 +92,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                                  "bench.dataset": vname,
                                  "bench.method_kind": spec.cls.kind,
                                  "bench.train_dataset": train_name if learned else "",
-                                 "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower()},
+                                 "bench.simulated": str(bool(splits.test.meta.get("simulated", False))).lower(),
+                                 **plugin_tags(spec)},
                                 params)
     try:
         why = getattr(spec.cls, "unavailable", lambda: "")()  # an optional extra that is not installed
@@ -105,7 +108,7 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                 _log_datasets(tracker, run_id, train_name, train_splits, learned=True, test=False)
             else:
                 _log_datasets(tracker, run_id, vname, splits, learned=True, test=False)
-            _fit(suite, run_id, key, spec, vname, method, train_splits, seed)
+            _fit(suite, run_id, key, spec, vname, method, train_splits, seed, train_name)
         ev = evaluate(method, splits.test, suite.eval_batch_size, suite.device, suite.progress,
                       desc=f"{spec.name} on {vname}")
         suite.own[(spec.name, vname)] = ev
@@ -135,7 +138,9 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
                                   "bench.fail_rte_m": f"{M.FAIL_RTE_M:g}"})  # the bound of the *_bounded means
         tracker.end(run_id, "FINISHED")
         return True, finite(metrics)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        log(f"{key} KILLED: {killed_reason(e)}")
+        tracker.set_tags(run_id, {"bench.error": killed_reason(e)})
         tracker.end(run_id, "KILLED")
         raise
     except Exception as e:  # noqa: BLE001 - a crashing method never stops the suite
@@ -148,9 +153,11 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
 
 
 def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, method: Trainable, splits: Splits,
-         seed: int) -> None:
+         seed: int, train_name: str) -> None:
     """Train on the cell's train split (checkpoints under the suite's id, so a resume continues
-    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``). A model
+    them) and store the trained method as ``model.pt`` (``bench register --checkpoint``), with what its
+    training clouds were (``trained_on``, :func:`bench.data.model_inputs.training_record`: register gives a
+    user's clouds the same object extraction or node count). A model
     another suite already trained from the same config, data, seed and commit is loaded instead
     (:mod:`bench.runner.models`; tag ``bench.model_reused_from`` names the run that trained it)."""
     tracker = suite.tracker
@@ -181,15 +188,30 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
                                                             "suite_id": suite.suite_id})
                 tracker.set_tags(run_id, {"bench.model_key": shared})
     tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()}, "time/fit_s": fit_s}))
+    trained_on = training_record(train_name, splits.train)
     model_path = save_checkpoint(ckpt / "model.pt", {"bench_method": spec.base, "method_cfg": spec.cfg,
-                                                     "state": method.state_dict()}, key=key)
+                                                     "state": method.state_dict(), "trained_on": trained_on}, key=key)
     tracker.log_file(run_id, model_path)
     model_id = tracker.log_model(run_id, f"{spec.name}-{vname}".replace('@', '_at_').replace('.', '_'), model_path,
                                  {"bench.method": spec.name, "bench.dataset": vname,
+                                  "bench.trained_on": describe_training(trained_on),
                                   "bench.load": "bench register --checkpoint model.pt (torch.load weights_only=True)"},
-                                 {"method_cfg": spec.cfg})
+                                 {"method_cfg": spec.cfg, "trained_on": trained_on})
     if model_id:
         tracker.set_tags(run_id, {"bench.model_id": model_id})
+
+
+def plugin_tags(spec: MethodSpec) -> dict[str, str]:
+    """``bench.plugin.*``: the distribution, version, module and file of a method another package provides
+    (empty for bench's own)."""
+    found = registry.origin(spec.base)
+    if not found:
+        return {}
+    try:
+        found["file"] = inspect.getfile(spec.cls)
+    except TypeError:  # a class without a source file
+        pass
+    return {f"bench.plugin.{k}": v for k, v in found.items()}
 
 
 def _log_datasets(tracker, run_id: str, vname: str, splits: Splits, learned: bool, test: bool = True) -> None:
