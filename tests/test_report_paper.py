@@ -10,7 +10,7 @@ import pytest
 from bench.report.html import _table
 from bench.report.paper import paper_tables
 from bench.report.grid import fmt_value, number_format
-from bench.report.suite_tables import suite_tables
+from bench.report.suite_tables import dataset_tables, suite_tables
 from bench.report.text import csv_rows, latex_table, markdown_table
 
 M = "\u2014"
@@ -479,3 +479,16 @@ def test_a_described_plugin_appears_in_its_group_and_place_of_every_table(descri
     assert [parts[0][0] for parts in suite["table"]["body"]] == ["my_floor", "p2p_icp", "my_baseline"]
     assert suite["table"]["body"][0][1] == ("0.001", False)  # the suite page's floor rule is the same one
     assert suite["table"]["body"][2][1] == ("0.200", False)  # and the floor wins: nothing is best
+
+
+def test_a_cell_that_did_not_finish_says_why_in_whole_words():
+    """Issue 29 item 10: a killed cell showed "KILLED: " and nothing; its reason (the ``bench.error`` tag) is shown,
+    cut at a word, never mid-word; a run from before reasons were logged says so."""
+    reason = "killed by signal 15 (SIGTERM) while it ran; `bench run resume=<suite_run_id>` redoes it"
+    long = "RuntimeError: " + "the processor ran out of memory " * 8
+    rows = [row("identity", gt__rte_m=7.5), {**row("p2p_icp"), "status": "KILLED", "error": reason},
+            {**row("g_icp"), "status": "FAILED", "error": long}, {**row("p2l_icp"), "status": "KILLED", "error": ""}]
+    body = {parts[0][0]: parts[2][0] for parts in dataset_tables(rows)[0]["table"]["body"]}
+    assert body["p2p_icp"] == f"KILLED: {reason}"
+    assert body["g_icp"].endswith(" the \u2026") and len(body["g_icp"]) < 140  # cut at a word
+    assert body["p2l_icp"] == "KILLED: no reason logged"

@@ -104,10 +104,17 @@ MAIN_COLUMNS: tuple[Column, ...] = (
 )
 
 
+def why(error: str, limit: int = 120) -> str:
+    """A cell's error as its line shows it: whole words, at most ``limit`` characters (the rest in its
+    error.txt and its ``bench.error`` tag)."""
+    error = " ".join(str(error).split())
+    return error if len(error) <= limit else error[:limit].rsplit(" ", 1)[0] + " \u2026"
+
+
 def _cell_line(r: Row, group: int, label: str, lead: tuple[str, ...]) -> Line:
-    """One cell as a line of a long table (a cell that did not finish: its status and error)."""
+    """One cell as a line of a long table (a cell that did not finish: its status and why)."""
     return Line(label, {("", ""): r}, group=group, lead=lead,
-                failed="" if r["status"] == "FINISHED" else f"{r['status']}: {r['error'][:80]}",
+                failed="" if r["status"] == "FINISHED" else f"{r['status']}: {why(r['error']) or 'no reason logged'}",
                 floor=is_floor(r), identity=is_identity(r))
 
 
