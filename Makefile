@@ -1,5 +1,6 @@
 # The two set-up commands of the README.
-#   make bench   install what is missing, run the quick suite on the embedded data, render the report
+#   make bench   install what is missing, run the quick suite on the embedded data, render the report into
+#                reports/latest/ (ignored by git: the run leaves the tree as it was, so later suites stay clean)
 #   make test    install what is missing, run the tests
 VENV ?= $(if $(VIRTUAL_ENV),$(VIRTUAL_ENV),$(CURDIR)/.venv)
 BIN := $(VENV)/bin
@@ -19,8 +20,8 @@ install-test:
 
 bench: install
 	$(BIN)/bench run
-	$(BIN)/bench report
-	@echo "MLflow store: $(CURDIR)/mlflow.db (browse: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db); report: $(CURDIR)/reports/suite.md"
+	$(BIN)/bench report --out reports/latest
+	@echo "MLflow store: $(CURDIR)/mlflow.db (browse: $(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlflow.db); report: $(CURDIR)/reports/latest/suite.md"
 
 test: install-test
 	$(BIN)/python -m pytest -m "not slow" $(XDIST) $(PYTEST_ARGS)

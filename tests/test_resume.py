@@ -52,7 +52,7 @@ def _live(runs) -> list:
 # ----------------------------------------------------------------------------- in process (fast)
 
 
-def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch):
+def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch, capfd):
     from bench.config import compose
     from bench.runner import run
 
@@ -62,11 +62,13 @@ def test_ctrl_c_inside_a_cell_then_resume_last_in_process(tmp_path, monkeypatch)
     monkeypatch.setenv("BENCH_FAULT_CFG", json.dumps({"slow_identity": {"interrupt": True}}))
     with pytest.raises(KeyboardInterrupt):
         run(compose([*args, f"workdir={tmp_path / 'a'}"]))
+    said = capfd.readouterr().err
     monkeypatch.setenv("BENCH_FAULT_CFG", "{}")
     # the resume line names no methods: the suite's own config is used
     resumed = run(compose(["resume=last", "progress=false", f"workdir={tmp_path / 'a'}"]))
     clean = run(compose([*args, f"workdir={tmp_path / 'b'}"]))
     _same_results(resumed["results"], clean["results"])
+    assert f"continue it with: bench run resume={resumed['suite_run_id']} workdir={tmp_path / 'a'}\n" in said
     cells = _cells(tmp_path / "a", resumed["suite_run_id"])
     assert sorted(cells) == ["identity|synthetic", "o3d_p2p|synthetic", "slow_identity|synthetic"]
     assert len(cells["identity|synthetic"]) == 1  # finished before the interrupt: not redone
@@ -144,14 +146,16 @@ def test_sigkill_in_training_and_sigterm_in_evaluation_then_resume(tmp_path):
                {"toy_translation": toy, "slow_identity": {"sleep_s": 120}})
     _wait_for(work / "marks" / "slow-register", p)
     os.killpg(p.pid, signal.SIGTERM)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 130, err[-2000:]
+    _, killed_err = p.communicate(timeout=60)
+    assert p.returncode == 130, killed_err[-2000:]
 
     # 3. resume again: finishes
     resumed = _result(_bench(["resume=last", "progress=false"], work, {"toy_translation": toy}))
     clean = _result(_bench(args, tmp_path / "clean", {"toy_translation": toy}))
     _same_results(resumed["results"], clean["results"])
 
+    # the killed run said the exact line that continued it
+    assert f"continue it with: bench run resume={resumed['suite_run_id']} workdir={work}" in killed_err
     cells = _cells(work, resumed["suite_run_id"])
     assert len(cells["o3d_p2p|synthetic"]) == 1  # finished in the first attempt: kept, not logged again
     toy_runs = cells["toy_translation|synthetic"]

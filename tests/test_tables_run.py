@@ -169,3 +169,21 @@ def test_a_variant_that_changes_only_the_readout_reuses_the_trained_model(tmp_pa
            "+method_variants.nar_b={base: naricp_p2pv2_plus, steps: 3, readout: cauchy, model_of: nar_a}"]
     with pytest.raises(BenchError, match="method_variants.nar_b.model_of: .*keys steps differ"):
         run(validate(compose(bad)))
+
+
+def test_a_killed_tables_run_says_the_command_that_continues_it(tmp_path, monkeypatch, capfd):
+    """Ctrl-C or SIGTERM in a table: the run names the same command (a rerun keeps what finished, resumes the rest),
+    not the inner suite's resume line, which would finish that one table only."""
+    from bench.runner import tables
+
+    def killed(job, threads=None):  # noqa: ARG001
+        raise KeyboardInterrupt("signal 15")
+
+    monkeypatch.setattr(tables, "run_one", killed)
+    args = [f"workdir={tmp_path}", "tables=[{experiment: peers, overrides: ['methods=[identity]']}]", *TINY]
+    with pytest.raises(KeyboardInterrupt):
+        run_tables(validate(compose(args)), args)
+    err = capfd.readouterr().err
+    assert "KILLED; continue it with the same command" in err
+    assert "bench run workdir=" + str(tmp_path) in err and "'tables=[{experiment: peers" in err
+    assert "resume=" not in err

@@ -34,6 +34,17 @@ def _install_sigterm() -> Any:
         return None
 
 
+def resume_command(suite_id: str, workdir: Path, cfg: Mapping[str, Any]) -> str:
+    """The exact command that continues a killed suite: ``bench run resume=<id>`` with the store it is in (its
+    ``workdir`` where that is not the current folder, its ``tracking_uri`` where the config named one)."""
+    parts = ["bench run", f"resume={suite_id}"]
+    if Path(workdir).resolve() != Path.cwd().resolve():
+        parts.append(f"workdir={workdir}")
+    if cfg.get("tracking_uri"):
+        parts.append(f"tracking_uri={cfg['tracking_uri']}")
+    return " ".join(parts)
+
+
 def rr_thresholds(cfg: Mapping[str, Any]) -> M.RRThresholds:
     name = cfg.get("rr_protocol", "paper")
     if name not in M.RR_PROTOCOLS:
@@ -113,6 +124,8 @@ def run(cfg: Mapping[str, Any]) -> dict[str, Any]:
         if results:
             _log_summary(tracker, suite_id, results)
         tracker.end(suite_id, status)
+        if status == "KILLED" and not cfg.get("group_id"):  # a tables run says its own line (runner.tables)
+            log(f"suite {suite_id} KILLED; continue it with: {resume_command(suite_id, workdir, cfg)}")
         if status == "FINISHED" and results and cfg.get("attach_report", True):
             _attach_report(tracker, suite_id, cfg)
         if tracker.notice():

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import shlex
 import uuid
 from typing import Any, Mapping, Sequence
 
@@ -127,7 +128,13 @@ def run_tables(cfg: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, An
     n = max(1, min(int(cfg.get("jobs", 1)), len(jobs)))
     log(f"tables run {group}: {len(jobs)} table suite(s) ({', '.join(j['label'] for j in jobs)}), {n} at once")
     if n == 1:
-        results = [run_one(job) for job in jobs]
+        try:
+            results = [run_one(job) for job in jobs]
+        except KeyboardInterrupt:
+            again = " ".join(["bench run", *(shlex.quote(o) for o in overrides)])
+            log(f"tables run {group} KILLED; continue it with the same command (finished tables are kept, the killed "
+                f"one resumed): {again}")
+            raise
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
