@@ -20,6 +20,12 @@ COLUMNS = [("correct final corr.", "teacher/corr_acc", 3), ("per-step corr.", "s
            ("MSE^t median (m^2)", "step/mse_median", 3), ("steps", "steps/mean", 2)]
 
 
+#: rows in the order the comparison reads: the floors, the teacher, CLRS's learner, then ours (own read-out and the
+#: shared one, with the learned stop and with the teacher's step count); a method not named here comes last
+ORDER = ["identity", "icp_one_step", "p2p_icp", "nar_clrs_reference", "naricp_p2pv1", "nar_p2pv1_shared",
+         "nar_p2pv1_last", "nar_p2pv1_last_shared"]
+
+
 def cell(row: pd.Series, col: str, digits: int) -> str:
     if col not in row or pd.isna(row[col]):
         return "-"
@@ -32,6 +38,8 @@ def main(paths: list[str]) -> str:
              "|---|---|---|" + "---|" * len(COLUMNS)]
     for path in paths:
         df = pd.read_csv(path)
+        df = df.assign(_at=[ORDER.index(m) if m in ORDER else len(ORDER) for m in df["method"]]).sort_values(
+            "_at", kind="stable")
         for _, r in df.iterrows():
             n = Path(path).parent.name  # the page's folder: the size
             lines.append(f"| {n} | `{r['method']}` | {int(r.get('n_seeds', 1))} | "

@@ -261,8 +261,10 @@ class _CurveTracker:
         return self.frames[run_id]
 
 
-def test_step_curves_mean_over_seeds_with_their_range(tmp_path):
+def test_step_curves_mean_over_seeds_with_their_range(tmp_path, monkeypatch):
     import pandas as pd
+
+    from bench.report import figures
 
     from bench.report.figures import _seed_band, plot_step_curves
 
@@ -278,4 +280,12 @@ def test_step_curves_mean_over_seeds_with_their_range(tmp_path):
             {"status": "FINISHED", "method": "p2p_icp", "dataset": "synthetic", "run_id": "r2"}]  # no steps
     path, drawn = plot_step_curves(_CurveTracker({"r0": a, "r1": b}), rows, tmp_path / "curves.png")
     assert drawn == rows[:1] and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    seen = []
+    save = figures.save_png
+    monkeypatch.setattr(figures, "save_png", lambda fig, p: (seen.append(fig), save(fig, p))[1])
+    plot_step_curves(_CurveTracker({"r0": a, "r1": b}), rows, tmp_path / "again.png")
+    axes = seen[0].axes  # the error, the correspondences, and how many pairs reach each step (mean over seeds)
+    assert [ax.get_ylabel() for ax in axes] == ["MSE$^t$ (m$^2$)", "correspondences as the teacher's",
+                                                "pairs reaching\nthe step"]
+    assert axes[2].lines[0].get_ydata().tolist() == [2.0, 1.5, 1.0]
     assert plot_step_curves(_CurveTracker({}), rows, tmp_path / "none.png") == (None, [])

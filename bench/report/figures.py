@@ -168,7 +168,9 @@ def plot_step_mse(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[Path
 STEP_CURVE_CAPTION = ("The MSE^t curve: at each model step, the mean over test pairs of the squared error of the predicted "
                       "moved source against the teacher's (top, log axis), and the fraction of targets matched to the "
                       "teacher's source at that step (bottom), one line per method; the line is the mean over seeds, "
-                      "the band their range. A step only counts the pairs whose model and teacher both reach it.")
+                      "the band their range. A step only counts the pairs whose model and teacher both reach it: the "
+                      "last panel says how many do, so a late step's mean over the few long (hard) pairs is not read as "
+                      "the whole test set's.")
 
 
 def step_curves(tracker, row: dict[str, Any]) -> list[Any]:
@@ -219,8 +221,12 @@ def plot_step_curves(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[P
     if not curves:
         return None, []
     with_acc = any("corr_acc" in f for cells in curves.values() for _, fs in cells for f in fs)
-    nrow, ncol = (2 if with_acc else 1), len(curves)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(max(5.0, 4.6 * ncol), 3.4 * nrow), squeeze=False)
+    with_pairs = any("pairs" in f for cells in curves.values() for _, fs in cells for f in fs)
+    rows_of = ["mean"] + (["corr_acc"] if with_acc else []) + (["pairs"] if with_pairs else [])
+    ratios = [3.0 if c != "pairs" else 1.4 for c in rows_of]
+    nrow, ncol = len(rows_of), len(curves)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(max(5.0, 4.6 * ncol), 1.15 * sum(ratios)), squeeze=False,
+                             gridspec_kw={"height_ratios": ratios}, sharex="col")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     methods = list(dict.fromkeys(m for cells in curves.values() for m, _ in cells))
     with warnings.catch_warnings():
@@ -228,7 +234,7 @@ def plot_step_curves(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[P
         for j, (dataset, cells) in enumerate(curves.items()):
             for method, frames in cells:
                 c = colours[methods.index(method) % len(colours)]
-                panels = [("mean", axes[0, j])] + ([("corr_acc", axes[1, j])] if with_acc else [])
+                panels = [(column, axes[i, j]) for i, column in enumerate(rows_of)]
                 for column, ax in panels:
                     if not any(column in f for f in frames):
                         continue
@@ -241,8 +247,11 @@ def plot_step_curves(tracker, rows: list[dict[str, Any]], path: Path) -> tuple[P
             axes[0, j].set_ylabel("MSE$^t$ (m$^2$)")
             axes[-1, j].set_xlabel("model step")
             if with_acc:
-                axes[1, j].set_ylabel("correspondences as the teacher's")
-                axes[1, j].set_ylim(0, 1.02)
+                axes[rows_of.index("corr_acc"), j].set_ylabel("correspondences as the teacher's")
+                axes[rows_of.index("corr_acc"), j].set_ylim(0, 1.02)
+            if with_pairs:
+                axes[-1, j].set_ylabel("pairs reaching\nthe step", fontsize=8)
+                axes[-1, j].set_ylim(bottom=0)
             for ax in axes[:, j]:
                 ax.grid(alpha=0.3)
     axes[0, -1].legend(fontsize=7, loc="best")
