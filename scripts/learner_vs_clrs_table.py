@@ -37,7 +37,7 @@ def main(paths: list[str]) -> str:
     lines = ["| points | method | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |",
              "|---|---|---|" + "---|" * len(COLUMNS)]
     for path in paths:
-        df = pd.read_csv(path)
+        df = pd.read_csv(path).copy()  # suite.csv is wide: a copy, not a fragmented frame
         df = df.assign(_at=[ORDER.index(m) if m in ORDER else len(ORDER) for m in df["method"]]).sort_values(
             "_at", kind="stable")
         for _, r in df.iterrows():
