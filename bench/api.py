@@ -45,6 +45,9 @@ class PairBatch:
         T_gt: ``(B, 4, 4)`` optional ground-truth ``T_tgt_src``.
         adj_gt: ``(B, N, M)`` optional ground-truth correspondences (bool).
         ids: one string id per pair.
+        src_points: ``(B, N, P, 3)`` optional object points: each node's object, sub-sampled to ``P``
+            points, relative to the node (its centroid) in the cloud's axes (zeros on padding).
+        tgt_points: ``(B, M, P, 3)`` optional object points of the target nodes.
     """
 
     src: Tensor
@@ -56,6 +59,8 @@ class PairBatch:
     T_gt: Tensor | None = None
     adj_gt: Tensor | None = None
     ids: tuple[str, ...] = ()
+    src_points: Tensor | None = None
+    tgt_points: Tensor | None = None
 
     def __post_init__(self) -> None:
         if self.src.dim() != 3 or self.src.shape[-1] != 3:
@@ -75,6 +80,9 @@ class PairBatch:
         ):
             if value is not None and tuple(value.shape) != shape:
                 raise InputError(f"PairBatch.{name} must be {shape}, got {tuple(value.shape)}")
+        for name, value, n in (("src_points", self.src_points, N), ("tgt_points", self.tgt_points, M)):
+            if value is not None and (value.dim() != 4 or tuple(value.shape[:2]) != (B, n) or value.shape[-1] != 3):
+                raise InputError(f"PairBatch.{name} must be ({B}, {n}, P, 3), got {tuple(value.shape)}")
 
     @property
     def batch_size(self) -> int:

@@ -30,6 +30,7 @@ import torch
 
 from .. import geometry as geo
 from ..api import BenchError, InputError
+from .object_points import turned
 from .objects import LABEL_IDS, Objects
 from .pairset import PairSet
 
@@ -165,7 +166,7 @@ def random_perturbation(rng: np.random.Generator, rotation_deg: float, translati
 
 
 def _moved(T: np.ndarray, obj: Objects) -> Objects:
-    return Objects(obj.centroids @ T[:3, :3].T + T[:3, 3], obj.classes, obj.counts)
+    return Objects(obj.centroids @ T[:3, :3].T + T[:3, 3], obj.classes, obj.counts, turned(obj.points, T[:3, :3]))
 
 
 def reframe(pair: CentroidPair, proto: FrameProtocol, rng: np.random.Generator | None = None) -> CentroidPair:
@@ -194,11 +195,22 @@ def reframe_all(pairs: Sequence[CentroidPair], proto: FrameProtocol, seed: Seque
 def hash_cfg(cfg: Mapping[str, Any], proto: FrameProtocol) -> dict[str, Any]:
     """What a centroid dataset hashes into its cache key: the config without the frame keys
     when the protocol is the realistic one (old caches stay valid), else with the
-    resolved protocol (a named one hashes what it stands for)."""
+    resolved protocol (a named one hashes what it stands for); ``object_points`` only where on."""
     out = {k: v for k, v in cfg.items() if k not in ("frame", "perturb", "frame_protocol")}
+    if not out.get("object_points"):  # off (0 or null): the key as before the option existed
+        out.pop("object_points", None)
     if not proto.is_realistic:
         out["frame_protocol"] = proto.to_dict()
     return out
+
+
+def object_points_of(cfg: Mapping[str, Any], dataset: str) -> int:
+    """A centroid dataset's ``object_points`` (points kept per object; 0 or null: off), checked."""
+    n = cfg.get("object_points") or 0
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise BenchError(f"data {dataset}: object_points must be a whole number of points per object (0 or null: "
+                         f"off), got {n!r}")
+    return n
 
 
 def variant_name(dataset: str, band: str, proto: FrameProtocol) -> str:
@@ -239,17 +251,22 @@ def _fix(obj: Objects, n: int, mode: str, rng: np.random.Generator, cols: dict[i
     feat = np.zeros((n, F), np.float32)
     real = sel >= 0
     pts[real] = obj.centroids[sel[real]]
+    opts = None
+    if obj.points is not None:  # each node's object points follow it (zeros on padding)
+        opts = np.zeros((n, *obj.points.shape[1:]), np.float32)
+        opts[real] = obj.points[sel[real]]
     col = np.array([cols.get(int(c), -1) for c in obj.classes[sel[real]]], np.int64)
     if (col < 0).any():
         bad = sorted({int(c) for c, k in zip(obj.classes[sel[real]], col) if k < 0})
         raise InputError(f"object classes {bad} are not in the feature class list")
     feat[np.flatnonzero(real), col] = 1.0
-    return pts, mask, feat
+    return pts, mask, feat, opts
 
 
 def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int = 64, mode: str = "repeat",
                  seed: int = 0, meta: dict[str, Any] | None = None) -> PairSet:
-    """``P`` pairs padded to ``n`` nodes each side (seeded), with ``adj_gt`` and one-hot features.
+    """``P`` pairs padded to ``n`` nodes each side (seeded), with ``adj_gt`` and one-hot features, and the
+    object points of every node where the objects carry them (no random draw more: the same pairs).
     The target's nodes are shuffled: scans of one street list their objects in the same order."""
     cols = class_index(classes)
     F = len(classes)
@@ -259,11 +276,16 @@ def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int =
     sm = np.zeros((P, n), bool); tm = np.zeros((P, n), bool)
     sf = np.zeros((P, n, F), np.float32); tf = np.zeros((P, n, F), np.float32)
     T = np.zeros((P, 4, 4))
+    with_points = bool(pairs) and all(o.points is not None for p in pairs for o in (p.src, p.tgt))
+    sp, tp = [], []
     for k, p in enumerate(pairs):
-        src[k], sm[k], sf[k] = _fix(p.src, n, mode, rng, cols, F)
-        tgt[k], tm[k], tf[k] = _fix(p.tgt, n, mode, rng, cols, F)
+        src[k], sm[k], sf[k], s_pts = _fix(p.src, n, mode, rng, cols, F)
+        tgt[k], tm[k], tf[k], t_pts = _fix(p.tgt, n, mode, rng, cols, F)
         order = rng.permutation(n)  # node order must not hint at correspondences (both scans list objects alike)
         tgt[k], tm[k], tf[k] = tgt[k][order], tm[k][order], tf[k][order]
+        if with_points:
+            sp.append(s_pts)
+            tp.append(t_pts[order])
         T[k] = p.T_tgt_src
     src_t = torch.as_tensor(src, dtype=torch.float32)
     tgt_t = torch.as_tensor(tgt, dtype=torch.float32)
@@ -280,6 +302,10 @@ def make_pairset(pairs: Sequence[CentroidPair], classes: Sequence[str], n: int =
         d = [p.distance_m for p in pairs]
         m.setdefault("mean_distance_m", float(np.nanmean(d)) if np.isfinite(d).any() else None)
         m.setdefault("nodes_per_scan", float(np.mean([len(p.src) for p in pairs] + [len(p.tgt) for p in pairs])))
+    points = {}
+    if with_points:
+        points = {"src_points": torch.as_tensor(np.stack(sp)), "tgt_points": torch.as_tensor(np.stack(tp))}
+        m.setdefault("object_points", int(sp[0].shape[1]))
     return PairSet(src=src_t, tgt=tgt_t, src_mask=sm_t, tgt_mask=tm_t, T_gt=T_t, adj_gt=adj,
                    src_feat=torch.as_tensor(sf), tgt_feat=torch.as_tensor(tf),
-                   ids=tuple(p.id for p in pairs), meta=m)
+                   ids=tuple(p.id for p in pairs), meta=m, **points)

@@ -23,7 +23,10 @@ Pipeline (config: ``bench/conf/data/kitti_objects.yaml``):
    both scans in their sensor frames) or ``aligned`` (the source moved into the target's
    frame through the poses, ground truth the identity), optionally with a bounded random
    perturbation of the source; a non-realistic protocol is named in the variant
-   (``kitti_objects-paper@11.3``) and in ``meta["frame_protocol"]``.
+   (``kitti_objects-paper@11.3``) and in ``meta["frame_protocol"]``;
+6. ``object_points: n`` (0 / null, the default: off, and the cache keys as before): every object keeps
+   ``n`` of its points relative to its centroid (:mod:`bench.data.object_points`), the nodes' object
+   points ``PairSet.src_points`` / ``tgt_points`` (the contrastive encoder's input).
 """
 from __future__ import annotations
 
@@ -38,7 +41,8 @@ import torch
 from ..api import BenchError, InputError
 from ..cache import cached, config_hash
 from . import semantickitti as sk
-from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
+from .centroid_pairs import (CentroidPair, frame_protocol, hash_cfg, make_pairset, object_points_of, reframe_all,
+                             variant_name)
 from .kitti_scans import icp_refine, progress as _progress, root_of, scan_objects
 from .objects import LABEL_NAMES, ExtractConfig, Objects
 from .options import builder_cfg
@@ -222,8 +226,9 @@ def _build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool, key:
     need = sorted({(s, f) for v in pairs.values() for ps in v.values() for (s, i, j, _) in ps for f in (i, j)})
     objs: dict[tuple[str, int], Objects] = {}
     t0 = time.perf_counter()
+    n_points = object_points_of(cfg, NAME)
     for s, f in _progress(need, f"{NAME}: objects", progress):
-        objs[(s, f)] = scan_objects(seqs[s], f, ecfg, geometry_only, cache_dir)
+        objs[(s, f)] = scan_objects(seqs[s], f, ecfg, geometry_only, cache_dir, n_points)
     info["scans"] = len(need)
     info["seconds_per_scan"] = (time.perf_counter() - t0) / max(1, len(need))  # cache hits included
     info["objects_per_scan"] = float(np.mean([len(o) for o in objs.values()])) if objs else 0.0

@@ -31,23 +31,29 @@ def root_of(cfg: dict[str, Any]) -> Path:
 
 
 def scan_objects(seq: sk.Sequence, frame: int, ecfg: ExtractConfig, geometry_only: bool,
-                 cache_dir: Path | None) -> Objects:
-    """Objects of one scan, through a per-scan cache file keyed by the extraction config."""
+                 cache_dir: Path | None, object_points: int = 0) -> Objects:
+    """Objects of one scan, through a per-scan cache file keyed by the extraction config (and the object
+    points kept per object, where any are: the key is what it was without them)."""
     def run() -> dict:
         scan = seq.read(frame, labels=not geometry_only)
         if not geometry_only and scan.labels is None:
             raise InputError(f"{seq.label_path(frame)}: label file not found (use geometry-only mode for unlabelled scans)")
-        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances)
+        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances, object_points)
         return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in o.to_dict().items()}
 
     if cache_dir is None:
         d = run()
     else:
-        ekey = config_hash({"extract": ecfg.to_dict(), "geometry_only": geometry_only})
+        what = {"extract": ecfg.to_dict(), "geometry_only": geometry_only}
+        if object_points > 0:
+            what["object_points"] = int(object_points)
+        ekey = config_hash(what)
         size = seq.bin_path(frame).stat().st_size
         path = cache_dir / NAME / f"objects-{ekey}" / seq.sequence / f"{frame:06d}.pt"
         d = cached(path, f"{ekey}:{size}", run)
-    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy())
+    pts = d.get("points")
+    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy(),
+                   None if pts is None else pts.numpy())
 
 
 def icp_refine(seq: sk.Sequence, i: int, j: int, T_i_j: np.ndarray, voxel_m: float = 0.3,

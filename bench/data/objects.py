@@ -33,6 +33,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .object_points import sample_object_points
+
 #: SemanticKITTI label ids by name (the raw ids stored in ``.label`` files).
 LABEL_IDS: dict[str, int] = {
     "unlabeled": 0, "outlier": 1, "car": 10, "bicycle": 11, "bus": 13, "motorcycle": 15, "on-rails": 16,
@@ -75,11 +77,14 @@ class Objects:
         centroids: ``(K, 3)`` float64, metres, in the scan's Velodyne frame.
         classes: ``(K,)`` int32 SemanticKITTI label id (0 = "object" in geometry-only mode).
         counts: ``(K,)`` int32 points in each cluster.
+        points: ``(K, n, 3)`` float32 each object's points sub-sampled to ``n``, relative to its centroid
+            (:mod:`bench.data.object_points`), or None (the default: extracted without them).
     """
 
     centroids: np.ndarray
     classes: np.ndarray
     counts: np.ndarray
+    points: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.centroids.shape[0])
@@ -93,11 +98,15 @@ class Objects:
         parts = [p for p in parts if len(p)]
         if not parts:
             return Objects.empty()
+        points = None if any(p.points is None for p in parts) else np.concatenate([p.points for p in parts])
         return Objects(np.concatenate([p.centroids for p in parts]), np.concatenate([p.classes for p in parts]),
-                       np.concatenate([p.counts for p in parts]))
+                       np.concatenate([p.counts for p in parts]), points)
 
     def to_dict(self) -> dict:
-        return {"centroids": self.centroids, "classes": self.classes, "counts": self.counts}
+        out = {"centroids": self.centroids, "classes": self.classes, "counts": self.counts}
+        if self.points is not None:
+            out["points"] = self.points
+        return out
 
 
 @dataclass(frozen=True)
@@ -187,8 +196,9 @@ def _centroids(points: np.ndarray, lab: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def extract_labelled(points: np.ndarray, labels: np.ndarray, cfg: ExtractConfig = ExtractConfig(),
-                     instances: np.ndarray | None = None) -> Objects:
-    """Objects of a labelled scan: ``points (P, 3+)``, ``labels (P,)`` SemanticKITTI ids."""
+                     instances: np.ndarray | None = None, object_points: int = 0) -> Objects:
+    """Objects of a labelled scan: ``points (P, 3+)``, ``labels (P,)`` SemanticKITTI ids; with
+    ``object_points > 0`` each object keeps that many of its points (seeded by its class id)."""
     xyz = np.ascontiguousarray(points[:, :3])
     lab = labels.astype(np.int64)
     for src, dst in cfg.merge.items():
@@ -212,7 +222,8 @@ def extract_labelled(points: np.ndarray, labels: np.ndarray, cfg: ExtractConfig 
         else:
             cl = euclidean_clusters(p, rule.tolerance_m, rule.min_points, rule.max_points, cfg.voxel_fraction)
         cen, cnt = _centroids(p, cl)
-        parts.append(Objects(cen, np.full(len(cnt), cid, np.int32), cnt))
+        pts = sample_object_points(p, cl, cen, object_points, seed=cid) if object_points > 0 else None
+        parts.append(Objects(cen, np.full(len(cnt), cid, np.int32), cnt, pts))
     return Objects.concat(parts)
 
 
@@ -231,9 +242,9 @@ def ground_mask(points: np.ndarray, cell_m: float = 2.0, height_m: float = 0.3) 
     return points[:, 2] < zmin[flat] + height_m
 
 
-def extract_geometry(points: np.ndarray, cfg: ExtractConfig = ExtractConfig()) -> Objects:
+def extract_geometry(points: np.ndarray, cfg: ExtractConfig = ExtractConfig(), object_points: int = 0) -> Objects:
     """Objects of an unlabelled scan ``points (P, 3+)``: ground removed, Euclidean
-    clusters of what stands on it; class 0 ("object")."""
+    clusters of what stands on it; class 0 ("object"); ``object_points`` as :func:`extract_labelled`'s."""
     xyz = np.ascontiguousarray(points[:, :3]).astype(np.float64)
     r = np.linalg.norm(xyz[:, :2], axis=1)
     xyz = xyz[(r >= cfg.min_range_m) & (r <= cfg.max_range_m)]
@@ -256,12 +267,13 @@ def extract_geometry(points: np.ndarray, cfg: ExtractConfig = ExtractConfig()) -
     _, cl2 = np.unique(cl, return_inverse=True)
     cl = np.where(cl >= 0, cl2.reshape(-1) - (1 if (cl < 0).any() else 0), -1)
     cen, cnt = _centroids(xyz, cl)
-    return Objects(cen, np.zeros(len(cnt), np.int32), cnt)
+    pts = sample_object_points(xyz, cl, cen, object_points) if object_points > 0 else None
+    return Objects(cen, np.zeros(len(cnt), np.int32), cnt, pts)
 
 
 def extract(points: np.ndarray, labels: np.ndarray | None, cfg: ExtractConfig = ExtractConfig(),
-            geometry_only: bool = False, instances: np.ndarray | None = None) -> Objects:
+            geometry_only: bool = False, instances: np.ndarray | None = None, object_points: int = 0) -> Objects:
     """Labelled extraction where labels are given (and wanted), geometry-only otherwise."""
     if geometry_only or labels is None:
-        return extract_geometry(points, cfg)
-    return extract_labelled(points, labels, cfg, instances)
+        return extract_geometry(points, cfg, object_points)
+    return extract_labelled(points, labels, cfg, instances, object_points)

@@ -27,6 +27,9 @@ class PairSet:
         src_feat / tgt_feat: ``(P, N, F)`` / ``(P, M, F)`` node features, or None.
         ids: one id per pair.
         meta: what built it (dataset name, config hash, band, ...), JSON-able.
+        src_points / tgt_points: ``(P, N, K, 3)`` / ``(P, M, K, 3)`` each node's object points (``K`` a
+            node, relative to its centroid, in the cloud's axes; zeros on padding), or None: a dataset's
+            ``object_points`` option.
     """
 
     src: Tensor
@@ -39,6 +42,8 @@ class PairSet:
     tgt_feat: Tensor | None = None
     ids: tuple[str, ...] = ()
     meta: dict[str, Any] = field(default_factory=dict)
+    src_points: Tensor | None = None
+    tgt_points: Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.src.shape[0])
@@ -64,6 +69,7 @@ class PairSet:
             src_mask=self.src_mask[index], tgt_mask=self.tgt_mask[index],
             src_feat=take(self.src_feat), tgt_feat=take(self.tgt_feat),
             T_gt=self.T_gt[index], adj_gt=take(self.adj_gt), ids=tuple(ids),
+            src_points=take(self.src_points), tgt_points=take(self.tgt_points),
         )
 
     def batches(self, batch_size: int) -> Iterator[PairBatch]:
@@ -95,11 +101,13 @@ class PairSet:
 
         adj = None if self.adj_gt is None else torch.gather(self.adj_gt, 2, perm[:, None, :].expand_as(self.adj_gt))
         return replace(self, tgt=take(self.tgt), tgt_mask=take(self.tgt_mask), tgt_feat=take(self.tgt_feat),
-                       adj_gt=adj, meta=dict(self.meta, targets_shuffled=True))
+                       tgt_points=take(self.tgt_points), adj_gt=adj, meta=dict(self.meta, targets_shuffled=True))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain tensors/lists only: safe for ``torch.save`` / ``torch.load(weights_only=True)``."""
-        return {f.name: (list(getattr(self, f.name)) if f.name == "ids" else getattr(self, f.name)) for f in fields(self)}
+        """Plain tensors/lists only: safe for ``torch.save`` / ``torch.load(weights_only=True)``. The object
+        points only where there are some (a payload without them is what it was before they existed)."""
+        return {f.name: (list(getattr(self, f.name)) if f.name == "ids" else getattr(self, f.name)) for f in fields(self)
+                if not (f.name in ("src_points", "tgt_points") and getattr(self, f.name) is None)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PairSet":

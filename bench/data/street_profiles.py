@@ -15,7 +15,7 @@ draws nothing from the generator, so ``kitti00``'s streets stay what they were.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -171,7 +171,8 @@ def make_world(rng: np.random.Generator, length_m: float = 600.0, half_width_m: 
 
 
 def observe(world: World, frame: int, rng: np.random.Generator, range_m: float = 50.0,
-            miss_prob: float = 0.1, p: Mapping[str, Any] = KITTI00) -> Objects:
+            miss_prob: float = 0.1, p: Mapping[str, Any] = KITTI00,
+            points: Callable[[np.ndarray, int], np.ndarray] | None = None) -> Objects:
     """What scan ``frame`` sees of a calibrated profile's street (knobs ``p``): only samples inside the vertical
     field of view, within range (min_range_m .. range_m) are seen; a sample is hidden by a nearer occluding
     object (:data:`OCCLUDERS`) if it lies within that object's azimuth span and below its top (elevation). A
@@ -179,7 +180,8 @@ def observe(world: World, frame: int, rng: np.random.Generator, range_m: float =
     SGPR's minimum cluster size); ``occluders`` replaces :data:`OCCLUDERS`; ``occlusion: rays`` hides a sample
     behind the occluding samples along its own ray instead (:func:`ray_hidden`: a facade 40 m long hides what
     lies behind it, not everything farther than its nearest point within its whole azimuth span). An object is
-    kept where at least ``min_visible`` (default 0.3) of its samples in view are visible."""
+    kept where at least ``min_visible`` (default 0.3) of its samples in view are visible. ``points``: as
+    :func:`bench.data.street_world.observe`'s."""
     T = world.poses[frame]
     local = (world.samples - T[:3, 3]) @ T[:3, :3]
     d = np.linalg.norm(local[:, :2], axis=1)
@@ -234,7 +236,8 @@ def observe(world: World, frame: int, rng: np.random.Generator, range_m: float =
         keep &= dist <= reach
     sigma = np.array([NOISE[names[int(c)]] for c in ocls])
     cen = cen + rng.normal(0, 1, cen.shape) * sigma[:, None]
-    return Objects(cen[keep], ocls[keep].astype(np.int32), cnt[keep].astype(np.int32))
+    pts = None if points is None else points(uo[keep], frame)
+    return Objects(cen[keep], ocls[keep].astype(np.int32), cnt[keep].astype(np.int32), pts)
 
 
 #: azimuth bin of :func:`ray_hidden` (radians)

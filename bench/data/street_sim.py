@@ -27,6 +27,10 @@ motion; ``reports/calibration.md`` section 4), and ``semantic4``, fitted to the 
 objects of the four sequences 00, 02, 04, 06 (class mix, density, heights, the objects a
 scan shares with its partner per band; ``reports/data_semantickitti_paper.md``). Their
 variants are ``street_sim-<profile>@1.6`` etc. and their meta carries ``profile``.
+
+``object_points: n`` (0 / null, the default: off, and the cache key as before): every observed object also
+keeps ``n`` points of its class's surface as the scan sees it (:mod:`bench.data.street_points`), drawn from
+generators of their own, so that the pairs are those without them.
 """
 from __future__ import annotations
 
@@ -38,10 +42,12 @@ import numpy as np
 from ..api import BenchError
 from ..cache import cached, config_hash
 from . import street_profiles, street_world
-from .centroid_pairs import CentroidPair, frame_protocol, hash_cfg, make_pairset, reframe_all, variant_name
+from .centroid_pairs import (CentroidPair, frame_protocol, hash_cfg, make_pairset, object_points_of, reframe_all,
+                             variant_name)
 from .options import builder_cfg
 from .pair_rules import band_pairs, dgr_pairs
 from .pairset import PairSet, Splits
+from .street_points import StreetPoints
 from .street_profiles import KITTI00, SEMANTIC4
 from .street_world import CLASSES, NOISE, SENSOR_HEIGHT_M, World, make_world, observe
 
@@ -78,8 +84,9 @@ def _split_pairs(cfg: dict[str, Any], seed: int, split: str, size: int, band: tu
         def world_fn(rng, length, width, spacing):
             return street_profiles.make_world(rng, length, width, spacing, knobs)
 
-        def observe_fn(world, frame, rng, range_m, miss):
-            return street_profiles.observe(world, frame, rng, range_m, miss, knobs)
+        def observe_fn(world, frame, rng, range_m, miss, points=None):
+            return street_profiles.observe(world, frame, rng, range_m, miss, knobs, points)
+    n_points = object_points_of(cfg, NAME)
     rng = np.random.default_rng([seed, SPLITS.index(split), int(centre * 10)])
     out: list[CentroidPair] = []
     streets = 0
@@ -94,10 +101,13 @@ def _split_pairs(cfg: dict[str, Any], seed: int, split: str, size: int, band: tu
         else:
             cand = band_pairs(world.poses[:, :3, 3], lo, hi, centre, int(cfg.get("window", 200)), 1)
         take = rng.permutation(len(cand))[: int(cfg.get("pairs_per_street", 40))]
+        range_m = float(cfg.get("range_m", 50.0))
+        seen = (StreetPoints(world, n_points, (seed, SPLITS.index(split), int(centre * 10), streets), range_m).seen
+                if n_points else None)  # its own generator: the pairs are the same with points on or off
         for k in take:
             i, j, d = cand[k]
-            src = observe_fn(world, i, rng, float(cfg.get("range_m", 50.0)), float(cfg.get("miss_prob", 0.1)))
-            tgt = observe_fn(world, j, rng, float(cfg.get("range_m", 50.0)), float(cfg.get("miss_prob", 0.1)))
+            src = observe_fn(world, i, rng, range_m, float(cfg.get("miss_prob", 0.1)), points=seen)
+            tgt = observe_fn(world, j, rng, range_m, float(cfg.get("miss_prob", 0.1)), points=seen)
             if len(src) < 3 or len(tgt) < 3:
                 continue
             T = np.linalg.inv(world.poses[j]) @ world.poses[i]  # T_tgt_src: scan i into scan j

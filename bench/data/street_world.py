@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -134,8 +135,11 @@ def make_world(rng: np.random.Generator, length_m: float = 600.0, half_width_m: 
     return World(np.concatenate(samples), np.concatenate(owner), np.asarray(classes, np.int32), np.stack(poses))
 
 
-def observe(world: World, frame: int, rng: np.random.Generator, range_m: float = 50.0, miss_prob: float = 0.1) -> Objects:
-    """Objects seen from scan ``frame``, in the sensor frame (centroid of visible samples + noise)."""
+def observe(world: World, frame: int, rng: np.random.Generator, range_m: float = 50.0, miss_prob: float = 0.1,
+            points: Callable[[np.ndarray, int], np.ndarray] | None = None) -> Objects:
+    """Objects seen from scan ``frame``, in the sensor frame (centroid of visible samples + noise); with
+    ``points`` (e.g. :meth:`bench.data.street_points.StreetPoints.seen`), each kept object's points from
+    ``points(world object indices (K,), frame) -> (K, n, 3)`` (drawing nothing from ``rng``)."""
     T = world.poses[frame]
     local = (world.samples - T[:3, 3]) @ T[:3, :3]  # world -> sensor
     d = np.linalg.norm(local[:, :2], axis=1)
@@ -166,4 +170,5 @@ def observe(world: World, frame: int, rng: np.random.Generator, range_m: float =
     keep = (cnt >= np.maximum(1, np.ceil(0.3 * total))) & (rng.random(len(uo)) > miss_prob + 0.3 * (dist / range_m) ** 4)
     sigma = np.array([NOISE[{v: k for k, v in LABEL_IDS.items()}[int(c)]] for c in ocls])
     cen = cen + rng.normal(0, 1, cen.shape) * sigma[:, None]
-    return Objects(cen[keep], ocls[keep].astype(np.int32), cnt[keep].astype(np.int32))
+    pts = None if points is None else points(uo[keep], frame)
+    return Objects(cen[keep], ocls[keep].astype(np.int32), cnt[keep].astype(np.int32), pts)

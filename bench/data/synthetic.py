@@ -10,9 +10,11 @@ Node counts are fixed (``fixed_nodes``) by random repetition or by masking, and 
 target's points are shuffled, so that node order says nothing about correspondences.
 Ground-truth correspondences follow the paper: move the source by ``T_gt`` and take
 nearest neighbours in ``direction``. Splits are cached on disk by a hash of the config.
+``object_points: n`` (0 / null, the default: off) gives every node an object (:func:`with_object_points`).
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -135,15 +137,58 @@ def make_split(cfg: dict[str, Any], size: int, seed: int, name: str = "split") -
     )
 
 
+def with_object_points(ps: PairSet, n: int, seed: tuple[int, ...]) -> PairSet:
+    """``ps`` with ``n`` object points a node: every source node an object of a random class
+    (:func:`bench.data.shapes.make_shape` on a :func:`~bench.data.shapes.prior_footprint`), seen from a random side
+    (its surface points facing a random horizontal view), 1 cm jitter, sub-sampled and centred on their mean; each
+    target node the object of its ground-truth source (``adj_gt``), turned by ``T_gt`` and seen again (another
+    view within 30 deg, fresh jitter and sub-sample). Drawn from a generator of its own (the pairs stay the same)."""
+    import numpy as np
+
+    from .object_points import sample_object_points
+    from .shapes import make_shape, prior_footprint
+    from .street_world import CLASSES
+
+    rng = np.random.default_rng([*seed, 31])
+    P, N, M = len(ps), ps.num_src, ps.num_tgt
+    R = ps.T_gt[:, :3, :3].double().numpy()
+    src_pts, tgt_pts = np.zeros((P, N, n, 3), np.float32), np.zeros((P, M, n, 3), np.float32)
+
+    def view(shape, yaw: float, Rot: np.ndarray) -> np.ndarray:
+        look = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        facing = shape.two_sided | (shape.normals @ look > 0)
+        p = shape.points[facing] if facing.any() else shape.points
+        p = (p + rng.normal(0, 0.01, p.shape)) @ Rot.T
+        lab = np.zeros(len(p), np.int64)
+        return sample_object_points(p, lab, p.mean(0, keepdims=True), n, seed=int(rng.integers(2 ** 31)))[0]
+
+    for k in range(P):
+        shapes, yaws = [], rng.uniform(0, 2 * np.pi, N)
+        for i in range(N):
+            cls = CLASSES[int(rng.integers(len(CLASSES)))]
+            shapes.append(make_shape(cls, prior_footprint(cls, rng), rng))
+            if ps.src_mask[k, i]:
+                src_pts[k, i] = view(shapes[i], yaws[i], np.eye(3))
+        if ps.adj_gt is None:
+            continue
+        partner = ps.adj_gt[k].double().argmax(0).numpy()  # each target's ground-truth source
+        for j in np.flatnonzero(ps.tgt_mask[k].numpy()):
+            i = int(partner[j])
+            tgt_pts[k, j] = view(shapes[i], yaws[i] + rng.uniform(-1, 1) * np.pi / 6, R[k])
+    meta = dict(ps.meta, object_points=int(n))
+    return replace(ps, src_points=torch.as_tensor(src_pts), tgt_points=torch.as_tensor(tgt_pts), meta=meta)
+
+
 def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True) -> dict[str, Splits]:
     """The ``synthetic`` dataset: one variant, three splits, cached by config hash."""
     cfg = builder_cfg(cfg, "synthetic")
     full = {**DEFAULTS, **{k: v for k, v in cfg.items() if k in DEFAULTS}}
     full["fixed_nodes"] = {**DEFAULTS["fixed_nodes"], **(cfg.get("fixed_nodes") or {})}
     full["sizes"] = {**DEFAULTS["sizes"], **(cfg.get("sizes") or {})}
-    unknown = set(cfg) - set(DEFAULTS) - {"name", "protocol"}
+    unknown = set(cfg) - set(DEFAULTS) - {"name", "protocol", "object_points"}
     if unknown:
-        raise BenchError(f"data synthetic: unknown config key(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}, protocol")
+        raise BenchError(f"data synthetic: unknown config key(s) {sorted(unknown)}; known: {sorted(DEFAULTS)}, protocol, "
+                         "object_points")
     proto = cfg.get("protocol")
     if proto is not None:  # applied to the keys, so the cache key is that of the same keys written out
         if proto not in PROTOCOLS:
@@ -154,7 +199,12 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
                                  f"default ({DEFAULTS[k]:g}) or set protocol: null")
             full[k] = v
     _check(full)
-    key = config_hash({"cfg": full, "seed": int(seed), "v": 2})
+    n_points = cfg.get("object_points") or 0
+    if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 0:
+        raise BenchError(f"data synthetic: object_points must be a whole number of points per node (0 or null: off), "
+                         f"got {n_points!r}")
+    # object points only where on: the key (and the pairs) as before the option existed
+    key = config_hash({"cfg": full, "seed": int(seed), "v": 2, **({"object_points": n_points} if n_points else {})})
     path = Path(cache_dir) / "synthetic" / f"{key}.pt"
 
     def make() -> dict[str, Any]:
@@ -162,7 +212,10 @@ def build(cfg: dict[str, Any], seed: int, cache_dir: Path, progress: bool = True
 
         out = {}
         for split in tqdm(("train", "val", "test"), desc="synthetic pairs", disable=not progress, leave=False):
-            out[split] = make_split(full, int(full["sizes"][split]), int(seed) * 7919 + _SPLIT_SEED_OFFSET[split], split).to_dict()
+            ps = make_split(full, int(full["sizes"][split]), int(seed) * 7919 + _SPLIT_SEED_OFFSET[split], split)
+            if n_points:
+                ps = with_object_points(ps, n_points, (int(seed), _SPLIT_SEED_OFFSET[split]))
+            out[split] = ps.to_dict()
         return out
 
     payload = cached(path, key, make)
