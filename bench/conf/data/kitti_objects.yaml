@@ -26,6 +26,7 @@ frame: sensor                # sensor: each scan in its own sensor frame, T_gt f
 perturb: null                # {rotation_deg: R, translation_m: t, yaw_only: false}: a bounded random rigid motion of the source on top of the frame (angle uniform in [0, R], translation uniform in the ball of radius t)
 frame_protocol: null         # a named protocol instead of frame/perturb: realistic (= sensor, no perturbation) | paper (the one calibrated against the paper's teacher rows, reports/calibration.md); null: frame/perturb as written
 shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
+object_points: 0             # > 0: every object also keeps this many of its points, relative to its centroid (PairSet.src_points/tgt_points: the contrastive NAR-*ICP methods' input); 0: off, the pairs and cache keys as without it
 fixed_nodes: {n: 64, mode: repeat}   # repeat (random repetition) | mask
 extract:                     # SGPR's clustering rules (kxhit/SG_PR data_process/gen_label_graph.py)
   voxel_fraction: 0.5        # cluster voxel centroids of size 0.5 * tolerance (0: exact on raw points)

@@ -8,6 +8,7 @@ outlier_fraction: 0.0
 overlap: 1.0                 # fraction of shared points (partial overlap by random plane crops)
 protocol: null               # paper: rotations <= 35 deg, overlap 0.9 (the range closest to the paper's teacher rows, reports/calibration.md; variant synthetic-paper) | null: the keys as written
 shuffle_targets: false       # true: permute every target cloud's point order once more (an index-leak check: a model that reads node order changes)
+object_points: 0             # > 0: every node also gets an object of this many points (a random class shape, the target's its source's turned by T_gt); 0: off
 fixed_nodes: {mode: repeat}  # repeat (random repetition) | mask (padding masked out)
 direction: tgt_to_src        # ground-truth correspondences: each target point to its nearest moved source point
 sizes: {train: 1000, val: 64, test: 64}
