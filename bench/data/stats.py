@@ -81,19 +81,30 @@ def _distinct(x: torch.Tensor, m: torch.Tensor, f: torch.Tensor | None = None) -
     return pts[first], cls[first]
 
 
-def shared_fraction(src: np.ndarray, src_cls: np.ndarray, tgt: np.ndarray, tgt_cls: np.ndarray, T: np.ndarray,
-                    gate_m: float = SHARED_GATE_M) -> float:
-    """Fraction of the ``tgt (M, 3)`` objects that are the mutual nearest neighbour of a ``src (N, 3)`` object of
-    the same class moved by ``T (4, 4)``, within ``gate_m`` (classes kept apart by a large offset per class)."""
+def mutual_matches(src: np.ndarray, src_cls: np.ndarray, tgt: np.ndarray, tgt_cls: np.ndarray, T: np.ndarray,
+                   gate_m: float = SHARED_GATE_M) -> np.ndarray:
+    """``(K, 2)`` index pairs ``(i, j)``: ``tgt[j] (M, 3)`` and ``src[i] (N, 3)`` moved by ``T (4, 4)`` are each
+    other's nearest neighbour among the objects of their class, within ``gate_m`` (the same physical object in
+    both scans; classes kept apart by a large offset per class), in target order."""
     if not len(tgt) or not len(src):
-        return 0.0
+        return np.zeros((0, 2), np.int64)
     moved = src @ T[:3, :3].T + T[:3, 3]
     a = torch.as_tensor(np.concatenate([moved, 1e6 * src_cls[:, None]], 1), dtype=torch.float64)[None]
     b = torch.as_tensor(np.concatenate([tgt, 1e6 * tgt_cls[:, None]], 1), dtype=torch.float64)[None]
     d2, to_src = G.nearest_neighbor(b, a)
     _, to_tgt = G.nearest_neighbor(a, b)
-    mutual = to_tgt[0, to_src[0]] == torch.arange(len(tgt))
-    return float((mutual & (d2[0] <= gate_m ** 2)).double().mean())
+    ok = (to_tgt[0, to_src[0]] == torch.arange(len(tgt))) & (d2[0] <= gate_m ** 2)
+    j = torch.nonzero(ok).flatten()
+    return torch.stack([to_src[0, j], j], 1).numpy().astype(np.int64)
+
+
+def shared_fraction(src: np.ndarray, src_cls: np.ndarray, tgt: np.ndarray, tgt_cls: np.ndarray, T: np.ndarray,
+                    gate_m: float = SHARED_GATE_M) -> float:
+    """Fraction of the ``tgt (M, 3)`` objects that are the mutual nearest neighbour of a ``src (N, 3)`` object of
+    the same class moved by ``T (4, 4)``, within ``gate_m`` (:func:`mutual_matches`)."""
+    if not len(tgt) or not len(src):
+        return 0.0
+    return len(mutual_matches(src, src_cls, tgt, tgt_cls, T, gate_m)) / len(tgt)
 
 
 def pairset_stats(ps: PairSet) -> dict[str, Any]:
