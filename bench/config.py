@@ -80,17 +80,21 @@ def experiment_tables(name: str) -> list[str]:
 
 
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> Any:
-    """A config file with its ``include:`` chain merged in (included first)."""
+    """A config file with its ``include:`` chain merged in (included first; a list of files is merged in its
+    order, each with its own chain, then the file itself)."""
     if path in seen:
         raise BenchError(f"config {path}: include cycle through {', '.join(str(p) for p in seen)}")
     cfg = OmegaConf.load(path)
     inc = cfg.pop("include", None) if "include" in cfg else None
     if inc is None:
         return cfg
-    base_path = conf_dir() / str(inc)
-    if not base_path.exists():
-        raise BenchError(f"config {path}: include {inc!r} not found (looked for {base_path})")
-    return OmegaConf.merge(_read(base_path, (*seen, path)), cfg)
+    bases = []
+    for one in ([inc] if isinstance(inc, str) else list(inc)):
+        base_path = conf_dir() / str(one)
+        if not base_path.exists():
+            raise BenchError(f"config {path}: include {one!r} not found (looked for {base_path})")
+        bases.append(_read(base_path, (*seen, path)))
+    return OmegaConf.merge(*bases, cfg)
 
 
 def _plugin_config(name: str) -> Path | None:

@@ -39,6 +39,9 @@ BUILTIN: dict[str, str] = {
     "naricp_p2l_plus": "bench.methods.naricp:NARICP",
     "naricp_gicp_plus": "bench.methods.naricp:NARICP",
     "nar_clrs": "bench.methods.naricp:NARICP",
+    # the same eight on contrastive object embeddings (the paper's integration experiment): one class, eight files
+    **{f"naricp_{v}_contrastive": "bench.methods.naricp.contrastive:NARICPContrastive"
+       for v in ("p2pv1", "p2pv2", "p2l", "gicp", "p2pv1_plus", "p2pv2_plus", "p2l_plus", "gicp_plus")},
     # CLRS's own learner (dm-clrs's BaselineModel) on the same trajectories: the reference learner (the clrs extra)
     "nar_clrs_reference": "bench.methods.nar_clrs_reference:NARCLRSReference",
     # the learned baselines of the paper's "Learned Baselines" section, adapted to object centroids

@@ -11,12 +11,13 @@ from bench import geometry as G
 from bench import registry
 from bench.api import FitContext, PairBatch, Trainable
 from bench.config import method_config
-from bench.data.synthetic import make_split
+from bench.data.synthetic import make_split, with_object_points
 from bench.factory import create
 
 #: config keys that shrink a learned method to a seconds-long fit (only those it has are used)
 TINY = {"steps": 2, "hidden": 8, "max_iterations": 2, "val_every": 1000, "checkpoint_every": 1000, "epochs": 1,
-        "batch_size": 4}
+        "batch_size": 4, "contrastive_steps": 2, "contrastive_dim": 8, "contrastive_channels": [8, 8],
+        "contrastive_batch_size": 16}
 
 
 def _known_pair(B=3, N=64, seed=0):
@@ -28,6 +29,16 @@ def _known_pair(B=3, N=64, seed=0):
     T = G.make_transform(R, t / t.norm(dim=-1, keepdim=True))
     return PairBatch(src=src.float(), tgt=G.apply_transform(T, src).float(), T_gt=T.float(),
                      ids=tuple(f"p{i}" for i in range(B)))
+
+
+def _with_points(batch, seed=0, P=8):
+    """``batch`` with object points for every node (methods that read them: ``needs_object_points``): random
+    blobs, each target's the same as its source's (the known pair keeps node order), turned by ``T_gt``."""
+    g = torch.Generator().manual_seed(seed)
+    B, N, _ = batch.src.shape
+    src_points = torch.randn(B, N, P, 3, generator=g) * torch.rand(B, N, 1, 3, generator=g) * 3
+    tgt_points = src_points @ batch.T_gt[:, None, :3, :3].transpose(-1, -2)
+    return batch.replace(src_points=src_points, tgt_points=tgt_points)
 
 
 def _make(name):
@@ -45,12 +56,15 @@ def test_method_conformance(name, tmp_path):
     method = _make(name)
     assert method.kind in ("floor", "classical", "teacher", "learned")
     assert isinstance(method.prepares, str) and method.prepares
-    batch = _known_pair()
+    points = getattr(method, "needs_object_points", False)
+    batch = _with_points(_known_pair()) if points else _known_pair()
     if isinstance(method, Trainable):
         cfg = {"num_points": 16, "extent_m": 40.0, "rotation_max_deg": 10.0, "translation_max_m": 1.0,
                "noise_std_m": 0.0, "outlier_fraction": 0.0, "overlap": 1.0, "fixed_nodes": {"mode": "repeat"},
                "direction": "tgt_to_src"}
         train, val = make_split(cfg, 8, 1, "train"), make_split(cfg, 4, 2, "val")
+        if points:
+            train, val = with_object_points(train, 8, (1,)), with_object_points(val, 8, (2,))
         method.fit(train, val, FitContext(seed=0, device="cpu", progress=False, cache_dir=str(tmp_path),
                                           checkpoint_dir=str(tmp_path / "ckpt")))
         assert method.num_parameters() > 0
@@ -88,7 +102,12 @@ def _contract(method, batch, reg):
         tgt = torch.cat([batch.tgt, fill(B, 8)], 1)
         sm = torch.cat([torch.ones(B, N, dtype=torch.bool), torch.zeros(B, 8, dtype=torch.bool)], 1)
         tm = torch.cat([torch.ones(B, M, dtype=torch.bool), torch.zeros(B, 8, dtype=torch.bool)], 1)
-        return batch.replace(src=src, tgt=tgt, src_mask=sm, tgt_mask=tm)
+        points = {}
+        if batch.src_points is not None:  # a padded node's object points, whatever they hold
+            P = batch.src_points.shape[2]
+            points = {"src_points": torch.cat([batch.src_points, fill(B, 8 * P).reshape(B, 8, P, 3)], 1),
+                      "tgt_points": torch.cat([batch.tgt_points, fill(B, 8 * P).reshape(B, 8, P, 3)], 1)}
+        return batch.replace(src=src, tgt=tgt, src_mask=sm, tgt_mask=tm, **points)
 
     a = method.register(padded(lambda b, k: torch.zeros(b, k, 3))).T_tgt_src
     b = method.register(padded(lambda b, k: 500 * torch.randn(b, k, 3, generator=g))).T_tgt_src

@@ -16,7 +16,8 @@ from bench.train import TrainConfig, TrainingDiverged, train
 
 torch.set_num_threads(1)
 
-VARIANTS = [n for n in list_methods() if n.startswith("naricp_") or n == "nar_clrs"]
+#: the coordinate models (the contrastive ones read object points: tests/test_naricp_contrastive.py)
+VARIANTS = [n for n in list_methods() if (n.startswith("naricp_") and not n.endswith("_contrastive")) or n == "nar_clrs"]
 TINY = {"hidden": 8, "steps": 3, "max_iterations": 2, "val_every": 2, "checkpoint_every": 2, "k_normals": 5}
 
 

@@ -73,7 +73,8 @@ SPECS: tuple[Probe, ...] = (
           "nearest-neighbour distances (not in the paper)", option="descriptor_k"),
     Probe("descriptor_edges", "input", "edge", "scalar", "k+1", "span", "per-dimension |d_i - d_j| of the two ends' "
           "descriptors, over their mean (not in the paper)", option="descriptor_edges", xavier=True),
-    Probe("x", "input", "node", "scalar", 3, "coords", "the input coordinates", fields=("src", "tgt")),
+    Probe("x", "input", "node", "scalar", 3, "coords", "the input coordinates (left out with use_coords: false, "
+          "where node features are the input nodes)", fields=("src", "tgt")),
     Probe("kind", "input", "node", "categorical", 2, "onehot", "source or target node", fields=("src_mask", "tgt_mask")),
     Probe("pos", "input", "node", "scalar", 1, "index/L", "node position (CLRS's pos)", option="use_pos"),
     Probe("feat", "input", "node", "scalar", "F", "none", "the dataset's node features (e.g. semantic class)",

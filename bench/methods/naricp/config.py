@@ -20,6 +20,9 @@ class NARConfig:
     use_ln: bool = True
     heads: int = 1
     feat_dim: int = 0
+    #: encode the input coordinates (the ``x`` probe); False: the node features alone are the input nodes (the
+    #: paper's integration experiment: contrastive embeddings in, the coordinates only in the hints)
+    use_coords: bool = True
     use_pos: bool = True
     adj_decoder: str = "pointer"
     residual_positions: bool = True

@@ -1,7 +1,7 @@
 """Linear encoders, one per input and hint probe of the spec table (``bench.icp.specs``), summed per
 location (node, edge, graph), as CLRS.
 
-Node probes: input coordinates ``x`` (3), node type ``kind`` (source/target, 2), node position ``pos``
+Node probes: input coordinates ``x`` (3; optional, ``use_coords``), node type ``kind`` (source/target, 2), node position ``pos``
 (index / L, 1; CLRS's, optional), optional node features ``feat`` (F) and shape descriptors, and the hint
 coordinates ``src_h`` (moved source / fixed target, 3). Edge probes: correspondences ``corr`` (1, each
 query's distribution), correspondence distance ``dist`` (1), the current source-target distance ``pdist``
@@ -38,7 +38,7 @@ class Encoders(nn.Module):
     order; optional probes only where their option is on), summed per location."""
 
     def __init__(self, hidden: int, feat_dim: int = 0, use_pos: bool = True, descriptor_k: int = 0,
-                 descriptor_edges: bool = False):
+                 descriptor_edges: bool = False, use_coords: bool = True):
         super().__init__()
         options = {"feat_dim": feat_dim, "use_pos": use_pos, "descriptor_k": descriptor_k,
                    "descriptor_edges": descriptor_edges}
@@ -47,6 +47,8 @@ class Encoders(nn.Module):
         self.probes = nn.ModuleDict({
             p.name: _lin(widths.get(p.width, p.width), hidden, xavier=p.xavier)
             for p in SPECS if p.stage != "output" and (p.option is None or options[p.option])})
+        if not use_coords:  # built, then left out: every other encoder starts as the coordinate model's would
+            del self.probes["x"]
         self._static = [p for p in specs.probes("input", "node", static=True) if p.name in self.probes]
         self._nodes = [p for p in specs.probes(location="node", static=False) if p.name in self.probes]
         self._edges = [p for p in specs.probes(location="edge", static=False) if p.name in self.probes]

@@ -74,7 +74,9 @@ class NARModel(TrainingLoss, nn.Module):
             raise ValueError(f"pdist_unit must be 'span' or 'nn', got {cfg.pdist_unit!r}")
         if cfg.adj_loss == "ce" and cfg.adj_decoder != "pointer":
             raise ValueError("adj_loss='ce' needs adj_decoder='pointer' (a softmax over the sources per target)")
-        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k, cfg.descriptor_edges)
+        if not cfg.use_coords and cfg.feat_dim <= 0:
+            raise ValueError("use_coords=False needs node features (feat_dim > 0) to be the input nodes")
+        self.encoders = Encoders(H, cfg.feat_dim, cfg.use_pos, cfg.descriptor_k, cfg.descriptor_edges, cfg.use_coords)
         self.processor = make_processor(cfg.processor, H, use_ln=cfg.use_ln, triplet_fts=cfg.triplet_fts,
                                         heads=cfg.heads, aggregation=cfg.aggregation, graph=cfg.graph)
         edge_dim = 2 * H if getattr(self.processor, "use_triplets", False) else H
