@@ -59,9 +59,13 @@ def _renamed(key: str) -> str:
     return f"{step}_{RENAMED_METRICS.get(name, name)}"
 
 
+#: rollout outputs added after the golden file was written (they have nothing to be equal to)
+ADDED_SINCE = ("corr_trace",)
+
+
 def test_models_equal_their_outputs_before_the_table(now, before):
     for case, old in before.items():
-        new = now[case]
+        new = {k: v for k, v in now[case].items() if not k.endswith(ADDED_SINCE)}
         assert set(new) == {_renamed(k) for k in old}, case
         for k, v in old.items():
             if k.startswith("traj_"):
