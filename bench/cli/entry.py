@@ -65,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: subcommands that live in other modules: command -> module with add_parser(sub) and run(args) -> int
 _HOOKS: dict[str, str] = {
     "calibrate": "bench.calibrate",
+    "contrastive": "bench.report.contrastive",
     "data": "bench.data.cli",
     "sync": "bench.sync",
 }

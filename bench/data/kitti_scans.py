@@ -82,7 +82,8 @@ def progress(items, desc: str, enabled: bool):
 def sequence_objects(cfg: dict[str, Any], cache_dir: Path | None) -> dict[str, list[Objects]]:
     """Every ``stride``-th scan's objects per sequence of ``cfg["sequences"]`` (labelled scans; every scan in
     geometry-only mode), through the per-scan cache: what ``bench data stats`` describes scan by scan, pairs or
-    not (the paper preset's stride 1 reads every scan; on a full copy the quick preset's 5 reads a fifth)."""
+    not (the paper preset's stride 1 reads every scan; on a full copy the quick preset's 5 reads a fifth); with
+    ``object_points``, each object's points too."""
     root = root_of(cfg)
     geometry_only = bool(cfg.get("geometry_only", False))
     ecfg = ExtractConfig.from_dict(cfg.get("extract"))
@@ -94,5 +95,6 @@ def sequence_objects(cfg: dict[str, Any], cache_dir: Path | None) -> dict[str, l
             continue
         frames = seq.frames if geometry_only else [f for f in seq.frames if seq.has_labels(f)]
         frames = frames[:: max(1, int(cfg.get("stride", 1)))]
-        out[seq.sequence] = [scan_objects(seq, f, ecfg, geometry_only, cache_dir) for f in frames]
+        out[seq.sequence] = [scan_objects(seq, f, ecfg, geometry_only, cache_dir, int(cfg.get("object_points") or 0))
+                             for f in frames]
     return out
