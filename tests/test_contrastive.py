@@ -153,3 +153,37 @@ def test_a_trained_encoder_retrieves_the_other_view_better_than_an_untrained_one
     assert fig["val/top1_untrained"] == pytest.approx(view_top1(make_simclr(TINY, 0).encoder, held, TINY.views(), 0))
     assert trained > untrained + 0.1, (trained, untrained)
     assert any("val/top1" in m for m in logged) and list((tmp_path / "enc").glob("step-*.pt"))
+
+
+class _Shape(torch.nn.Module):
+    """A stand-in encoder whose embedding is the object's sorted spread (a perfect one for objects of distinct
+    sizes), for the study's plumbing."""
+
+    dim = 3
+
+    def embed(self, x):
+        return torch.nn.functional.normalize(x.std(1).sort(-1).values + torch.tensor([0.0, 1.0, 2.0]), dim=-1)
+
+
+def test_the_study_counts_matched_objects_and_its_baselines():
+    from bench.data.pairset import PairSet
+    from bench.methods.contrastive.study import pair_rows, view_rows
+
+    g = torch.Generator().manual_seed(0)
+    N = 5
+    src = torch.tensor([[0.0, 0, 0], [4, 0, 0], [8, 0, 0], [12, 0, 0], [0, 0, 0]])
+    cls = torch.tensor([0, 0, 0, 1, 0])
+    mask = torch.tensor([True, True, True, True, False])
+    pts = torch.randn(N, 16, 3, generator=g) * torch.arange(1, N + 1).float()[:, None, None]  # distinct sizes
+    order = torch.tensor([2, 0, 1, 3, 4])  # the target lists them in another order
+    feat = torch.nn.functional.one_hot(cls, 2).float()
+    ps = PairSet(src=src[None], tgt=src[order][None], src_mask=mask[None], tgt_mask=mask[order][None],
+                 T_gt=torch.eye(4)[None], src_feat=feat[None], tgt_feat=feat[order][None], src_points=pts[None],
+                 tgt_points=pts[order][None])
+    (row,) = pair_rows({"s": ps}, {"shape": _Shape()})
+    assert row["matched"] == 4 and row["targets"] == 4
+    assert row["shape"] == 1.0 and row["shape+class"] == 1.0
+    assert row["random features"] == pytest.approx(0.25)
+    assert row["one-hot class"] == pytest.approx((3 * (1 / 3) + 1) / 4)  # three of one class, one alone
+    (v,) = view_rows({"s": pts[:4]}, {"shape": _Shape(), "none": lambda name: None}, V.ViewAugmentation(drop=0.0))
+    assert v["objects"] == 4 and v["chance"] == 0.25 and v["none"] is None and 0.0 <= v["shape"] <= 1.0
