@@ -439,3 +439,57 @@ def test_a_described_plugin_appears_in_its_group_and_place_of_every_table(descri
                                          ["my_floor", "my_baseline", "p2p_icp"]) if e["title"].startswith("Registration against"))
     assert suite["table"]["body"][0][1] == ("0.001", False)  # the suite page's floor rule is the same one
     assert suite["table"]["body"][1][1] == ("0.200", "best")
+
+
+def contrastive_rows() -> dict[str, list[dict[str, Any]]]:
+    """The two integration experiments' rows: the synthetic set and the simulator, and the real semantic pairs;
+    a contrastive model's RTE^T is better than its coordinate twin's on synthetic only."""
+    rows: dict[str, list[dict[str, Any]]] = {"contrastive": [], "contrastive_semantic": []}
+    for table, datasets in (("contrastive", ("synthetic", "street_sim@10")),
+                            ("contrastive_semantic", ("kitti_objects@1.6",))):
+        for ds in datasets:
+            for i, m in enumerate(("naricp_p2pv2", "naricp_gicp", "naricp_p2pv2_plus", "naricp_gicp_plus")):
+                for twin in (m, f"{m}_contrastive"):
+                    c = twin != m
+                    v = 0.1 * (i + 1) + (0.05 if c else 0.0)
+                    rows[table].append(row(twin, ds, cfg=dict(zip(("algorithm", "hints", "plus", "termination"),
+                                                                  NAR_CFG[m])),
+                                           teacher__rte_m=v - (0.1 if c and ds == "synthetic" else 0.0),
+                                           teacher__rre_deg=2 * v, gt__rte_m=3 * v, gt__rre_deg=4 * v, gt__mse_x=v,
+                                           gt__mse_y=2 * v, gt__mse_z=3 * v, gt__f1=1 - v, gt__balanced_acc=1 - v / 2))
+                    rows[table][-1]["teacher"] = NAR_CFG[m][0]
+    return rows
+
+
+def test_contrastive_tables_pair_each_model_with_its_coordinate_twin():
+    tabs = by_id(paper_tables(contrastive_rows()))
+    t, p = tabs["tab:contrastive_rte_rre"], tabs["tab:contrastive_mse_f1"]
+    assert labels(t) == ["NAR-P2Pv2", "NAR-P2Pv2 (contrastive)", "NAR-GICP", "NAR-GICP (contrastive)"]
+    assert labels(p) == ["NAR-P2Pv2+", "NAR-P2Pv2+ (contrastive)", "NAR-GICP+", "NAR-GICP+ (contrastive)"]
+    assert t["table"]["sections"] == [2] and p["table"]["sections"] == [2]
+    # the real pairs (the other experiment) are a block of the same table
+    assert [g for g, _ in t["table"]["groups"]] == ["", "synthetic", "kitti_objects @ 1.6 m", "street_sim @ 10 m"]
+    assert t["table"]["header"][1:5] == ["RTE^T", "RRE^T", "RTE^GT", "RRE^GT"]
+    assert p["table"]["header"][1:6] == ["RTE", "RRE", "MSE", "F1", "A"]
+    # marks within each pair: the contrastive model wins RTE^T on synthetic only, the coordinate model elsewhere
+    assert [m for _, m in column(t, "synthetic RTE^T")] == [False, "best", False, "best"]
+    assert [m for _, m in column(t, "kitti_objects @ 1.6 m RTE^T")] == ["best", False, "best", False]
+    assert [s for s, _ in column(t, "street_sim @ 10 m RTE^GT")] == [fmt_value(v) for v in (0.3, 0.45, 0.6, 0.75)]
+    # MSE: the mean of the three axes (not x100, as the paper's table); F1 and A: higher is better
+    assert column(p, "synthetic MSE")[0] == (fmt_value(0.6), "best")
+    assert column(p, "synthetic F1")[0] == (fmt_value(0.7), "best") and column(p, "synthetic A")[1][1] is False
+    assert t["experiment"] == "contrastive, contrastive_semantic"
+    assert "SemanticKITTI" in t["caption"] and "trained elsewhere" in t["caption"]
+
+
+def test_contrastive_tables_need_a_contrastive_model_and_come_last():
+    coordinate_only = {k: [r for r in v if not r["method"].endswith("_contrastive")]
+                       for k, v in contrastive_rows().items()}
+    assert paper_tables(coordinate_only) == []
+    only_real = {"contrastive_semantic": contrastive_rows()["contrastive_semantic"]}
+    assert [g for g, _ in by_id(paper_tables(only_real))["tab:contrastive_rte_rre"]["table"]["groups"]] == [
+        "", "kitti_objects @ 1.6 m"]
+    tabs = paper_tables({"algorithms": algorithms(), **contrastive_rows()})
+    assert [t["id"] for t in tabs][-2:] == ["tab:contrastive_rte_rre", "tab:contrastive_mse_f1"]
+    for t in tabs[-2:]:
+        latex_table(t["table"]), markdown_table(t["table"]), _table(t["table"])

@@ -1,7 +1,7 @@
 """Every table of the paper (``nar-icp.tex``), laid out as the paper lays them out, from the rows
 of logged runs: rows in, table entries out (:mod:`bench.report.grid`; the page is :mod:`.page`). The
-builders are :mod:`.algorithms`, :mod:`.runtime` and :mod:`.ablations`; what a row is (group, label,
-order, settings) is :mod:`bench.report.rows`'s, read from each method's config file.
+builders are :mod:`.algorithms`, :mod:`.runtime`, :mod:`.ablations` and :mod:`.contrastive`; what a row is
+(group, label, order, settings) is :mod:`bench.report.rows`'s, read from each method's config file.
 
 ``paper_tables(rows_by_table)`` takes the rows of each experiment (table config) by its name:
 
@@ -14,7 +14,9 @@ order, settings) is :mod:`bench.report.rows`'s, read from each method's config f
 * ``benchmarks`` (or ``benchmarks_cpu``): Tables V and VI (``tab:benchmarks``,
   ``tab:learned_runtime_params_transposed``);
 * ``ablation_processors``, ``ablation_hints``: Tables XIII and XIV; ``ablation_teacher_forcing``: the
-  box statistics behind the paper's figure ``fig:ablation_teacher``.
+  box statistics behind the paper's figure ``fig:ablation_teacher``;
+* ``contrastive`` and ``contrastive_semantic`` (their rows pooled: the synthetic set and the simulator, the real
+  semantic pairs): Tables XV and XVI (``tab:contrastive_rte_rre``, ``tab:contrastive_mse_f1``).
 
 Table numbers count the paper's tables in the order of its source (Table I is its probes table).
 An experiment that is absent gives none of its tables; a (method, dataset) with no finished run shows
@@ -26,7 +28,11 @@ from typing import Any
 
 from ..grid import MISSING
 from ..rows import Row
-from . import ablations, algorithms, runtime
+from . import ablations, algorithms, contrastive, runtime
+
+
+#: the table experiments of the integration tables (XV, XVI), pooled into one set of columns
+CONTRASTIVE = ("contrastive", "contrastive_semantic")
 
 
 def paper_tables(rows_by_table: dict[str, list[Row]], missing: str = MISSING) -> list[dict[str, Any]]:
@@ -58,4 +64,7 @@ def paper_tables(rows_by_table: dict[str, list[Row]], missing: str = MISSING) ->
                         ("ablation_teacher_forcing", ablations.teacher_forcing), ("ablation_hints", ablations.hints)):
         if rows_of(name):
             out += build(rows_of(name), missing, name)
+    integration = [n for n in CONTRASTIVE if rows_of(n)]
+    if integration:
+        out += contrastive.tables([r for n in integration for r in rows_of(n)], missing, ", ".join(integration))
     return out

@@ -169,7 +169,7 @@ def paper_page(tracker, uri: str, name: str, out_dir: str | Path) -> tuple[Path,
              "Titles number the tables as the paper's source does; every cell is read from a logged run, a cell with no "
              f"run shows {MISSING}, a run that did not log the metric n/a. Best in bold, second underlined where the "
              "paper marks both.",
-             "Not here: the contrastive-features tables (no contrastive-features method exists in this harness yet)."]
+             "Not here: Table I (the probes; README.md renders it from bench/icp/specs.py)."]
     tex = [f"% bench report --experiment {name}: every table, from the logged runs (commit {', '.join(commits)})"]
     for t in tables:
         tex += ["", f"% {t['title']}", "\\begin{table}[h]\\centering", f"\\caption{{{tex_escape(t['caption'])}}}",
