@@ -171,3 +171,43 @@ def test_the_reports_index_names_each_render_with_its_commit_and_preset(store, t
     assert "Hand-written notes stay." in text and START in text and END in text
     assert f"| `paper/` | {manifest['title']} | quick | {manifest['commits'][0]}" in text
     assert update_readme(root).read_text() == text  # rebuilt in place, never appended twice
+
+
+CONTRASTIVE = ["naricp_p2pv2", "naricp_p2pv2_contrastive", "naricp_p2pv2_plus", "naricp_p2pv2_plus_contrastive"]
+#: a contrastive model's encoder at a size that trains in seconds
+FAST_ENC = ("{steps: 2, val_every: 2, checkpoint_every: 2, hidden: 8, contrastive_steps: 3, contrastive_dim: 8, "
+            "contrastive_channels: [8, 8], contrastive_batch_size: 16}")
+
+
+def test_the_contrastive_tables_are_rendered_from_a_logged_run(tmp_path):
+    """Tables XV and XVI from a tables run of experiment=contrastive (the tiny synthetic set, object points on,
+    two training steps): the contrastive models under their coordinate twins, every number the logged one."""
+    args = [f"workdir={tmp_path}", f"tables=[{{experiment: contrastive, overrides: ['methods=[{','.join(CONTRASTIVE)}]', "
+                                   "'datasets=[synthetic]']}]",
+            "+data_overrides.synthetic.sizes={train: 8, val: 4, test: 4}", "+data_overrides.synthetic.num_points=10",
+            "++data_overrides.synthetic.object_points=12", "progress=false", "share_models=always",
+            *[f"+method_overrides.{m}={FAST_ENC if m.endswith('_contrastive') else FAST}" for m in CONTRASTIVE]]
+    result = run_tables(validate(compose(args)), args)
+    assert [t["status"] for t in result["tables"]] == ["ran"], result
+    suite = result["tables"][0]["suite_run_id"]
+    out = tmp_path / "reports"
+    render(uri=default_uri(tmp_path), out_dir=out, name="paper")
+    md = (out / "paper.md").read_text()
+    assert "Table XV (tab:contrastive_rte_rre)" in md and "Table XVI (tab:contrastive_mse_f1)" in md
+    assert "tab:y_good" not in md and re.search(r"not run: algorithms, .*contrastive_semantic", md)
+    csv = pd.read_csv(out / "paper.csv", dtype=str).fillna("")
+    xv, xvi = csv[csv["table"] == "tab:contrastive_rte_rre"], csv[csv["table"] == "tab:contrastive_mse_f1"]
+    assert xv["Method"].tolist() == ["NAR-P2Pv2", "NAR-P2Pv2 (contrastive)"]
+    assert xvi["Method"].tolist() == ["NAR-P2Pv2+", "NAR-P2Pv2+ (contrastive)"]
+    cell = {(t, m): r for t, df in (("xv", xv), ("xvi", xvi)) for m, r in zip(df["Method"], df.to_dict("records"))}
+    for (t, label), method in ((("xv", "NAR-P2Pv2 (contrastive)"), "naricp_p2pv2_contrastive"),
+                               (("xv", "NAR-P2Pv2"), "naricp_p2pv2")):
+        for col, key in (("RTE^T", "teacher/rte_m"), ("RRE^T", "teacher/rre_deg"), ("RTE^GT", "gt/rte_m")):
+            assert cell[(t, label)][f"synthetic {col}"] == fmt_value(_metric(tmp_path, suite, method, key))
+    for label, method in (("NAR-P2Pv2+ (contrastive)", "naricp_p2pv2_plus_contrastive"), ("NAR-P2Pv2+", "naricp_p2pv2_plus")):
+        for col, key in (("RRE", "gt/rre_deg"), ("F1", "gt/f1"), ("A", "gt/balanced_acc")):
+            assert cell[("xvi", label)][f"synthetic {col}"] == fmt_value(_metric(tmp_path, suite, method, key))
+        mse = np.mean([_metric(tmp_path, suite, method, f"gt/mse_{a}") for a in "xyz"])
+        assert cell[("xvi", label)]["synthetic MSE"] == fmt_value(mse)  # the mean over the axes, not x100
+    # the contrastive cells trained their encoder first and logged it
+    assert _metric(tmp_path, suite, "naricp_p2pv2_contrastive", "fit/contrastive_objects") > 0

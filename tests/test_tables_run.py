@@ -121,6 +121,35 @@ def test_table_entries_follow_the_preset_and_sweep():
     assert not any("num_points=32" in o for j in paper for o in j["overrides"])
 
 
+def test_the_paper_run_has_the_contrastive_tables_restricted_at_quick():
+    """Tables XV and XVI: the synthetic set and the simulator, then the real semantic pairs trained on the simulator's
+    1.6 m band; at quick the P2Pv2 family only (coordinate and contrastive, with and without the + step)."""
+    quick = {j["label"]: validate(compose(j["overrides"])) for j in table_jobs(validate(compose(["experiment=paper"])),
+                                                                               ["experiment=paper"])}
+    paper = {j["label"]: validate(compose(j["overrides"])) for j in table_jobs(
+        validate(compose(["experiment=paper", "preset=paper"])), ["experiment=paper", "preset=paper"])}
+    for jobs, n in ((quick, 4), (paper, 16)):
+        syn, real = jobs["contrastive"], jobs["contrastive_semantic"]
+        assert len(syn["methods"]) == n and real["methods"] == syn["methods"]
+        assert sum(m.endswith("_contrastive") for m in syn["methods"]) == n // 2
+        assert all(m.replace("_contrastive", "") in syn["methods"] for m in syn["methods"])  # each beside its twin
+        assert syn["datasets"] == ["synthetic", "street_sim"] and real["datasets"] == ["kitti_objects"]
+        assert real["train_data"] == "street_sim"
+        for cfg, names in ((syn, ("synthetic", "street_sim")), (real, ("kitti_objects", "street_sim"))):
+            assert all(cfg["data_overrides"][d]["object_points"] == 32 for d in names)
+    assert set(quick["contrastive"]["methods"]) == {"naricp_p2pv2", "naricp_p2pv2_contrastive", "naricp_p2pv2_plus",
+                                                    "naricp_p2pv2_plus_contrastive"}
+    from bench.config import data_config
+
+    real = quick["contrastive_semantic"]["data_overrides"]
+    sim = data_config("street_sim", "quick", real["street_sim"])
+    kitti = data_config("kitti_objects", "quick", real["kitti_objects"])
+    assert sim["protocol"] == "paper" and sim["profile"] == "semantic4"  # its 1.6 m band trains the real band's models
+    assert {b for b, v in sim["bands"].items() if v} == {b for b, v in kitti["bands"].items() if v} == {"1.6"}
+    assert sim["fixed_nodes"]["n"] == kitti["fixed_nodes"]["n"] == 32
+    assert kitti["split"] == "all" and not kitti["geometry_only"] and kitti["root"].endswith("semantickitti_paper")
+
+
 def test_a_bad_table_entry_is_refused_before_anything_runs(tmp_path):
     with pytest.raises(BenchError, match=r"tables\[0\].*unknown key"):
         table_jobs(validate(compose(["tables=[{experiment: algorithms, sweeps: {}}]"])), [])

@@ -5,7 +5,8 @@
 #   bench report --experiment paper            # reports/: every table (Markdown, LaTeX, CSV), figure, index.html
 # One suite per table experiment, run in this order; a model trained for one table serves every later table that
 # evaluates it (same config, data, seed and commit: bench/runner/models.py), so naricp_p2pv2 on the synthetic set is
-# trained once for tables I, III, VI, VII, the termination table and three ablations. Run it again to continue it:
+# trained once for tables I, III, VI, VII, the termination table and three ablations (the contrastive tables' data
+# carry object points, so their coordinate models train on their own). Run it again to continue it:
 # finished tables are kept, a killed one is resumed. jobs=2 runs two tables at once (a model both need is trained
 # once, the other waits).
 name: paper
@@ -26,6 +27,15 @@ tables:
     overrides: ["methods=[p2p_icp,naricp_p2pv2_tf0,naricp_p2pv2,naricp_p2pv2_tf05]"]
   - {experiment: ablation_teacher_forcing, preset: paper}
   - benchmarks                     # the learned baselines: tables "benchmarks" and "runtime / parameters"
+  - experiment: contrastive        # Tables XV, XVI (the integration tables): at quick the P2Pv2 family only (each
+    preset: quick                  # _contrastive cell trains its encoder, ~2 min, before its NAR model)
+    overrides: ["methods=[naricp_p2pv2,naricp_p2pv2_contrastive,naricp_p2pv2_plus,naricp_p2pv2_plus_contrastive]"]
+  - {experiment: contrastive, preset: paper}
+  - experiment: contrastive_semantic   # ... on the real semantic pairs, trained on the simulator's 1.6 m band (its
+    preset: quick                      # paper protocol); at quick the P2Pv2 family, 32 nodes a scan as the simulator
+    overrides: ["methods=[naricp_p2pv2,naricp_p2pv2_contrastive,naricp_p2pv2_plus,naricp_p2pv2_plus_contrastive]",
+                "++data_overrides.street_sim.protocol=paper", "++data_overrides.kitti_objects.fixed_nodes={n: 32, mode: repeat}"]
+  - {experiment: contrastive_semantic, preset: paper}
   - experiment: robustness         # RR against the initial rotation and against noise (figures the paper lacks)
     preset: quick
     sweep: {data_overrides.synthetic.noise_std_m: [0.0, 2.0]}
