@@ -102,18 +102,21 @@ def experiment_tables(name: str) -> list[str]:
 
 
 def _chain(path: Path, load: Callable[[Path], Any], seen: tuple[Path, ...] = ()) -> list[Any]:
-    """A config file and the files its ``include:`` names, each read by ``load`` (its ``include`` key
-    removed), included first."""
+    """A config file and the files its ``include:`` names (one file or a list, each with its own chain, in its
+    order), each read by ``load`` (its ``include`` key removed), included first."""
     if path in seen:
         raise BenchError(f"config {path}: include cycle through {', '.join(str(p) for p in seen)}")
     cfg = load(path)
     inc = cfg.pop("include", None) if "include" in cfg else None
     if inc is None:
         return [cfg]
-    base_path = conf_dir() / str(inc)
-    if not base_path.exists():
-        raise BenchError(f"config {path}: include {inc!r} not found (looked for {base_path})")
-    return [*_chain(base_path, load, (*seen, path)), cfg]
+    out: list[Any] = []
+    for one in ([inc] if isinstance(inc, str) else list(inc)):
+        base_path = conf_dir() / str(one)
+        if not base_path.exists():
+            raise BenchError(f"config {path}: include {one!r} not found (looked for {base_path})")
+        out += _chain(base_path, load, (*seen, path))
+    return [*out, cfg]
 
 
 def _read(path: Path) -> Any:

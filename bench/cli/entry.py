@@ -80,6 +80,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 #: the help line ``bench --help`` shows for it)
 _HOOKS: dict[str, tuple[str, str]] = {
     "calibrate": ("bench.calibrate", "the teachers against the paper's Table I rows (experiment=calibration), then its report"),
+    "contrastive": ("bench.report.contrastive", "the contrastive object encoder's measurements on real objects, as a Markdown page"),
     "data": ("bench.data.cli", "build datasets from raw files (bench data kitti | stats)"),
     "sync": ("bench.sync", "copy runs from the local fallback store to the tracking server once it is back"),
 }

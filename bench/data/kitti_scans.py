@@ -31,23 +31,29 @@ def root_of(cfg: dict[str, Any]) -> Path:
 
 
 def scan_objects(seq: sk.Sequence, frame: int, ecfg: ExtractConfig, geometry_only: bool,
-                 cache_dir: Path | None) -> Objects:
-    """Objects of one scan, through a per-scan cache file keyed by the extraction config."""
+                 cache_dir: Path | None, object_points: int = 0) -> Objects:
+    """Objects of one scan, through a per-scan cache file keyed by the extraction config (and the object
+    points kept per object, where any are: the key is what it was without them)."""
     def run() -> dict:
         scan = seq.read(frame, labels=not geometry_only)
         if not geometry_only and scan.labels is None:
             raise InputError(f"{seq.label_path(frame)}: label file not found (use geometry-only mode for unlabelled scans)")
-        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances)
+        o = extract(scan.points, scan.labels, ecfg, geometry_only, scan.instances, object_points)
         return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in o.to_dict().items()}
 
     if cache_dir is None:
         d = run()
     else:
-        ekey = config_hash({"extract": ecfg.to_dict(), "geometry_only": geometry_only})
+        what = {"extract": ecfg.to_dict(), "geometry_only": geometry_only}
+        if object_points > 0:
+            what["object_points"] = int(object_points)
+        ekey = config_hash(what)
         size = seq.bin_path(frame).stat().st_size
         path = cache_dir / NAME / f"objects-{ekey}" / seq.sequence / f"{frame:06d}.pt"
         d = cached(path, f"{ekey}:{size}", run)
-    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy())
+    pts = d.get("points")
+    return Objects(d["centroids"].numpy(), d["classes"].numpy(), d["counts"].numpy(),
+                   None if pts is None else pts.numpy())
 
 
 def icp_refine(seq: sk.Sequence, i: int, j: int, T_i_j: np.ndarray, voxel_m: float = 0.3,
@@ -76,7 +82,8 @@ def progress(items, desc: str, enabled: bool):
 def sequence_objects(cfg: dict[str, Any], cache_dir: Path | None) -> dict[str, list[Objects]]:
     """Every ``stride``-th scan's objects per sequence of ``cfg["sequences"]`` (labelled scans; every scan in
     geometry-only mode), through the per-scan cache: what ``bench data stats`` describes scan by scan, pairs or
-    not (the paper preset's stride 1 reads every scan; on a full copy the quick preset's 5 reads a fifth)."""
+    not (the paper preset's stride 1 reads every scan; on a full copy the quick preset's 5 reads a fifth); with
+    ``object_points``, each object's points too."""
     root = root_of(cfg)
     geometry_only = bool(cfg.get("geometry_only", False))
     ecfg = ExtractConfig.from_dict(cfg.get("extract"))
@@ -88,5 +95,6 @@ def sequence_objects(cfg: dict[str, Any], cache_dir: Path | None) -> dict[str, l
             continue
         frames = seq.frames if geometry_only else [f for f in seq.frames if seq.has_labels(f)]
         frames = frames[:: max(1, int(cfg.get("stride", 1)))]
-        out[seq.sequence] = [scan_objects(seq, f, ecfg, geometry_only, cache_dir) for f in frames]
+        out[seq.sequence] = [scan_objects(seq, f, ecfg, geometry_only, cache_dir, int(cfg.get("object_points") or 0))
+                             for f in frames]
     return out

@@ -92,7 +92,7 @@ def prepare(record: Mapping[str, Any], points: np.ndarray, name: str = "cloud", 
         what = "centroids" if record.get("clouds") == "objects" else "points"
         said = f"{P:,} {what} taken as given"
     K = len(objs)
-    pts, mask, feat = fix_nodes(objs, n, mode, rng, {0: 0}, 1)
+    pts, mask, feat, _ = fix_nodes(objs, n, mode, rng, {0: 0}, 1)
     said += (f" -> a random {n} of them" if K > n else f" -> {n} nodes ({mode}: {n - K} more)" if K < n
              else f" -> its {n} nodes")
     return Prepared(pts, mask, feat if features and int(record.get("features") or 0) else None, said)

@@ -183,7 +183,7 @@ def paper_page(tracker, uri: str, name: str, out_dir: str | Path) -> tuple[Path,
              f"among the cells with the fewest failed pairs; {WORSE_SIGN}: no better than the identity floor. Means are "
              "over the test pairs within the failure bound, \"(N failed)\" beside a value where N pairs failed (not "
              "returned, or diverged); the means over all pairs are the runs' metrics.",
-             "Not here: the contrastive-features tables (no contrastive-features method exists in this harness yet)."]
+             "Not here: Table I (the probes; README.md renders it from bench/icp/specs.py)."]
     tex = paper_tex(tables, f"bench report --experiment {name}: every table, from the logged runs (commit "
                             f"{', '.join(commits)})")
     page = Page("paper", f"The paper's tables and figures ({name})", f"bench report: the paper's tables ({name})", intro,
