@@ -219,11 +219,11 @@ def test_the_contrastive_tables_are_rendered_from_a_logged_run(tmp_path):
     for (t, label), method in ((("xv", "NAR-P2Pv2 (contrastive)"), "naricp_p2pv2_contrastive"),
                                (("xv", "NAR-P2Pv2"), "naricp_p2pv2")):
         for col, key in (("RTE^T", "teacher/rte_m"), ("RRE^T", "teacher/rre_deg"), ("RTE^GT", "gt/rte_m")):
-            assert cell[(t, label)][f"synthetic {col}"] == fmt_value(_metric(tmp_path, suite, method, key))
+            assert _shows([cell[(t, label)][f"synthetic {col}"]], _metric(tmp_path, suite, method, f"{key}_bounded"))
     for label, method in (("NAR-P2Pv2+ (contrastive)", "naricp_p2pv2_plus_contrastive"), ("NAR-P2Pv2+", "naricp_p2pv2_plus")):
         for col, key in (("RRE", "gt/rre_deg"), ("F1", "gt/f1"), ("A", "gt/balanced_acc")):
-            assert cell[("xvi", label)][f"synthetic {col}"] == fmt_value(_metric(tmp_path, suite, method, key))
-        mse = np.mean([_metric(tmp_path, suite, method, f"gt/mse_{a}") for a in "xyz"])
-        assert cell[("xvi", label)]["synthetic MSE"] == fmt_value(mse)  # the mean over the axes, not x100
+            assert _shows([cell[("xvi", label)][f"synthetic {col}"]], _metric(tmp_path, suite, method, f"{key}_bounded"))
+        mse = np.mean([_metric(tmp_path, suite, method, f"gt/mse_{a}_bounded") for a in "xyz"])
+        assert _shows([cell[("xvi", label)]["synthetic MSE"]], mse)  # the mean over the axes, not x100
     # the contrastive cells trained their encoder first and logged it
     assert _metric(tmp_path, suite, "naricp_p2pv2_contrastive", "fit/contrastive_objects") > 0
