@@ -22,7 +22,13 @@ above ``--naive-max`` nodes per cloud (the triplet tensor alone is
 ``B * L^3 * F * 4`` bytes; the estimate is printed). With ``--naive-steps K`` (K <
 ``--steps``; the naive version keeps ``B L^3 F`` floats per step for backward), every
 implementation also runs K steps at the sizes the naive one runs, and the speed-ups
-compare those like-for-like rows. Ends with one JSON line.
+compare those like-for-like rows.
+
+In the same run, ``--roofline`` (default ``quick paper``; none: off) measures one whole NAR-*ICP step
+(encoders, processor, decoders) of ``--roofline-method`` at each preset's sizes: its FLOPs counted from
+the shapes of its matrix products, the CPU's matmul throughput at those shapes and the fraction of it the
+step reaches, for training and inference, the step before issue 28's fast paths beside the model's
+(:mod:`bench.perf.roofline`). ``--impls`` with no name runs the roofline alone. Ends with one JSON line.
 """
 from __future__ import annotations
 
@@ -128,13 +134,17 @@ def main(argv=None) -> None:
     ap.add_argument("--naive-steps", type=int, default=None,
                     help="processor steps of the like-for-like rows at the sizes the naive versions run "
                          "(default: --steps)")
-    ap.add_argument("--impls", nargs="+", default=list(IMPLS), choices=list(IMPLS))
+    ap.add_argument("--impls", nargs="*", default=list(IMPLS), choices=list(IMPLS))
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--naive-max", type=int, default=64)
     ap.add_argument("--child-mem-gib", type=float, default=12.0,
                     help="address-space cap of each child: a run that needs more fails cleanly (reported) "
                          "instead of waking the OOM killer on a shared machine")
+    ap.add_argument("--roofline", nargs="*", default=["quick", "paper"], choices=["quick", "paper"])
+    ap.add_argument("--roofline-method", default="naricp_p2pv2_plus")
+    ap.add_argument("--roofline-reps", type=int, default=3)
+    ap.add_argument("--roofline-threads", type=int, default=1)
     ap.add_argument("--child", nargs=2, metavar=("IMPL", "N"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -194,6 +204,10 @@ def main(argv=None) -> None:
         r = by.get((impl, big, a.steps))
         if ok(r):
             fig[f"{impl}_2x{big}_within_8gib"] = r["peak_mib"] <= 8 * 1024
+    if a.roofline:
+        from bench.perf.roofline import report
+
+        fig.update(report(a.roofline, a.roofline_method, a.batch, a.roofline_reps, a.roofline_threads))
     print(json.dumps(fig))
 
 
