@@ -2,10 +2,13 @@
 (tests/test_probe_specs.py): initial weights, the untrained rollout, the first step's gradients, the
 losses and weights of three Adam steps and the trained rollouts, and the teachers' trajectories.
 `python tests/_nar_golden.py OUT.pt` writes them; the committed tests/data/nar_golden.pt was written by
-the code before the probe table (commit aa999f6, with this script)."""
+the code before the probe table (commit aa999f6, with this script). ``outputs(step_fn=...)`` runs every model
+with another step function in place of ``NARModel._step`` (tests/test_probe_specs.py passes the step as it
+was before issue 28's fast paths, bench/perf/reference_step.py)."""
 from __future__ import annotations
 
 import sys
+import types
 
 import torch
 
@@ -37,7 +40,8 @@ def _batch(seed: int, feat: bool):
     return b
 
 
-def outputs() -> dict[str, dict[str, torch.Tensor]]:
+def outputs(step_fn=None) -> dict[str, dict[str, torch.Tensor]]:
+    """``step_fn(model, ctx, state, hidden, hard)``, when given, is every model's step."""
     torch.set_num_threads(1)
     out = {}
     for name, alg, hints, opts in CASES:
@@ -45,6 +49,8 @@ def outputs() -> dict[str, dict[str, torch.Tensor]]:
         traj = run_icp(b, TeacherConfig(algorithm=alg, hints=hints, max_iterations=4, p1i_chunks=2))
         torch.manual_seed(0)
         model = NARModel(NARConfig(hidden=16, max_iterations=4, **opts))
+        if step_fn is not None:
+            model._step = types.MethodType(step_fn, model)
         params0 = [p.detach().clone() for p in model.parameters()]
         rec = {f"init{i}": p for i, p in enumerate(params0)}
         model.eval()

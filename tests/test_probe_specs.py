@@ -1,7 +1,14 @@
 """The probe spec table (bench/icp/specs.py): everything generated from it agrees with it, and the
 refactor that introduced it changed no number: the teachers' trajectories and every NAR-*ICP path's
 initial weights, losses, trained weights and rollouts equal the outputs the code before the table wrote
-(tests/data/nar_golden.pt, by tests/_nar_golden.py at commit aa999f6)."""
+(tests/data/nar_golden.pt, by tests/_nar_golden.py at commit aa999f6).
+
+The models run the step as it was computed before issue 28's fast paths (bench/perf/reference_step.py):
+those compute the same step to 1e-6 (tests/test_step_fast_path.py) but round differently, and this
+comparison is at the level of the last bits: three Adam steps turn a rounding change in a gradient that is
+zero in exact arithmetic (the additive pointer head's target term, which cancels out of the softmax) into
+a change of the order of the learning rate, and the Procrustes fit of an untrained model's near-uniform
+correspondences turns one of 1e-7 into 4e-4 m over a six-step rollout."""
 from __future__ import annotations
 
 from dataclasses import fields
@@ -22,7 +29,9 @@ RENAMED_METRICS = {"loss_adj": "loss_corr", "loss_src": "loss_src_h"}
 def now():
     from _nar_golden import outputs
 
-    return outputs()
+    from bench.perf.reference_step import reference_step
+
+    return outputs(step_fn=reference_step)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,10 @@ graph (CLRS conventions).
 
 Node features ``h_t = [node_fts, hidden_prev, hidden] (B, L, 3H)``, edge features
 ``e_t = [edge_fts, triplet_edges] (B, N, M, H or 2H)``, graph features
-``[max over real nodes of h_t, graph_fts]``.
+``[max over real nodes of h_t, graph_fts]``. The edge features are never concatenated: a head reads
+the blocks ``(edge_fts, triplet_edges)`` through the column blocks of its one weight
+(:func:`blocked_linear`), which is the same linear map (the parameters and their names are those of a
+layer over ``e_t``).
 
 * scalar node (moved source, 3D): ``Linear(h_t)``; with ``residual_positions`` the
   prediction is an offset added to the current moved source. The output decoder of the
@@ -70,14 +73,35 @@ def adj_probabilities(logits: Tensor, src_mask: Tensor, tgt_mask: Tensor, mode: 
     return p * emask
 
 
+def blocked_linear(lin: nn.Linear, blocks: tuple[Tensor, ...], start: Tensor | None = None) -> Tensor:
+    """``lin(torch.cat(blocks, -1))`` without the concatenation: one product per block ``(..., W_i)`` with
+    its columns of ``lin.weight``, accumulated in place into one output ``(..., out)``. With ``start``
+    (broadcastable to the output), the output begins as ``start + lin.bias`` instead of the bias alone, so
+    a term the caller would add next costs no pass of its own."""
+    lead, rows = blocks[0].shape[:-1], blocks[0][..., 0].numel()
+    if start is None:
+        out = None
+    else:
+        out = (start + lin.bias).expand(*lead, lin.out_features).reshape(rows, lin.out_features)
+    i = 0
+    for x in blocks:
+        w = lin.weight[:, i:i + x.shape[-1]].t()
+        i += x.shape[-1]
+        x = x.reshape(rows, x.shape[-1])
+        out = torch.addmm(lin.bias, x, w) if out is None else out.addmm_(x, w)
+    if i != lin.in_features:
+        raise ValueError(f"edge blocks of {i} features in all for a layer over {lin.in_features}")
+    return out.view(*lead, lin.out_features)
+
+
 class _EdgeHead(nn.Module):
     def __init__(self, node_dim: int, edge_dim: int):
         super().__init__()
         self.l1, self.l2 = nn.Linear(node_dim, 1), nn.Linear(node_dim, 1)
         self.l3 = nn.Linear(edge_dim, 1)
 
-    def forward(self, h_src: Tensor, h_tgt: Tensor, e_t: Tensor) -> Tensor:
-        return self.l1(h_src) + self.l2(h_tgt).transpose(1, 2) + self.l3(e_t)[..., 0]
+    def forward(self, h_src: Tensor, h_tgt: Tensor, *edge_blocks: Tensor) -> Tensor:
+        return self.l1(h_src) + self.l2(h_tgt).transpose(1, 2) + blocked_linear(self.l3, edge_blocks)[..., 0]
 
 
 class _PointerHead(nn.Module):
@@ -94,11 +118,11 @@ class _PointerHead(nn.Module):
         self.p3, self.p4 = nn.Linear(edge_dim, hidden), nn.Linear(hidden, 1)
         self.query = query
 
-    def forward(self, h_src: Tensor, h_tgt: Tensor, e_t: Tensor) -> Tensor:
+    def forward(self, h_src: Tensor, h_tgt: Tensor, *edge_blocks: Tensor) -> Tensor:
         if self.query == "tgt":  # p_m[b, i, j] = max(p1(h_j), p2(h_i) + p3(e_ij)), j the query
-            m = torch.maximum(self.p1(h_tgt)[:, None], self.p2(h_src)[:, :, None] + self.p3(e_t))
+            m = torch.maximum(self.p1(h_tgt)[:, None], blocked_linear(self.p3, edge_blocks, self.p2(h_src)[:, :, None]))
         else:
-            m = torch.maximum(self.p1(h_src)[:, :, None], self.p2(h_tgt)[:, None] + self.p3(e_t))
+            m = torch.maximum(self.p1(h_src)[:, :, None], blocked_linear(self.p3, edge_blocks, self.p2(h_tgt)[:, None]))
         return self.p4(m)[..., 0]
 
 
@@ -141,16 +165,17 @@ class Decoders(nn.Module):
 
         self.heads = nn.ModuleDict({p.name: head(p) for p in (*HINTS, *OUTPUTS)})
 
-    def forward(self, h_t: Tensor, e_t: Tensor, graph_fts: Tensor, cur_src: Tensor,
+    def forward(self, h_t: Tensor, edge_blocks: tuple[Tensor, ...], graph_fts: Tensor, cur_src: Tensor,
                 src_mask: Tensor, tgt_mask: Tensor, tgt_s: Tensor | None = None,
                 hard: bool = False) -> Decoded:
-        """The decoded next hints and the outputs: ``src_final (B, N, 3)``, ``corr_final`` logits and
+        """The decoded next hints and the outputs from ``h_t`` and the blocks of ``e_t`` (``(edge_fts,)`` or
+        ``(edge_fts, triplet_edges)``, each ``(B, N, M, ·)``): ``src_final (B, N, 3)``, ``corr_final`` logits and
         probabilities ``(B, N, M)``, and per source node the weight of its final position in the transform
         recovery ``(B, N)`` (1 for the offset decoder; the pointer's largest probability for the pointer
         decoder, 0 on padding). ``tgt_s (B, M, 3)``, the scaled target, is needed by the pointer position
         decoder; ``hard`` decodes its pointer by argmax (inference) instead of the softmax average (a pair
         whose argmax names fewer than 3 distinct targets keeps its current moved source instead)."""
-        N = e_t.shape[1]
+        N = edge_blocks[0].shape[1]
         hs, ht = h_t[:, :N], h_t[:, N:]
         mask = torch.cat([src_mask, tgt_mask], 1)
         pooled = h_t.masked_fill(~mask[..., None], NEG).amax(1)
@@ -163,7 +188,7 @@ class Decoders(nn.Module):
             # every probe's value in table order; categoricals stay logits (Decoded.state takes the softmax)
             for p in stage:
                 if p.type in ("pointer", "mask"):
-                    logits[p.name] = self.heads[p.name](hs, ht, e_t)
+                    logits[p.name] = self.heads[p.name](hs, ht, *edge_blocks)
             for p in stage:
                 f = self.heads[p.name]
                 if p.type in ("pointer", "mask"):
@@ -175,7 +200,7 @@ class Decoders(nn.Module):
                     else:
                         values[p.name] = base + f(hs)
                 elif p.location == "edge":
-                    values[p.name] = f(hs, ht, e_t)
+                    values[p.name] = f(hs, ht, *edge_blocks)
                 elif p.type == "categorical":
                     logits[p.name] = f(pooled, graph_fts)
                 else:

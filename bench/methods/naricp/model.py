@@ -116,8 +116,8 @@ class NARModel(TrainingLoss, nn.Module):
         for _ in range(self.cfg.msg_passing_steps):  # CLRS's nb_msg_passing_steps: same inputs, hidden refined
             new_hidden, tri = self.processor(nodes, edges, graph, new_hidden, ctx.src_mask, ctx.tgt_mask, state.corr)
         h_t = torch.cat([nodes, hidden, new_hidden], -1)
-        e_t = edges if tri is None else torch.cat([edges, tri], -1)
-        dec = self.decoders(h_t, e_t, graph, state.src_h, ctx.src_mask, ctx.tgt_mask, ctx.tgt_s, hard)
+        edge_blocks = (edges,) if tri is None else (edges, tri)  # e_t = [edges, tri], never concatenated
+        dec = self.decoders(h_t, edge_blocks, graph, state.src_h, ctx.src_mask, ctx.tgt_mask, ctx.tgt_s, hard)
         if self.cfg.hint_positions == "procrustes":
             moved = fitted_positions(dec.values["corr"], ctx.src_s, ctx.tgt_s, ctx.src_mask, ctx.tgt_mask,
                                      self.cfg.direction)
