@@ -94,6 +94,31 @@ def blocked_linear(lin: nn.Linear, blocks: tuple[Tensor, ...], start: Tensor | N
     return out.view(*lead, lin.out_features)
 
 
+class _Maximum(torch.autograd.Function):
+    """``torch.maximum(a, b)`` with the same gradient (each side's where it is the larger, half each on a
+    tie) in fewer passes: one masked copy per side where autograd's makes four."""
+
+    @staticmethod
+    def forward(ctx, a: Tensor, b: Tensor) -> Tensor:
+        ctx.save_for_backward(a, b)
+        return torch.maximum(a, b)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, g: Tensor):
+        a, b = ctx.saved_tensors
+        ga, gb = g.masked_fill(a < b, 0), g.masked_fill(b < a, 0)
+        tie = a == b
+        if bool(tie.any()):
+            ga, gb = torch.where(tie, g / 2, ga), torch.where(tie, g / 2, gb)
+        return _sum_to(ga, a.shape), _sum_to(gb, b.shape)
+
+
+def _sum_to(g: Tensor, shape: torch.Size) -> Tensor:
+    dims = [d for d, (n, m) in enumerate(zip(g.shape, shape)) if m == 1 and n != 1]
+    return g.sum(dims, keepdim=True) if dims else g
+
+
 class _EdgeHead(nn.Module):
     def __init__(self, node_dim: int, edge_dim: int):
         super().__init__()
@@ -120,9 +145,9 @@ class _PointerHead(nn.Module):
 
     def forward(self, h_src: Tensor, h_tgt: Tensor, *edge_blocks: Tensor) -> Tensor:
         if self.query == "tgt":  # p_m[b, i, j] = max(p1(h_j), p2(h_i) + p3(e_ij)), j the query
-            m = torch.maximum(self.p1(h_tgt)[:, None], blocked_linear(self.p3, edge_blocks, self.p2(h_src)[:, :, None]))
+            m = _Maximum.apply(self.p1(h_tgt)[:, None], blocked_linear(self.p3, edge_blocks, self.p2(h_src)[:, :, None]))
         else:
-            m = torch.maximum(self.p1(h_src)[:, :, None], blocked_linear(self.p3, edge_blocks, self.p2(h_tgt)[:, None]))
+            m = _Maximum.apply(self.p1(h_src)[:, :, None], blocked_linear(self.p3, edge_blocks, self.p2(h_tgt)[:, None]))
         return self.p4(m)[..., 0]
 
 
