@@ -6,6 +6,8 @@ from __future__ import annotations
 import torch
 from torch.nn import functional as Fn
 
+from .common import NEG
+
 Tensor = torch.Tensor
 #: elements of one chunk of the max-plus product (``B * N * chunk * M * F``)
 MAX_PLUS_CHUNK = 1 << 22
@@ -53,8 +55,8 @@ class _FirstMessageLayer(torch.autograd.Function):
     (additions only) instead of keeping it: one ``(B, L, L, H)`` tensor less per step."""
 
     @staticmethod
-    def _pre(send: Tensor, recv: Tensor, cross: Tensor, N: int) -> Tensor:
-        pre = send[:, :, None] + recv[:, None, :]
+    def _pre(send: Tensor, recv: Tensor, cross: Tensor, N: int, out: Tensor | None = None) -> Tensor:
+        pre = torch.add(send[:, :, None], recv[:, None, :], out=out)
         pre[:, :N, N:] += cross
         return torch.relu_(pre)
 
@@ -72,6 +74,58 @@ class _FirstMessageLayer(torch.autograd.Function):
         r = _FirstMessageLayer._pre(send, recv, cross, N)
         g_w = g.flatten(0, 2).T @ r.flatten(0, 2)
         g_b = g.sum((0, 1, 2))
-        gr = (g @ weight).masked_fill_(r <= 0, 0)
+        gr = _relu_grad_(g @ weight, r)
         del r
         return gr.sum(2), gr.sum(1), gr[:, :N, N:].contiguous(), g_w, g_b, None
+
+
+class _MaxMessages(torch.autograd.Function):
+    """The full graph's message layers and their max over the senders in one function:
+    ``out[b, j] = max_i lin2(relu(lin1(relu(pre[b, i, j]))))`` without ``lin2``'s bias (it commutes with
+    the max: the caller adds it to the ``(B, L, H)`` result), ``pre`` as :class:`_FirstMessageLayer`'s;
+    senders ``i`` outside ``amask (B, L, L)`` (``None``: every pair) are left out. The same products as
+    autograd's layers, with less memory traffic: the ReLUs and masks are applied in place, the second
+    layer writes into the first's dead input, backward reuses the forward's buffers, recomputes ``pre``
+    and runs the gradients of both ReLUs as one masking pass each. Kept for backward: the inputs, the
+    hidden ``(B, L, L, H)`` activation and the arg-max indices (as before)."""
+
+    @staticmethod
+    def forward(ctx, send: Tensor, recv: Tensor, cross: Tensor, w1: Tensor, b1: Tensor, w2: Tensor,
+                amask: Tensor | None, N: int) -> Tensor:
+        B, L, H = send.shape
+        buf = _FirstMessageLayer._pre(send, recv, cross, N).view(-1, H)
+        hid = torch.relu_(torch.addmm(b1, buf, w1.t()))
+        msgs = torch.mm(hid, w2.t(), out=buf).view(B, L, L, -1)  # pre is dead: its memory takes the messages
+        if amask is not None:
+            msgs.masked_fill_(~amask[..., None], NEG)
+        out, idx = msgs.max(1)
+        ctx.save_for_backward(send, recv, cross, w1, w2, hid, idx)
+        ctx.N = N
+        return out
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, g: Tensor):
+        send, recv, cross, w1, w2, hid, idx = ctx.saved_tensors
+        N = ctx.N
+        B, L, H = send.shape
+        # the max's gradient: each output's to its arg-max sender
+        buf = g.new_zeros(B, L, L, g.shape[-1]).scatter_(1, idx[:, None], g[:, None]).view(-1, g.shape[-1])
+        g_w2 = buf.t() @ hid
+        g_hid = _relu_grad_(buf @ w2, hid)
+        pre = _FirstMessageLayer._pre(send, recv, cross, N, out=buf.view(B, L, L, H)).view(-1, H)  # buf is dead
+        g_w1, g_b1 = g_hid.t() @ pre, g_hid.sum(0)
+        g_pre = _relu_grad_(torch.mm(g_hid, w1, out=hid), pre).view(B, L, L, H)  # hid is dead: its memory
+        return g_pre.sum(2), g_pre.sum(1), g_pre[:, :N, N:].contiguous(), g_w1, g_b1, g_w2, None, None
+
+
+def _relu_grad_(g: Tensor, out: Tensor) -> Tensor:
+    """``g`` zeroed in place where ``out`` (a ReLU's output) is not positive: the ReLU's gradient."""
+    return torch.ops.aten.threshold_backward.grad_input(g, out, 0, grad_input=g)
+
+
+def max_messages(send: Tensor, recv: Tensor, cross: Tensor, w1: Tensor, b1: Tensor, w2: Tensor,
+                 amask: Tensor | None, N: int) -> Tensor:
+    """``(B, L, H)``: the max over the real senders of the full graph's messages (:class:`_MaxMessages`);
+    ``send``, ``recv (B, L, H)``, ``cross (B, N, M, H)``, ``amask (B, L, L)`` or ``None`` for all pairs."""
+    return _MaxMessages.apply(send, recv, cross, w1, b1, w2, amask, N)

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 from torch.nn import functional as Fn
 
-from .autograd import _FirstMessageLayer, max_plus
+from .autograd import _FirstMessageLayer, max_messages, max_plus
 from .common import NEG, _absent, _Base, _masked_max, _masked_mean, _neg_max, cross_to_full, full_adjacency
 
 Tensor = torch.Tensor
@@ -72,20 +72,19 @@ class MPNN(_Base):
     def messages_full(self, z: Tensor, edge_fts: Tensor, graph_fts: Tensor, amask: Tensor) -> Tensor:
         """CLRS's dense messages ``(B, L sender, L receiver, H)``, reduced over the real
         senders (``amask (B, L, L)``). One ``(B, L, L, H)`` tensor is kept for backward
-        (the inner ReLU's output): the first layer recomputes its input in backward
-        (:class:`_FirstMessageLayer`), the mask is applied in place, and the max keeps
-        arg-max indices, not its input."""
+        (the inner ReLU's output): the first layer recomputes its input in backward, and the
+        max keeps arg-max indices, not its input. The max runs both layers and the max in one
+        function (:func:`max_messages`), with the second layer's bias added after the max (a
+        bias commutes with a max); the mean runs :class:`_FirstMessageLayer`, then autograd."""
         N = edge_fts.shape[1]
         lin1, lin2 = self.msg_mlp[0], self.msg_mlp[2]
         send = self.m_send(z) + (self.m_g(graph_fts) + self.m_e(_absent(edge_fts)))[:, None]
         cross = Fn.linear(edge_fts, self.m_e.weight)  # the only pairs with edge features
-        h1 = _FirstMessageLayer.apply(send, self.m_recv(z), cross, lin1.weight, lin1.bias, N)
-        msgs = lin2(torch.relu(h1))
         if self.reduce is _masked_mean:
-            return _masked_mean(msgs, amask[..., None], 1)
-        if not bool(amask.all()):
-            msgs = msgs.masked_fill_(~amask[..., None], NEG)
-        out = msgs.max(1).values
+            h1 = _FirstMessageLayer.apply(send, self.m_recv(z), cross, lin1.weight, lin1.bias, N)
+            return _masked_mean(lin2(torch.relu(h1)), amask[..., None], 1)
+        out = max_messages(send, self.m_recv(z), cross, lin1.weight, lin1.bias, lin2.weight,
+                           None if bool(amask.all()) else amask, N) + lin2.bias
         return torch.where(amask.any(1)[..., None], out, torch.zeros_like(out))
 
     # -- triplets -------------------------------------------------------------------
