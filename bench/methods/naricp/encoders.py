@@ -60,7 +60,7 @@ class Encoders(nn.Module):
             if values.get(p.name) is None:
                 continue
             e = self.probes[p.name](_enc_input(p, values[p.name]))
-            out = e if out is None else out + e
+            out = e if out is None else out.add_(e)  # in place: a linear layer's output is needed by nothing else
         return out
 
     def static_nodes(self, src_s: Tensor, tgt_s: Tensor, src_feat: Tensor | None,
@@ -102,7 +102,9 @@ class Encoders(nn.Module):
         pd = pairwise_dist(state.src_h, tgt_s)
         values["pdist"] = pd if pdist_scale is None else pd * pdist_scale[:, None, None]
         nodes = static + self._sum(self._nodes, values)
-        edges = self._sum(self._edges, values) * edge_mask[..., None]
+        edges = self._sum(self._edges, values)
+        if not bool(edge_mask.all()):  # zero on pairs touching padding (a product with 1 changes nothing)
+            edges = edges.mul_(edge_mask[..., None])
         if static_edges is not None:
             edges = edges + static_edges
         return nodes, edges, self._sum(self._graph, values)

@@ -115,7 +115,7 @@ class MPNN(_Base):
         t2, t3, tg = self.t2(z), self.t3(z), self.tg(graph_fts)
         if edge_out == "cross":
             tri = t2[:, :N, None] + t3[:, None, N:] + self.te3(edge_fts) + tg[:, None, None] + st[:, None]
-            return torch.relu(self.o3(tri))
+            return torch.relu_(self.o3(tri))  # in place: o3's output is needed by nothing else
         F = p.shape[-1]
         a = ps[:, :, None] + self.te1(edge_fts)  # (B,N,M,F): P_i + E1[i, j]
         c_s = _neg_max(ps, src_mask[..., None], 1) + b1 + b2
