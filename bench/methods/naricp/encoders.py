@@ -54,13 +54,19 @@ class Encoders(nn.Module):
         self._edges = [p for p in specs.probes(location="edge", static=False) if p.name in self.probes]
         self._graph = [p for p in specs.probes(location="graph", static=False) if p.name in self.probes]
 
-    def _sum(self, probes, values: dict[str, Tensor]) -> Tensor | None:
+    def _sum(self, probes, values: dict[str, Tensor], mask: Tensor | None = None) -> Tensor | None:
+        """The sum of the probes' embeddings, times ``mask`` (broadcastable to the embeddings, bool) where
+        given. Summed in place where that is free: into a tensor of its own, never through a view (a linear
+        layer's output on a batch of rows is a view of its 2-D product; autograd would copy all of it in
+        backward for an in-place write through it)."""
         out = None
         for p in probes:
             if values.get(p.name) is None:
                 continue
             e = self.probes[p.name](_enc_input(p, values[p.name]))
-            out = e if out is None else out.add_(e)  # in place: a linear layer's output is needed by nothing else
+            out = e if out is None else out + e if out._is_view() else out.add_(e)
+        if out is not None and mask is not None and not bool(mask.all()):  # a product with 1 changes nothing
+            out = out * mask if out._is_view() else out.mul_(mask)
         return out
 
     def static_nodes(self, src_s: Tensor, tgt_s: Tensor, src_feat: Tensor | None,
@@ -102,9 +108,7 @@ class Encoders(nn.Module):
         pd = pairwise_dist(state.src_h, tgt_s)
         values["pdist"] = pd if pdist_scale is None else pd * pdist_scale[:, None, None]
         nodes = static + self._sum(self._nodes, values)
-        edges = self._sum(self._edges, values)
-        if not bool(edge_mask.all()):  # zero on pairs touching padding (a product with 1 changes nothing)
-            edges = edges.mul_(edge_mask[..., None])
+        edges = self._sum(self._edges, values, edge_mask[..., None])  # zero on pairs touching padding
         if static_edges is not None:
             edges = edges + static_edges
         return nodes, edges, self._sum(self._graph, values)

@@ -115,7 +115,9 @@ class MPNN(_Base):
         t2, t3, tg = self.t2(z), self.t3(z), self.tg(graph_fts)
         if edge_out == "cross":
             tri = t2[:, :N, None] + t3[:, None, N:] + self.te3(edge_fts) + tg[:, None, None] + st[:, None]
-            return torch.relu_(self.o3(tri))  # in place: o3's output is needed by nothing else
+            # o3 on the flattened rows, ReLU in place on the product's own output (not through a view)
+            out = torch.addmm(self.o3.bias, tri.reshape(-1, tri.shape[-1]), self.o3.weight.t())
+            return torch.relu_(out).view(B, N, M, -1)
         F = p.shape[-1]
         a = ps[:, :, None] + self.te1(edge_fts)  # (B,N,M,F): P_i + E1[i, j]
         c_s = _neg_max(ps, src_mask[..., None], 1) + b1 + b2
