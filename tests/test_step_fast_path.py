@@ -119,3 +119,22 @@ def test_a_whole_sequence_trains_the_same(opts):
     assert len(res["fast"]) == len(res["reference"]) > 20
     for a, r in zip(res["fast"], res["reference"]):
         torch.testing.assert_close(a, r, atol=1e-10, rtol=1e-10)
+
+
+def test_the_pointer_heads_maximum_has_torchs_gradient_ties_and_nans_included():
+    from bench.methods.naricp.decoders import _Maximum
+
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(2, 1, 5, 4, generator=g)
+    b = torch.randn(2, 3, 5, 4, generator=g)
+    b[0, 1, 2] = a[0, 0, 2]  # ties
+    b[1, 2, 3, 1] = float("nan")
+    up = torch.randn(2, 3, 5, 4, generator=g)
+    for fn in (torch.maximum, _Maximum.apply):
+        x, y = a.clone().requires_grad_(), b.clone().requires_grad_()
+        fn(x, y).backward(up)
+        if fn is torch.maximum:
+            ref = (fn(a, b), x.grad, y.grad)
+        else:
+            for got, want in zip((fn(a, b), x.grad, y.grad), ref):
+                torch.testing.assert_close(got, want, atol=0, rtol=0, equal_nan=True)

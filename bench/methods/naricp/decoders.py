@@ -96,7 +96,8 @@ def blocked_linear(lin: nn.Linear, blocks: tuple[Tensor, ...], start: Tensor | N
 
 class _Maximum(torch.autograd.Function):
     """``torch.maximum(a, b)`` with the same gradient (each side's where it is the larger, half each on a
-    tie) in fewer passes: one masked copy per side where autograd's makes four."""
+    tie, all of it to both beside a NaN) in fewer passes: one comparison and one selection per side, where
+    autograd's makes five passes a side."""
 
     @staticmethod
     def forward(ctx, a: Tensor, b: Tensor) -> Tensor:
@@ -107,9 +108,11 @@ class _Maximum(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx, g: Tensor):
         a, b = ctx.saved_tensors
-        ga, gb = g.masked_fill(a < b, 0), g.masked_fill(b < a, 0)
-        tie = a == b
-        if bool(tie.any()):
+        a_less, b_less = a < b, b < a
+        zero = g.new_zeros(())
+        ga, gb = torch.where(a_less, zero, g), torch.where(b_less, zero, g)
+        if not bool((a_less | b_less).all()):  # ties (and NaNs): autograd's formula there
+            tie = a == b
             ga, gb = torch.where(tie, g / 2, ga), torch.where(tie, g / 2, gb)
         return _sum_to(ga, a.shape), _sum_to(gb, b.shape)
 
