@@ -95,9 +95,10 @@ def blocked_linear(lin: nn.Linear, blocks: tuple[Tensor, ...], start: Tensor | N
 
 
 class _Maximum(torch.autograd.Function):
-    """``torch.maximum(a, b)`` with the same gradient (each side's where it is the larger, half each on a
-    tie, all of it to both beside a NaN) in fewer passes: one comparison and one selection per side, where
-    autograd's makes five passes a side."""
+    """``torch.maximum(a, b)`` with the same gradient, bit for bit, in fewer and faster passes: ``b``'s is
+    ``g`` where ``b - a > 0`` (one ``threshold_backward``, ReLU's vectorised kernel), ``a``'s the rest,
+    ``g - g_b``; where ``b - a`` is 0 or NaN (a tie, a NaN) autograd's own formula (half each on a tie, all
+    to both beside a NaN)."""
 
     @staticmethod
     def forward(ctx, a: Tensor, b: Tensor) -> Tensor:
@@ -108,12 +109,14 @@ class _Maximum(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx, g: Tensor):
         a, b = ctx.saved_tensors
-        a_less, b_less = a < b, b < a
-        zero = g.new_zeros(())
-        ga, gb = torch.where(a_less, zero, g), torch.where(b_less, zero, g)
-        if not bool((a_less | b_less).all()):  # ties (and NaNs): autograd's formula there
+        d = b - a
+        if bool((d != 0).all()) and not bool(d.isnan().any()):
+            gb = torch.ops.aten.threshold_backward(g, d, 0)
+            ga = g - gb
+        else:
             tie = a == b
-            ga, gb = torch.where(tie, g / 2, ga), torch.where(tie, g / 2, gb)
+            ga = torch.where(tie, g / 2, g).masked_fill_(a < b, 0)
+            gb = torch.where(tie, g / 2, g).masked_fill_(a > b, 0)
         return _sum_to(ga, a.shape), _sum_to(gb, b.shape)
 
 
