@@ -28,7 +28,8 @@ In the same run, ``--roofline`` (default ``quick paper``; none: off) measures on
 (encoders, processor, decoders) of ``--roofline-method`` at each preset's sizes: its FLOPs counted from
 the shapes of its matrix products, the CPU's matmul throughput at those shapes and the fraction of it the
 step reaches, for training and inference, the step before issue 28's fast paths beside the model's
-(:mod:`bench.perf.roofline`). ``--impls`` with no name runs the roofline alone. Ends with one JSON line.
+(:mod:`bench.perf.roofline`); ``--roofline-malloc-kept`` then measures every roofline row again with
+glibc's malloc keeping freed memory. ``--impls`` with no name runs the roofline alone. Ends with one JSON line.
 """
 from __future__ import annotations
 
@@ -145,6 +146,9 @@ def main(argv=None) -> None:
     ap.add_argument("--roofline-method", default="naricp_p2pv2_plus")
     ap.add_argument("--roofline-reps", type=int, default=3)
     ap.add_argument("--roofline-threads", type=int, default=1)
+    ap.add_argument("--roofline-malloc-kept", action="store_true",
+                    help="then every roofline row again with glibc's malloc keeping freed memory (no page faults "
+                         "on reuse): what the allocator, not the step, leaves")
     ap.add_argument("--child", nargs=2, metavar=("IMPL", "N"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -207,7 +211,8 @@ def main(argv=None) -> None:
     if a.roofline:
         from bench.perf.roofline import report
 
-        fig.update(report(a.roofline, a.roofline_method, a.batch, a.roofline_reps, a.roofline_threads))
+        fig.update(report(a.roofline, a.roofline_method, a.batch, a.roofline_reps, a.roofline_threads,
+                          a.roofline_malloc_kept))
     print(json.dumps(fig))
 
 

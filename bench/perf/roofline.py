@@ -234,23 +234,49 @@ def steps() -> dict[str, Callable]:
     return {"before": reference_step, "after": lambda m, ctx, state, hidden, hard: m._step(ctx, state, hidden, hard)}
 
 
-def report(presets, method: str = "naricp_p2pv2_plus", batch: int = 8, reps: int = 3, threads: int = 1) -> dict:
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc keep freed memory for reuse (no block of any size through ``mmap``, no trimming)
+    instead of handing large blocks back to the OS, whose next use page-faults every page again; True where
+    done (a glibc process). The same as ``MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483647``
+    in the environment; the process keeps its peak memory."""
+    import ctypes
+    import ctypes.util
+
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(m_mmap_threshold, 1 << 30)) and bool(libc.mallopt(m_trim_threshold, 2**31 - 1))
+    except (OSError, AttributeError):
+        return False
+
+
+def report(presets, method: str = "naricp_p2pv2_plus", batch: int = 8, reps: int = 3, threads: int = 1,
+           malloc_kept: bool = False) -> dict:
     """The roofline of ``method``'s step at each preset, before and after, for training and inference; flat
-    summary keys ``roofline_<preset>_<train|infer>_{fraction_before,fraction_after,speedup}`` beside the rows."""
+    summary keys ``roofline_<preset>_<train|infer>_{fraction_before,fraction_after,speedup}`` beside the rows.
+    With ``malloc_kept``, every row once more after :func:`keep_freed_memory` (keys ending ``_malloc_kept``):
+    what the allocator, not the step's code, leaves on the table."""
     torch.set_num_threads(threads)
     out: dict = {"roofline_method": method, "roofline_threads": threads,
                  "roofline_clock": "thread_cpu" if threads == 1 else "wall", "roofline": {}}
-    for preset in presets:
-        model, ctx, state, hidden = setup(method, preset, POINTS[preset], batch)
-        row = {"hidden": model.cfg.hidden, "points": f"{POINTS[preset]}+{POINTS[preset]}", "batch": batch}
-        for mode in ("train", "infer"):
-            row[mode] = compare(model, ctx, state, hidden, steps(), mode == "train", reps)
-            b, a = row[mode]["before"], row[mode]["after"]
-            key = f"roofline_{preset}_{mode}"
-            out[f"{key}_fraction_before"], out[f"{key}_fraction_after"] = b["fraction"], a["fraction"]
-            out[f"{key}_speedup"] = b["step_s"] / a["step_s"]
-            print(f"roofline {preset:>5} {mode}: {a['gflop']:8.3f} GFLOP a step, matmuls {a['matmul_gflops']:6.1f} "
-                  f"GFLOP/s; step {b['step_s'] * 1e3:8.1f} -> {a['step_s'] * 1e3:8.1f} ms, "
-                  f"fraction {b['fraction']:.1%} -> {a['fraction']:.1%}", flush=True)
-        out["roofline"][preset] = row
+    rounds = [""]
+    if malloc_kept:
+        rounds.append("_malloc_kept")
+    for suffix in rounds:
+        if suffix and not keep_freed_memory():
+            out["roofline_malloc_kept"] = False
+            break
+        for preset in presets:
+            model, ctx, state, hidden = setup(method, preset, POINTS[preset], batch)
+            row = out["roofline"].setdefault(preset, {"hidden": model.cfg.hidden,
+                                                      "points": f"{POINTS[preset]}+{POINTS[preset]}", "batch": batch})
+            for mode in ("train", "infer"):
+                row[mode + suffix] = r = compare(model, ctx, state, hidden, steps(), mode == "train", reps)
+                b, a = r["before"], r["after"]
+                key = f"roofline_{preset}_{mode}"
+                out[f"{key}_fraction_before{suffix}"], out[f"{key}_fraction_after{suffix}"] = b["fraction"], a["fraction"]
+                out[f"{key}_speedup{suffix}"] = b["step_s"] / a["step_s"]
+                print(f"roofline {preset:>5} {mode}{suffix}: {a['gflop']:8.3f} GFLOP a step, matmuls "
+                      f"{a['matmul_gflops']:6.1f} GFLOP/s; step {b['step_s'] * 1e3:8.1f} -> {a['step_s'] * 1e3:8.1f} ms, "
+                      f"fraction {b['fraction']:.1%} -> {a['fraction']:.1%}", flush=True)
     return out
