@@ -59,7 +59,7 @@ def _messages_full(proc, z, edge_fts, graph_fts, amask):
 
 
 def _triplets_cross(proc, z, edge_fts, graph_fts, src_mask, tgt_mask):
-    B, N, M, _ = edge_fts.shape
+    N = edge_fts.shape[1]
     p = proc.t1(z)
     ps, pt = p[:, :N], p[:, N:]
     absent = _absent(edge_fts)

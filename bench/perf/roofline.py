@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
+from functools import partial
 
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
@@ -142,14 +143,12 @@ def time_matmuls(calls: list[Matmul], reps: int, out: bool = False, min_s: float
             total += count * cache[(op, args, out)]
             continue
         ts = [_operand(*a) for a in args]
-        if op.endswith("_"):
-            fn = getattr(ts[0], op)
-            call = lambda: fn(*ts[1:])  # noqa: E731
+        if op.endswith("_"):  # into its first operand
+            call = partial(getattr(ts[0], op), *ts[1:])
         elif out:
-            res = getattr(torch, op)(*ts)
-            call = lambda: getattr(torch, op)(*ts, out=res)  # noqa: E731
+            call = partial(getattr(torch, op), *ts, out=getattr(torch, op)(*ts))
         else:
-            call = lambda: getattr(torch, op)(*ts)  # noqa: E731
+            call = partial(getattr(torch, op), *ts)
         cache[(op, args, out)] = best_time(call, reps, min_s)
         total += count * cache[(op, args, out)]
     return total
@@ -199,12 +198,12 @@ def compare(model, ctx, state, hidden, steps: dict[str, Callable], train: bool, 
         if train:
             loss.backward()
 
-    calls = {name: record(model, lambda: forward(step), train) for name, step in steps.items()}
+    calls = {name: record(model, partial(forward, step), train) for name, step in steps.items()}
     best = dict.fromkeys(steps, float("inf"))
     for _ in range(reps):  # rounds of single calls, about 0.2 s a step and round (at least one call)
         for name, step in steps.items():
             n = 1 if best[name] == float("inf") else max(1, int(0.2 / best[name]))
-            best[name] = min(best[name], best_time(lambda: run(step), n, 0.0))
+            best[name] = min(best[name], best_time(partial(run, step), n, 0.0))
     out, cache = {}, {}
     for name, cs in calls.items():
         flops, step_s = sum(c.flops for c in cs), best[name]

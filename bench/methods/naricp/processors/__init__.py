@@ -51,8 +51,9 @@ On the decoders' block ``te1`` acts only through its bias (``e_ij = 0`` for a so
 
 Exact (no approximation), memory ``O(B L^2 H)``. The node messages are CLRS's dense
 ``(B, L, L, H)`` messages; one such tensor per step is kept for backward (the first
-message layer recomputes its input sums, :class:`_FirstMessageLayer`; the max keeps
-arg-max indices).
+message layer recomputes its input sums; the max keeps arg-max indices): with the max
+aggregation both message layers and the max are one autograd function,
+:func:`.autograd.max_messages`, with the mean :class:`.autograd._FirstMessageLayer`.
 
 ``graph="bipartite"``: a departure from CLRS, kept as an option (the behaviour before it)
 -----------------------------------------------------------------------------------------
