@@ -34,8 +34,10 @@ def test_default_is_realistic_names_and_cache_keys_unchanged(tmp_path):
     assert cfg["frame"] == "sensor" and cfg["perturb"] is None and cfg["frame_protocol"] is None
     proto = cp.frame_protocol(cfg, "street_sim")
     assert proto.is_realistic and proto.label() == "realistic"
-    old = {k: v for k, v in cfg.items() if k not in ("frame", "perturb", "frame_protocol")}
-    assert config_hash(cp.hash_cfg(cfg, proto)) == config_hash(old)  # caches built before the option stay valid
+    # the config as it was before the frame options and object_points (off by default) existed
+    old = {k: v for k, v in cfg.items() if k not in ("frame", "perturb", "frame_protocol", "object_points")}
+    assert cfg["object_points"] in (0, None)
+    assert config_hash(cp.hash_cfg(cfg, proto)) == config_hash(old)  # caches built before the options stay valid
     named = cp.frame_protocol({**cfg, "frame_protocol": "realistic"}, "street_sim")
     assert cp.hash_cfg(cfg, named) == cp.hash_cfg(cfg, proto)
     out = _sim(tmp_path)
