@@ -20,10 +20,13 @@ COLUMNS = [("correct final corr.", "teacher/corr_acc", 3), ("per-step corr.", "s
            ("MSE^t median (m^2)", "step/mse_median", 3), ("steps", "steps/mean", 2)]
 
 
-#: rows in the order the comparison reads: the floors, the teacher, CLRS's learner, then ours (own read-out and the
-#: shared one, with the learned stop and with the teacher's step count); a method not named here comes last
-ORDER = ["identity", "icp_one_step", "p2p_icp", "nar_clrs_reference", "naricp_p2pv1", "nar_p2pv1_shared",
-         "nar_p2pv1_last", "nar_p2pv1_last_shared"]
+
+def order() -> list[str]:
+    """Rows in the order the experiment lists its methods (``methods:`` of experiment=learner_vs_clrs: the floors,
+    the teacher, ours four ways, CLRS's learner); a method it does not list comes last."""
+    from bench.config import compose
+
+    return list(compose(["experiment=learner_vs_clrs"])["methods"])
 
 
 def cell(row: pd.Series, col: str, digits: int) -> str:
@@ -36,9 +39,10 @@ def cell(row: pd.Series, col: str, digits: int) -> str:
 def main(paths: list[str]) -> str:
     lines = ["| points | method | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |",
              "|---|---|---|" + "---|" * len(COLUMNS)]
+    at = order()
     for path in paths:
         df = pd.read_csv(path).copy()  # suite.csv is wide: a copy, not a fragmented frame
-        df = df.assign(_at=[ORDER.index(m) if m in ORDER else len(ORDER) for m in df["method"]]).sort_values(
+        df = df.assign(_at=[at.index(m) if m in at else len(at) for m in df["method"]]).sort_values(
             "_at", kind="stable")
         for _, r in df.iterrows():
             n = Path(path).parent.name  # the page's folder: the size

@@ -8,7 +8,7 @@ the same views). The settings are :class:`ContrastiveConfig`'s, the ``contrastiv
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,8 @@ Tensor = torch.Tensor
 
 #: the YAML keys of :class:`ContrastiveConfig` are its field names with this prefix
 PREFIX = "contrastive_"
+#: the views' defaults, declared once (:class:`.views.ViewAugmentation`)
+_VIEWS = ViewAugmentation()
 
 
 @dataclass(frozen=True)
@@ -43,19 +45,19 @@ class ContrastiveConfig:
     batch_size: int = 64
     lr: float = 1e-3
     weight_decay: float = 1e-4
-    yaw: bool = True
-    tilt_deg: float = 5.0
-    jitter_m: float = 0.01
-    drop: float = 0.2
-    scale_lo: float = 0.9
-    scale_hi: float = 1.1
+    yaw: bool = _VIEWS.yaw
+    tilt_deg: float = _VIEWS.tilt_deg
+    jitter_m: float = _VIEWS.jitter_m
+    drop: float = _VIEWS.drop
+    scale_lo: float = _VIEWS.scale_lo
+    scale_hi: float = _VIEWS.scale_hi
     finetune: bool = False
 
     def network(self) -> dict[str, Any]:
         return {"dim": self.dim, "channels": tuple(self.channels), "k": self.k, "proj_dim": self.proj_dim}
 
     def views(self) -> ViewAugmentation:
-        return ViewAugmentation(self.yaw, self.tilt_deg, self.jitter_m, self.drop, self.scale_lo, self.scale_hi)
+        return ViewAugmentation(**{f.name: getattr(self, f.name) for f in fields(ViewAugmentation)})
 
 
 def make_simclr(cfg: ContrastiveConfig, seed: int) -> SimCLR:
