@@ -10,6 +10,11 @@ from typing import Any, Mapping, Optional, Union, get_args, get_origin, get_type
 from .errors import BenchError
 
 
+class RunId(str):
+    """A run's or group's id: hydra reads an all-digit one (``+group_id=341939088172``) as an integer,
+    so an integer is taken as its digits."""
+
+
 @dataclass
 class PresetSchema:
     name: str = "quick"
@@ -56,10 +61,10 @@ class SuiteSchema:
     #: takes ``seed`` itself, so learners compared at one seed see the same batch order: experiment=learner_vs_clrs)
     cell_seeds: str = "per_cell"
     #: the ``tables`` run this suite is part of (tag ``bench.group``), set by the runner
-    group_id: Optional[str] = None
+    group_id: Optional[RunId] = None
     preset: PresetSchema = field(default_factory=PresetSchema)
     #: a multirun sweep's id (tag ``bench.sweep``), set by ``bench run -m``
-    sweep_id: Optional[str] = None
+    sweep_id: Optional[RunId] = None
 
 
 _TYPE_WORDS = {int: "an integer", str: "a string", bool: "true or false", float: "a number", dict: "a mapping"}
@@ -92,6 +97,10 @@ def _check(path: str, tp: Any, value: Any) -> Any:
         if not isinstance(value, Mapping):
             raise BenchError(f"config key {path!r}: expected a mapping, got {value!r}")
         return _validate(tp, value, f"{path}.")
+    if tp is RunId:
+        if isinstance(value, bool) or not isinstance(value, (str, int)):
+            raise BenchError(f"config key {path!r}: expected an id (letters and digits), got {value!r}")
+        return str(value)
     if tp is int and (isinstance(value, bool) or not isinstance(value, int)):
         raise BenchError(f"config key {path!r}: expected {_TYPE_WORDS[int]}, got {value!r}"
                          + (" (empty)" if value in ("", None) else ""))

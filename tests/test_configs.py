@@ -83,3 +83,15 @@ def test_experiment_configs_compose(exp):
                 tcfg = validate(compose(job["overrides"]))
                 for m in tcfg["methods"]:
                     method_spec(m, preset, tcfg["method_variants"], tcfg["method_overrides"].get(m))
+
+
+def test_an_all_digit_group_id_stays_an_id():
+    """hydra reads ``+group_id=341939088172`` as an integer; a uuid's first 12 hex digits are all digits
+    about once in 300 tables runs, and the runner (or a user joining a seed) passes it on unquoted or quoted."""
+    from bench.errors import BenchError
+    from bench.schema import validate
+
+    for arg in ("+group_id=341939088172", "+group_id='341939088172'"):
+        assert validate(compose([arg]))["group_id"] == "341939088172"
+    with pytest.raises(BenchError, match="group_id"):
+        validate(compose(["+group_id=[1,2]"]))

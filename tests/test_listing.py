@@ -34,6 +34,8 @@ def test_list_is_one_line_a_method_each_a_whole_sentence_from_its_config():
     assert len(lines) == len(registry.available())  # one line a method
     for line in lines:
         name, kind, text = line.split(None, 2)
+        text, note, why = text.partition(" (unavailable: ")  # an optional extra not installed here
+        assert not note or (why.endswith(")") and "pip install" in why), line
         assert text.endswith("."), line
         assert text.count("(") == text.count(")"), line  # never cut inside a bracket
         assert kind == method_description(name).kind

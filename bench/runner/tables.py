@@ -123,7 +123,7 @@ def run_tables(cfg: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, An
     jobs = table_jobs(cfg, overrides)
     group = str(cfg.get("group_id") or uuid.uuid4().hex[:12])
     for job in jobs:
-        job["overrides"].append(f"+group_id={group}")
+        job["overrides"].append(f"+group_id='{group}'")  # quoted: an all-digit id stays a string
         validate(compose(job["overrides"]))  # every table's config checked before any runs
     n = max(1, min(int(cfg.get("jobs", 1)), len(jobs)))
     log(f"tables run {group}: {len(jobs)} table suite(s) ({', '.join(j['label'] for j in jobs)}), {n} at once")
