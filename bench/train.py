@@ -217,6 +217,7 @@ def train(
         _say(f"training: {total - start} steps{f' (resumed at step {start} of {total})' if start else ''}; "
              f"an estimate after the first {probe_at - start}")
     t_start = time.perf_counter()
+    val_s = 0.0  # seconds in validation, apart from the steps (bench.perf.training extrapolates each)
     for step in bar:
         module.train()
         batch = batch_for_step(step)
@@ -254,7 +255,9 @@ def train(
             bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
         if val_fn is not None and (done % cfg.val_every == 0 or done == total):
             module.eval()
+            t_val = time.perf_counter()
             val = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
+            val_s += time.perf_counter() - t_val
             figures.update(val)
             if log is not None:
                 log(val, done)
@@ -265,4 +268,7 @@ def train(
     if not figures and val_fn is not None:  # resumed at the end: report validation again
         figures = {f"val/{k}": float(v) for k, v in val_fn(module).items()}
     figures["steps"] = float(total)
+    loop_s = time.perf_counter() - t_start
+    # this call's time split (a resumed call: its own steps only): the steps with their checkpoints, and validation
+    figures["seconds_steps"], figures["seconds_val"] = loop_s - val_s, val_s
     return {k: v for k, v in figures.items() if math.isfinite(v)}
