@@ -60,6 +60,12 @@ class SuiteSchema:
     #: each cell's seed: ``per_cell`` (derived from ``seed``, the method and the dataset) or ``suite`` (every cell
     #: takes ``seed`` itself, so learners compared at one seed see the same batch order: experiment=learner_vs_clrs)
     cell_seeds: str = "per_cell"
+    #: train every learned method even where shipped weights match (bench.runner.weights)
+    train: bool = False
+    #: write every trained learned cell's model into ``weights_dir`` with its manifest entry (experiment=weights)
+    ship_weights: bool = False
+    #: the shipped weights' folder (null: $BENCH_WEIGHTS, else the repository's weights/)
+    weights_dir: Optional[str] = None
     #: the ``tables`` run this suite is part of (tag ``bench.group``), set by the runner
     group_id: Optional[RunId] = None
     preset: PresetSchema = field(default_factory=PresetSchema)

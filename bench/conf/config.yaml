@@ -48,6 +48,13 @@ share_models: ${oc.env:BENCH_SHARE_MODELS,auto}
 # each cell's seed: per_cell (derived from seed, the method and the dataset) or suite (every cell takes seed itself:
 # learners compared at one seed then see the same batch order)
 cell_seeds: per_cell
+# shipped weights (weights/manifest.json, bench.runner.weights): a learned cell whose method, config, data, seed and
+# device match a shipped model loads it instead of training (and says so; where none matches it says why it trains).
+# train=true trains anyway; ship_weights=true writes each trained model and its entry (experiment=weights);
+# weights_dir: the folder (null: $BENCH_WEIGHTS, else the repository's weights/)
+train: false
+ship_weights: false
+weights_dir: null
 # experiment=paper: the table experiments run one after another (see bench/conf/experiment/paper.yaml), with
 # table_overrides.<preset> applied to each, `jobs` of them at once
 tables: null

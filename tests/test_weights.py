@@ -1,0 +1,122 @@
+"""Shipped weights (bench.runner.weights): a trained cell is written with its manifest entry; a later run whose
+cell matches loads it (and says so), one that differs trains and names the difference, a tampered file is refused."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+TINY = ["datasets=[synthetic]", "+data_overrides.synthetic.sizes={train: 8, val: 4, test: 6}",
+        "+data_overrides.synthetic.num_points=12", "progress=false", "share_models=never",
+        "+method_overrides.difficp.steps=4", "+method_overrides.naricp_p2pv1={steps: 3, hidden: 8}"]
+METHODS = "methods=[identity,difficp,naricp_p2pv1]"
+
+
+def _run(tmp_path, *extra, workdir="a", methods=METHODS):
+    from bench.config import compose
+    from bench.runner import run
+
+    return run(compose([methods, *TINY, f"workdir={tmp_path / workdir}", f"weights_dir={tmp_path / 'weights'}",
+                        *extra]))
+
+
+def _tags(workdir, suite_id):
+    from mlflow.tracking import MlflowClient
+
+    c = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    exp = c.get_experiment_by_name("bench").experiment_id
+    return {r.data.tags["bench.cell"]: r.data.tags
+            for r in c.search_runs([exp], filter_string=f"tags.`mlflow.parentRunId` = '{suite_id}'")}
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("weights")
+    out = _run(tmp, "ship_weights=true")
+    return tmp, out
+
+
+def test_a_shipping_run_writes_each_learned_model_with_its_manifest_entry(shipped):
+    from bench.checkpoint import load_checkpoint
+    from bench.runner import weights
+
+    tmp, out = shipped
+    manifest = json.loads((tmp / "weights" / "manifest.json").read_text())
+    models = manifest["models"]
+    assert sorted(models) == ["difficp@synthetic", "naricp_p2pv1@synthetic"]  # the learned ones, not the floor
+    for name, e in models.items():
+        path = tmp / "weights" / e["file"]
+        assert e["sha256"] == weights.sha256(path) and e["bytes"] == path.stat().st_size
+        assert e["method"] == name.split("@")[0] and e["dataset"] == "synthetic" and e["preset"] == "quick"
+        assert e["data"]["train_pairs"] == 8 and e["data"]["val_pairs"] == 4
+        assert e["train_seconds"] > 0 and e["commit"]
+        # the test metrics it reached, as the run logged them
+        logged = out["results"][e["method"]]["synthetic"]
+        assert e["metrics"] and all(e["metrics"][k] == pytest.approx(logged[k]) for k in e["metrics"])
+        payload = load_checkpoint(path)  # weights_only=True: tensors and plain data only
+        assert payload["bench_method"] == e["method"] and "state" in payload  # what model.pt holds: register reads it
+    assert models["naricp_p2pv1@synthetic"]["config"]["hidden"] == 8
+
+
+def test_a_matching_run_loads_the_shipped_models_and_gets_their_metrics(shipped, capfd):
+    tmp, first = shipped
+    out = _run(tmp, workdir="b")
+    said = capfd.readouterr().err
+    tags = _tags(tmp / "b", out["suite_run_id"])
+    for m in ("difficp", "naricp_p2pv1"):
+        assert tags[f"{m}|synthetic"]["bench.weights"].startswith(f"shipped {m}_at_synthetic.pt")
+        assert f"{m}|synthetic: shipped weights {tmp / 'weights' / f'{m}_at_synthetic.pt'}" in said
+        for k, v in first["results"][m]["synthetic"].items():
+            if not k.startswith(("time/", "fit/")):
+                assert out["results"][m]["synthetic"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), (m, k)
+    assert "bench.weights" not in tags["identity|synthetic"]
+
+
+def test_another_setting_trains_and_says_which_key_differs(shipped, capfd):
+    tmp, _ = shipped
+    out = _run(tmp, "method_overrides.naricp_p2pv1.hidden=16", workdir="c")
+    said = capfd.readouterr().err
+    tags = _tags(tmp / "c", out["suite_run_id"])
+    why = tags["naricp_p2pv1|synthetic"]["bench.weights"]
+    assert why.startswith("trained: the shipped naricp_p2pv1@synthetic was trained with another setting")
+    assert "hidden=16 (shipped: 8)" in why and "hidden=16 (shipped: 8)" in said
+    assert tags["difficp|synthetic"]["bench.weights"].startswith("shipped ")
+    # other data, another seed: named too
+    out = _run(tmp, "seed=3", "train=false", workdir="d", methods="methods=[difficp]")
+    why = _tags(tmp / "d", out["suite_run_id"])["difficp|synthetic"]["bench.weights"]
+    assert "seed" in why
+
+
+def test_train_true_trains_even_where_the_weights_match(shipped):
+    tmp, _ = shipped
+    out = _run(tmp, "train=true", workdir="e", methods="methods=[difficp]")
+    tags = _tags(tmp / "e", out["suite_run_id"])
+    assert "bench.weights" not in tags["difficp|synthetic"] and "bench.weights_shipped" not in tags["difficp|synthetic"]
+
+
+def test_a_tampered_file_is_refused_naming_it(shipped, tmp_path):
+    import shutil
+
+    src, _ = shipped
+    shutil.copytree(src / "weights", tmp_path / "weights")
+    path = tmp_path / "weights" / "difficp_at_synthetic.pt"
+    blob = bytearray(path.read_bytes())
+    blob[-10] ^= 0xFF
+    path.write_bytes(bytes(blob))
+    out = _run(tmp_path, methods="methods=[identity,difficp]")
+    assert out["failed_cells"] == ["difficp|synthetic"]
+    err = out["results"]["difficp"]["synthetic"]["error"]
+    assert f"shipped weights {path}: checksum" in err and "refused" in err
+
+
+def test_differences_name_each_key_and_split():
+    from bench.runner.weights import differences
+
+    want = {"format": 1, "base": "dcp", "preset": "quick", "config": {"hidden": 32, "lr": 0.001},
+            "data": {"train": "a", "train_pairs": 8, "val": "b", "val_pairs": 4}, "seed": 1, "device": "cpu"}
+    assert differences(want, want) == []
+    other = {**want, "config": {"hidden": 64}, "data": {**want["data"], "train": "z"}, "device": "cuda"}
+    diff = differences(other, want)
+    assert "device 'cpu' (shipped: 'cuda')" in diff
+    assert "hidden=32 (shipped: 64)" in diff and "lr=0.001 (shipped: '<unset>')" in diff
+    assert any(d.startswith("the train split (8 pairs, hash a; shipped: 8 pairs, hash z)") for d in diff)
