@@ -48,9 +48,11 @@ def nearest_neighbor_f64(q: np.ndarray, r: np.ndarray, ref_mask: np.ndarray | No
     return out_v, out_i
 
 
-def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype, normals=None):
+def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype, normals=None, covariances=None):
     """A whole P2P ICP run per pair (point-to-plane when ``normals (B, R, 3)``, the
-    reference cloud's, are given) (``bench.icp.teacher`` semantics for hints P2/P12), on
+    reference cloud's, are given; Generalised ICP when ``covariances``, the GICP covariances
+    ``(C_src (B, N, 3, 3), C_tgt (B, M, 3, 3))`` of the unmoved clouds, are given)
+    (``bench.icp.teacher`` semantics for hints P2/P12), on
     contiguous float64 arrays ``src (B, N, 3)``, ``tgt (B, M, 3)``, bool masks. Returns a dict
     of numpy arrays: the recorded step fields (``bench.icp.specs.RECORDED``, padded to ``1 + S * max_it``
     steps) and the outputs."""
@@ -70,7 +72,9 @@ def run_p2p(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2, out_dtype
     _k().run(src, tgt, sm, tm, bool(t2s), int(max_it), float(tol), float(cut), bool(with_p1), bool(with_p2),
                 *(o[k] for k in RECORDED), o["src_final"], o["T_final"], o["corr_final"], o["iterations"],
                 o["degenerate"], normals is not None,
-                normals if normals is not None else np.zeros((1, 1, 3)))
+                normals if normals is not None else np.zeros((1, 1, 3)),
+                covariances is not None,
+                *(covariances if covariances is not None else (np.zeros((1, 1, 3, 3)),) * 2))
     return o
 
 
@@ -89,6 +93,16 @@ def normals_from_cov_f64(C: np.ndarray) -> np.ndarray:
     out = np.empty((C.shape[0], 3), dtype=np.float64)
     _k().nrm(C, out)
     return out
+
+
+def gicp_covariances_f64(C: np.ndarray, epsilon: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Numba GICP covariances from contiguous float64 covariances ``C (P, 3, 3)`` ->
+    ``(P, 3, 3)`` and the ``(P,)`` flags of those whose smallest eigenvector is not well
+    determined (see ``_numba_kernels.gicp_cov``)."""
+    out = np.empty((C.shape[0], 3, 3), dtype=np.float64)
+    amb = np.empty(C.shape[0], dtype=np.bool_)
+    _k().gicp_cov(C, float(epsilon), float(tau), out, amb)
+    return out, amb
 
 
 def cloud_stats_f64(x: np.ndarray, m: np.ndarray) -> np.ndarray:

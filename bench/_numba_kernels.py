@@ -545,6 +545,63 @@ def procrustes_one(sp, tp, w, Nm, Vm, T, S, ms, mt, W, A2):  # pragma: no cover
     return has_weight and (s2 > 1e-6 * scale) and (s1 > eps)
 
 @nj
+def solve6(JTJ, JTr, L, T):  # pragma: no cover
+    """``bench.icp.steps.solve_normal_equations`` for one pair: Cholesky of the lower
+    triangle of ``JTJ`` with the pivot guard, ``x = -JTJ^-1 JTr`` (``JTr`` overwritten), the
+    Euler update ``R = Rz(g) Ry(b) Rx(a)`` into ``T``. Returns ok (False: ``T`` is the identity)."""
+    ok = True
+    top = 0.0
+    low = np.inf
+    for j in range(6):
+        d = JTJ[j, j]
+        for c in range(j):
+            d -= L[j, c] * L[j, c]
+        if not d > 0.0 or not np.isfinite(d):
+            ok = False
+            break
+        top = max(top, d)
+        low = min(low, d)
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, 6):
+            v = JTJ[i, j]
+            for c in range(j):
+                v -= L[i, c] * L[j, c]
+            L[i, j] = v / L[j, j]
+    if ok:
+        ok = low > 1e-12 * top and top > 0.0
+    for a in range(4):
+        for c in range(4):
+            T[a, c] = 1.0 if a == c else 0.0
+    if not ok:
+        return False
+    x = JTr  # solved in place (no allocation per call)
+    for i in range(6):  # L y = JTr
+        v = x[i]
+        for c in range(i):
+            v -= L[i, c] * x[c]
+        x[i] = v / L[i, i]
+    for i in range(5, -1, -1):  # L^T x = y
+        v = x[i]
+        for c in range(i + 1, 6):
+            v -= L[c, i] * x[c]
+        x[i] = v / L[i, i]
+    al, be, ga = -x[0], -x[1], -x[2]
+    ca, sa, cb, sb, cg, sg = np.cos(al), np.sin(al), np.cos(be), np.sin(be), np.cos(ga), np.sin(ga)
+    T[0, 0] = cg * cb
+    T[0, 1] = cg * sb * sa - sg * ca
+    T[0, 2] = cg * sb * ca + sg * sa
+    T[1, 0] = sg * cb
+    T[1, 1] = sg * sb * sa + cg * ca
+    T[1, 2] = sg * sb * ca - cg * sa
+    T[2, 0] = -sb
+    T[2, 1] = cb * sa
+    T[2, 2] = cb * ca
+    T[0, 3] = -x[3]
+    T[1, 3] = -x[4]
+    T[2, 3] = -x[5]
+    return True
+
+@nj
 def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
     """``bench.icp.steps.p2l_transform`` for one pair: the query side's motion ``U``
     (in ``T``) minimising ``sum w (n_r . (U q - r))^2``, linearised, one Cholesky solve
@@ -656,65 +713,185 @@ def p2l_one(qp, rp, nr, w, JTJ, JTr, L, T):  # pragma: no cover
     JTJ[5, 3] = h53
     JTJ[5, 4] = h54
     JTJ[5, 5] = h55
+    return solve6(JTJ, JTr, L, T)
 
-    ok = True
-    top = 0.0
-    low = np.inf
-    for j in range(6):
-        d = JTJ[j, j]
-        for c in range(j):
-            d -= L[j, c] * L[j, c]
-        if not d > 0.0 or not np.isfinite(d):
-            ok = False
-            break
-        top = max(top, d)
-        low = min(low, d)
-        L[j, j] = np.sqrt(d)
-        for i in range(j + 1, 6):
-            v = JTJ[i, j]
-            for c in range(j):
-                v -= L[i, c] * L[j, c]
-            L[i, j] = v / L[j, j]
-    if ok:
-        ok = low > 1e-12 * top and top > 0.0
-    for a in range(4):
-        for c in range(4):
-            T[a, c] = 1.0 if a == c else 0.0
-    if not ok:
-        return False
-    x = JTr  # solved in place (no allocation per call)
-    for i in range(6):  # L y = JTr
-        v = x[i]
-        for c in range(i):
-            v -= L[i, c] * x[c]
-        x[i] = v / L[i, i]
-    for i in range(5, -1, -1):  # L^T x = y
-        v = x[i]
-        for c in range(i + 1, 6):
-            v -= L[c, i] * x[c]
-        x[i] = v / L[i, i]
-    al, be, ga = -x[0], -x[1], -x[2]
-    ca, sa, cb, sb, cg, sg = np.cos(al), np.sin(al), np.cos(be), np.sin(be), np.cos(ga), np.sin(ga)
-    T[0, 0] = cg * cb
-    T[0, 1] = cg * sb * sa - sg * ca
-    T[0, 2] = cg * sb * ca + sg * sa
-    T[1, 0] = sg * cb
-    T[1, 1] = sg * sb * sa + cg * ca
-    T[1, 2] = sg * sb * ca - cg * sa
-    T[2, 0] = -sb
-    T[2, 1] = cb * sa
-    T[2, 2] = cb * ca
-    T[0, 3] = -x[3]
-    T[1, 3] = -x[4]
-    T[2, 3] = -x[5]
-    return True
+@nj
+def gicp_one(qp, rp, S6, w, JTJ, JTr, L, T):  # pragma: no cover
+    """``bench.icp.steps.gicp_transform`` for one pair: the query side's motion ``U`` (in
+    ``T``), one Gauss-Newton step of ``sum (U q - r)^T M (U q - r)`` with
+    ``M = w (C_q + C_r)^-1`` (``S6 (K, 6)``: the upper triangles ``00 01 02 11 12 22`` of
+    ``C_q + C_r``; the inverse by cofactors as ``inv3_sym``, non-finite entries 0), Jacobian
+    ``J = [-[q]_x, I]``, the 6x6 solve of ``solve6``. ``J^T M J`` in closed form, one pass,
+    on scalars: with ``A = -M [q]_x`` (rows ``q x M_j``) it is ``[[q]_x A, A^T; A, M]``, and
+    ``J^T M d = [q x M d; M d]``. Zero-weight correspondences are skipped. Returns ok."""
+    K = qp.shape[0]
+    r0 = r1 = r2 = r3 = r4 = r5 = 0.0
+    h00 = h10 = h11 = h20 = h21 = h22 = 0.0
+    h30 = h31 = h32 = h40 = h41 = h42 = h50 = h51 = h52 = 0.0
+    h33 = h43 = h44 = h53 = h54 = h55 = 0.0
+    for k in range(K):
+        wk = w[k]
+        if wk == 0.0:
+            continue
+        a, b, c, d, e, f = S6[k, 0], S6[k, 1], S6[k, 2], S6[k, 3], S6[k, 4], S6[k, 5]
+        c00 = d * f - e * e
+        c01 = c * e - b * f
+        c02 = b * e - c * d
+        c11 = a * f - c * c
+        c12 = b * c - a * e
+        c22 = a * d - b * b
+        sc = wk / (a * c00 + b * c01 + c * c02)
+        m00 = c00 * sc
+        m01 = c01 * sc
+        m02 = c02 * sc
+        m11 = c11 * sc
+        m12 = c12 * sc
+        m22 = c22 * sc
+        if not (abs(m00) < np.inf and abs(m01) < np.inf and abs(m02) < np.inf
+                and abs(m11) < np.inf and abs(m12) < np.inf and abs(m22) < np.inf):
+            m00 = m00 if abs(m00) < np.inf else 0.0
+            m01 = m01 if abs(m01) < np.inf else 0.0
+            m02 = m02 if abs(m02) < np.inf else 0.0
+            m11 = m11 if abs(m11) < np.inf else 0.0
+            m12 = m12 if abs(m12) < np.inf else 0.0
+            m22 = m22 if abs(m22) < np.inf else 0.0
+        qx, qy, qz = qp[k, 0], qp[k, 1], qp[k, 2]
+        dx, dy, dz = qx - rp[k, 0], qy - rp[k, 1], qz - rp[k, 2]
+        g0 = m00 * dx + m01 * dy + m02 * dz  # M d
+        g1 = m01 * dx + m11 * dy + m12 * dz
+        g2 = m02 * dx + m12 * dy + m22 * dz
+        # A's rows q x M_j
+        a00 = qy * m02 - qz * m01
+        a01 = qz * m00 - qx * m02
+        a02 = qx * m01 - qy * m00
+        a10 = qy * m12 - qz * m11
+        a11 = qz * m01 - qx * m12
+        a12 = qx * m11 - qy * m01
+        a20 = qy * m22 - qz * m12
+        a21 = qz * m02 - qx * m22
+        a22 = qx * m12 - qy * m02
+        r0 += qy * g2 - qz * g1
+        r1 += qz * g0 - qx * g2
+        r2 += qx * g1 - qy * g0
+        r3 += g0
+        r4 += g1
+        r5 += g2
+        # [q]_x A, column c = q x A[:, c] (lower triangle)
+        h00 += qy * a20 - qz * a10
+        h10 += qz * a00 - qx * a20
+        h11 += qz * a01 - qx * a21
+        h20 += qx * a10 - qy * a00
+        h21 += qx * a11 - qy * a01
+        h22 += qx * a12 - qy * a02
+        h30 += a00
+        h31 += a01
+        h32 += a02
+        h40 += a10
+        h41 += a11
+        h42 += a12
+        h50 += a20
+        h51 += a21
+        h52 += a22
+        h33 += m00
+        h43 += m01
+        h44 += m11
+        h53 += m02
+        h54 += m12
+        h55 += m22
+    JTr[0] = r0
+    JTr[1] = r1
+    JTr[2] = r2
+    JTr[3] = r3
+    JTr[4] = r4
+    JTr[5] = r5
+    JTJ[0, 0] = h00
+    JTJ[1, 0] = h10
+    JTJ[1, 1] = h11
+    JTJ[2, 0] = h20
+    JTJ[2, 1] = h21
+    JTJ[2, 2] = h22
+    JTJ[3, 0] = h30
+    JTJ[3, 1] = h31
+    JTJ[3, 2] = h32
+    JTJ[3, 3] = h33
+    JTJ[4, 0] = h40
+    JTJ[4, 1] = h41
+    JTJ[4, 2] = h42
+    JTJ[4, 3] = h43
+    JTJ[4, 4] = h44
+    JTJ[5, 0] = h50
+    JTJ[5, 1] = h51
+    JTJ[5, 2] = h52
+    JTJ[5, 3] = h53
+    JTJ[5, 4] = h54
+    JTJ[5, 5] = h55
+    return solve6(JTJ, JTr, L, T)
+
+
+@nj
+def mahalanobis3(a, b, c, d, e, f, x, y, z):  # pragma: no cover
+    """``v^T S^-1 v`` for the symmetric ``S`` (upper triangle ``a b c / d e / f``), the inverse
+    by cofactors with non-finite entries 0 (``bench.icp.steps.gicp_error``)."""
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c11 = a * f - c * c
+    c12 = b * c - a * e
+    c22 = a * d - b * b
+    s = 1.0 / (a * c00 + b * c01 + c * c02)
+    m00 = c00 * s
+    m01 = c01 * s
+    m02 = c02 * s
+    m11 = c11 * s
+    m12 = c12 * s
+    m22 = c22 * s
+    m00 = m00 if abs(m00) < np.inf else 0.0
+    m01 = m01 if abs(m01) < np.inf else 0.0
+    m02 = m02 if abs(m02) < np.inf else 0.0
+    m11 = m11 if abs(m11) < np.inf else 0.0
+    m12 = m12 if abs(m12) < np.inf else 0.0
+    m22 = m22 if abs(m22) < np.inf else 0.0
+    return (x * (m00 * x + m01 * y + m02 * z) + y * (m01 * x + m11 * y + m12 * z)
+            + z * (m02 * x + m12 * y + m22 * z))
+
+
+@nj
+def rotate_cov6(R, C0, out):  # pragma: no cover
+    """``R C R^T`` for every covariance ``C0 (K, 3, 3)`` (symmetric; its upper triangle read)
+    -> the upper triangles ``out (K, 6)`` (``bench.icp.steps.rotate_covariances``: ``P = R C``,
+    then ``P R^T``)."""
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    for k in range(C0.shape[0]):
+        a, b, c = C0[k, 0, 0], C0[k, 0, 1], C0[k, 0, 2]
+        d, e, f = C0[k, 1, 1], C0[k, 1, 2], C0[k, 2, 2]
+        p00 = r00 * a + r01 * b + r02 * c
+        p01 = r00 * b + r01 * d + r02 * e
+        p02 = r00 * c + r01 * e + r02 * f
+        p10 = r10 * a + r11 * b + r12 * c
+        p11 = r10 * b + r11 * d + r12 * e
+        p12 = r10 * c + r11 * e + r12 * f
+        p20 = r20 * a + r21 * b + r22 * c
+        p21 = r20 * b + r21 * d + r22 * e
+        p22 = r20 * c + r21 * e + r22 * f
+        out[k, 0] = p00 * r00 + p01 * r01 + p02 * r02
+        out[k, 1] = p00 * r10 + p01 * r11 + p02 * r12
+        out[k, 2] = p00 * r20 + p01 * r21 + p02 * r22
+        out[k, 3] = p10 * r10 + p11 * r11 + p12 * r12
+        out[k, 4] = p10 * r20 + p11 * r21 + p12 * r22
+        out[k, 5] = p20 * r20 + p21 * r21 + p22 * r22
+
 
 @nj
 def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
         rec_src, rec_corr, rec_dist, rec_err, rec_iter, rec_phase, rec_T, rec_deg,
-        src_final, T_final, corr_final, iterations, degenerate, p2l, n0):  # pragma: no cover
+        src_final, T_final, corr_final, iterations, degenerate, p2l, n0, gicp, Cs0, Ct0):  # pragma: no cover
     """``p2l``: point-to-plane with the reference normals ``n0 (B, R, 3)`` (of the
-    unmoved reference cloud; the source's rotate with it under ``t2s``), else P2P."""
+    unmoved reference cloud; the source's rotate with it under ``t2s``); ``gicp``:
+    Generalised ICP with the source's and the target's covariances ``Cs0 (B, N, 3, 3)``,
+    ``Ct0 (B, M, 3, 3)`` (the source's rotated with it: ``R_acc Cs0 R_acc^T``, once per
+    iteration); else P2P."""
     B, N, M = src.shape[0], src.shape[1], tgt.shape[1]
     Q = M if t2s else N
     R = N if t2s else M
@@ -756,6 +933,9 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
     U = np.empty((4, 4))
     e2s = np.empty(Q)
     pes = np.empty(Q)
+    Csh = np.empty((N if gicp else 1, 6))  # the source's covariances at its current pose
+    Csn = np.empty((N if gicp else 1, 6))  # ... at the new pose
+    S6 = np.empty((Q if gicp else 1, 6))
     for b in range(B):
         qm = tm[b] if t2s else sm[b]
         rm = sm[b] if t2s else tm[b]
@@ -767,6 +947,14 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
             for c in range(4):
                 T_acc[a, c] = 1.0 if a == c else 0.0
                 W[a, c] = 1.0 if a == c else 0.0
+        if gicp:
+            for i in range(N):
+                Csh[i, 0] = Cs0[b, i, 0, 0]
+                Csh[i, 1] = Cs0[b, i, 0, 1]
+                Csh[i, 2] = Cs0[b, i, 0, 2]
+                Csh[i, 3] = Cs0[b, i, 1, 1]
+                Csh[i, 4] = Cs0[b, i, 1, 2]
+                Csh[i, 5] = Cs0[b, i, 2, 2]
         # step 0: the initial state
         if t2s:
             nn_one32(tgt[b], src_h, rm, use_rm, qx, qy, qz, bv, bi, idx, d2, rs, q32, r32, kp, lb, dl, False)
@@ -841,6 +1029,34 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                     T_step[3, 3] = 1.0
                 else:
                     ok = p2l_one(sp, tp, nr, w, JTJ, JTr, Lc, T_step)
+            elif gicp:
+                # C_q + C_r per correspondence (the query side moves in the solve, as for p2l)
+                for i in range(Q):
+                    j = idx[i]
+                    if t2s:
+                        S6[i, 0] = Ct0[b, i, 0, 0] + Csh[j, 0]
+                        S6[i, 1] = Ct0[b, i, 0, 1] + Csh[j, 1]
+                        S6[i, 2] = Ct0[b, i, 0, 2] + Csh[j, 2]
+                        S6[i, 3] = Ct0[b, i, 1, 1] + Csh[j, 3]
+                        S6[i, 4] = Ct0[b, i, 1, 2] + Csh[j, 4]
+                        S6[i, 5] = Ct0[b, i, 2, 2] + Csh[j, 5]
+                    else:
+                        S6[i, 0] = Csh[i, 0] + Ct0[b, j, 0, 0]
+                        S6[i, 1] = Csh[i, 1] + Ct0[b, j, 0, 1]
+                        S6[i, 2] = Csh[i, 2] + Ct0[b, j, 0, 2]
+                        S6[i, 3] = Csh[i, 3] + Ct0[b, j, 1, 1]
+                        S6[i, 4] = Csh[i, 4] + Ct0[b, j, 1, 2]
+                        S6[i, 5] = Csh[i, 5] + Ct0[b, j, 2, 2]
+                if t2s:
+                    ok = gicp_one(tp, sp, S6, w, JTJ, JTr, Lc, U)
+                    for a in range(3):  # T_step = U^-1
+                        for c in range(3):
+                            T_step[a, c] = U[c, a]
+                        T_step[a, 3] = -(U[0, a] * U[0, 3] + U[1, a] * U[1, 3] + U[2, a] * U[2, 3])
+                        T_step[3, a] = 0.0
+                    T_step[3, 3] = 1.0
+                else:
+                    ok = gicp_one(sp, tp, S6, w, JTJ, JTr, Lc, T_step)
             else:
                 ok = procrustes_one(sp, tp, w, Nm, Vm, T_step, Sc, ms, mt, W, A2)
             for i in range(N):
@@ -851,6 +1067,8 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                 for c in range(4):
                     T_new[a, c] = (T_step[a, 0] * T_acc[0, c] + T_step[a, 1] * T_acc[1, c]
                                    + T_step[a, 2] * T_acc[2, c] + T_step[a, 3] * T_acc[3, c])
+            if gicp:  # the source's covariances at the new pose (also the next iteration's)
+                rotate_cov6(T_new, Cs0[b], Csn)
             # the step's error: the per-point terms in branch-free loops (they vectorise; the
             # same expressions as one loop over the axes), then their weighted sum in order
             t00, t01, t02, t03 = T_step[0, 0], T_step[0, 1], T_step[0, 2], T_step[0, 3]
@@ -870,6 +1088,12 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                         pe = (e_x * (m0 * t00 + m1 * t01 + m2 * t02) + e_y * (m0 * t10 + m1 * t11 + m2 * t12)
                               + e_z * (m0 * t20 + m1 * t21 + m2 * t22))
                         pes[i] = pe * pe
+                    elif gicp:  # Mahalanobis distance under C_j + R C_i R^T
+                        j = idx[i]
+                        pes[i] = mahalanobis3(Ct0[b, i, 0, 0] + Csn[j, 0], Ct0[b, i, 0, 1] + Csn[j, 1],
+                                              Ct0[b, i, 0, 2] + Csn[j, 2], Ct0[b, i, 1, 1] + Csn[j, 3],
+                                              Ct0[b, i, 1, 2] + Csn[j, 4], Ct0[b, i, 2, 2] + Csn[j, 5],
+                                              e_x, e_y, e_z)
             else:
                 for i in range(Q):
                     e_x = src_new[i, 0] - tp[i, 0]
@@ -881,8 +1105,14 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                     if p2l:
                         pe = e_x * nr[i, 0] + e_y * nr[i, 1] + e_z * nr[i, 2]
                         pes[i] = pe * pe
+                    elif gicp:
+                        j = idx[i]
+                        pes[i] = mahalanobis3(Csn[i, 0] + Ct0[b, j, 0, 0], Csn[i, 1] + Ct0[b, j, 0, 1],
+                                              Csn[i, 2] + Ct0[b, j, 0, 2], Csn[i, 3] + Ct0[b, j, 1, 1],
+                                              Csn[i, 4] + Ct0[b, j, 1, 2], Csn[i, 5] + Ct0[b, j, 2, 2],
+                                              e_x, e_y, e_z)
             err = 0.0
-            if p2l:
+            if p2l or gicp:
                 for i in range(Q):
                     err += w[i] * pes[i]
             else:
@@ -940,6 +1170,8 @@ def run(src, tgt, sm, tm, t2s, max_it, tol, cut, with_p1, with_p2,
                     dl[i] = np.sqrt(ex * ex + ey * ey + ez * ez) * (1.0 + 1e-12) + 1e-300
             src_h[:, :] = src_new
             T_acc[:, :] = T_new
+            if gicp:
+                Csh[:, :] = Csn
             for i in range(Q):
                 corr_final[b, i] = idx[i]
             if err <= tol:
@@ -1177,28 +1409,30 @@ def _evec_in_complement(a00, a01, a02, a11, a12, a22, w0, w1, w2, ev):  # pragma
 
 
 @nj
-def min_eig3(a00, a01, a02, a11, a12, a22):  # pragma: no cover
-    """Closed form for a symmetric 3x3 (upper triangle given): ``(n0, n1, n2, top)``, the unit
-    eigenvector of the smallest eigenvalue and the largest eigenvalue. The eigenvalues by the
+def eig3_min(a00, a01, a02, a11, a12, a22):  # pragma: no cover
+    """Closed form for a symmetric 3x3 (upper triangle given): the unit eigenvector of the
+    smallest eigenvalue and the eigenvalues. The eigenvalues by the
     trigonometric formula on the matrix scaled by its largest |entry|; the eigenvector of the
     well-separated extreme one by cross products of the rows of ``A - l I``, the others in its
     orthogonal complement (Eberly, "A Robust Eigensolver for 3x3 Symmetric Matrices", the
     scheme of Open3D's ``FastEigen3x3`` for its normals). A diagonal matrix gives the axis of
     its smallest entry (first on ties), the zero matrix ``(1, 0, 0)`` with ``top = 0``, NaN or
-    inf entries NaN."""
+    inf entries NaN. Returns ``(n0, n1, n2, e0, e1, e2)``: the eigenvector and the three
+    eigenvalues, ascending (``min_eig3``: the eigenvector and the largest)."""
     sc = max(max(max(abs(a00), abs(a01)), max(abs(a02), abs(a11))), max(abs(a12), abs(a22)))
     if sc == 0.0:  # the zero matrix
-        return 1.0, 0.0, 0.0, 0.0
+        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if not sc < np.inf:  # NaN or inf entries: NaN out
-        return np.nan, np.nan, np.nan, np.nan
+        return np.nan, np.nan, np.nan, np.nan, np.nan, np.nan
     off = a01 * a01 + a02 * a02 + a12 * a12
     if off == 0.0:  # diagonal: the axis of the smallest entry, first on ties
         n0, n1, n2, lo = 1.0, 0.0, 0.0, a00
         if a11 < lo:
             n0, n1, n2, lo = 0.0, 1.0, 0.0, a11
         if a22 < lo:
-            n0, n1, n2 = 0.0, 0.0, 1.0
-        return n0, n1, n2, max(max(a00, a11), a22)
+            n0, n1, n2, lo = 0.0, 0.0, 1.0, a22
+        top = max(max(a00, a11), a22)
+        return n0, n1, n2, lo, max(min(a00, a11), min(max(a00, a11), a22)), top  # the median
     inv = 1.0 / sc
     a00 *= inv
     a01 *= inv
@@ -1232,7 +1466,34 @@ def min_eig3(a00, a01, a02, a11, a12, a22):  # pragma: no cover
         n0 = v1 * w2 - v2 * w1
         n1 = v2 * w0 - v0 * w2
         n2 = v0 * w1 - v1 * w0
-    return n0, n1, n2, e2 * sc
+    return n0, n1, n2, e0 * sc, e1 * sc, e2 * sc
+
+
+@nj
+def min_eig3(a00, a01, a02, a11, a12, a22):  # pragma: no cover
+    """``(n0, n1, n2, top)``: the unit eigenvector of the smallest eigenvalue and the largest
+    eigenvalue of a symmetric 3x3 (upper triangle given), by ``eig3_min``."""
+    n0, n1, n2, _, _, e2 = eig3_min(a00, a01, a02, a11, a12, a22)
+    return n0, n1, n2, e2
+
+
+@nj
+def gicp_cov(C, eps, tau, out, amb):  # pragma: no cover - compiled
+    """``bench.geometry.regularized_covariances`` from covariances ``C (P, 3, 3)``: with ``n``
+    the unit eigenvector of the smallest eigenvalue (``eig3_min``), ``V diag(eps, 1, 1) V^T =
+    I - (1 - eps) n n^T`` -> ``out (P, 3, 3)``. ``amb (P,)`` flags where ``n`` is not
+    well determined (the two smallest eigenvalues within ``tau`` of the largest's magnitude,
+    the zero matrix, non-finite entries): there the caller takes LAPACK's eigenvectors."""
+    w = 1.0 - eps
+    for p in range(C.shape[0]):
+        n0, n1, n2, e0, e1, e2 = eig3_min(C[p, 0, 0], C[p, 0, 1], C[p, 0, 2], C[p, 1, 1], C[p, 1, 2], C[p, 2, 2])
+        amb[p] = not (e1 - e0 > tau * max(abs(e0), abs(e2)))
+        out[p, 0, 0] = 1.0 - w * n0 * n0
+        out[p, 1, 1] = 1.0 - w * n1 * n1
+        out[p, 2, 2] = 1.0 - w * n2 * n2
+        out[p, 0, 1] = out[p, 1, 0] = -w * n0 * n1
+        out[p, 0, 2] = out[p, 2, 0] = -w * n0 * n2
+        out[p, 1, 2] = out[p, 2, 1] = -w * n1 * n2
 
 
 @nj

@@ -83,3 +83,29 @@ def test_compiled_normals_equal_torch_path_and_keep_the_fallback():
         _kernels._nb = old
     assert torch.allclose(a, b, rtol=0, atol=1e-9)
     assert torch.equal(a[3], torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64).expand(40, 3))
+
+
+def test_compiled_gicp_covariances_equal_the_eigh_path_and_fall_back_where_ambiguous():
+    """The compiled teacher's GICP covariances: the closed form ``I - (1 - eps) n n^T`` equals
+    ``regularized_covariances`` (LAPACK's ``V diag(eps, 1, 1) V^T``) to rounding; where the
+    smallest eigenvalue is (nearly) repeated (a line, identical points, a grid's symmetric
+    corners) the eigenvector is an arbitrary choice, and LAPACK's is taken."""
+    from bench.geometry import regularized_covariances
+    from bench.geometry.local_shape import regularized_covariances_closed_form
+
+    g = torch.Generator().manual_seed(4)
+    x = torch.rand(6, 40, 3, generator=g, dtype=torch.float64) * 80 - 40
+    x[1, :, 2] = 0.0  # flat
+    x[2] = torch.rand(40, 1, generator=g, dtype=torch.float64) * torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)
+    x[3] = 0.0  # all points identical
+    x[4] = x[2] + 1e-9 * torch.randn(40, 3, generator=g, dtype=torch.float64)  # nearly a line
+    grid = torch.stack(torch.meshgrid(*(torch.arange(4.0, dtype=torch.float64),) * 3, indexing="ij"), -1)
+    x[5] = grid.reshape(64, 3)[:40]
+    mask = torch.ones(6, 40, dtype=torch.bool)
+    mask[0, 30:] = False
+    for m in (None, mask):
+        a = regularized_covariances_closed_form(x, 10, m, 1e-3)
+        b = regularized_covariances(x, 10, m, 1e-3)
+        assert a.shape == b.shape and a.dtype == b.dtype
+        assert torch.allclose(a, b, rtol=0, atol=1e-9), (a - b).abs().amax((-1, -2, -3))
+        assert torch.equal(a[2:4], b[2:4])  # lines and identical points: all LAPACK's

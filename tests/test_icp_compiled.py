@@ -1,5 +1,6 @@
-"""The compiled P2P / point-to-plane teacher (``bench._kernels.run_p2p``, taken on CPU for hints P2/P12)
-records the same trajectory as the batched torch teacher (its reference): both
+"""The compiled P2P / point-to-plane / GICP teacher (``bench._kernels.run_p2p``, taken on CPU for hints
+P2/P12) records the same trajectory as the batched torch teacher (its reference, run here with numba
+off: the code, covariances included, that recorded GICP's hints before it was compiled): both
 directions, padded clouds, early stops, a distance cut-off, float32 input, ground truth."""
 from __future__ import annotations
 
@@ -28,8 +29,8 @@ def torch_run(batch, cfg):
         _kernels._nb = old
 
 
-def assert_same(a, b, atol, pairs=None):
-    """Every field equal (indices exactly, floats to ``atol``) on ``pairs`` (default all)."""
+def assert_same(a, b, atol, pairs=None, rtol=0.0):
+    """Every field equal (indices exactly, floats to ``atol`` + ``rtol`` |reference|) on ``pairs`` (default all)."""
     for f in FIELDS:
         x, y = getattr(a, f), getattr(b, f)
         if pairs is not None:
@@ -38,7 +39,7 @@ def assert_same(a, b, atol, pairs=None):
         if x.is_floating_point():
             assert torch.equal(torch.isinf(x), torch.isinf(y)), f
             fin = torch.isfinite(y)
-            assert torch.allclose(x[fin], y[fin], rtol=0, atol=atol), (f, (x[fin] - y[fin]).abs().max())
+            assert torch.allclose(x[fin], y[fin], rtol=rtol, atol=atol), (f, (x[fin] - y[fin]).abs().max())
         else:
             assert torch.equal(x, y), f
 
@@ -53,7 +54,12 @@ def make(B=16, N=40, M=37, seed=0, noise=0.1, dtype=torch.float64):
     return PairBatch(src=src.to(dtype), tgt=tgt.to(dtype), T_gt=T.to(dtype))
 
 
-@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp"])
+#: GICP's error sums Mahalanobis distances under covariances as thin as ``gicp_epsilon``
+#: (values up to ~1e5): compared relatively too
+RTOL = {"p2p_icp": 0.0, "p2l_icp": 0.0, "g_icp": 1e-10}
+
+
+@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp", "g_icp"])
 @pytest.mark.parametrize("hints", ["P12", "P2"])
 @pytest.mark.parametrize("direction", ["tgt_to_src", "src_to_tgt"])
 def test_compiled_equals_torch_teacher(direction, hints, alg):
@@ -62,10 +68,10 @@ def test_compiled_equals_torch_teacher(direction, hints, alg):
     assert _compiled_ok(batch, cfg)
     a, b = run_icp(batch, cfg), torch_run(batch, cfg)
     assert b.iterations.min() < 12  # both stop rules occur
-    assert_same(a, b, 1e-9)
+    assert_same(a, b, 1e-9, rtol=RTOL[alg])
 
 
-@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp"])
+@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp", "g_icp"])
 def test_compiled_masks_cutoff_and_float32(alg):
     batch = make(seed=1)
     g = torch.Generator().manual_seed(5)
@@ -82,12 +88,12 @@ def test_compiled_masks_cutoff_and_float32(alg):
         assert torch.equal(a.degenerate_h[:, :2], b.degenerate_h[:, :2])
         fine = ~b.degenerate
         assert fine.sum() >= 8
-        assert_same(a, b, 1e-9, fine)
+        assert_same(a, b, 1e-9, fine, rtol=RTOL[alg])
     b32 = make(seed=2, dtype=torch.float32)
     cfg = TeacherConfig(alg, 10)
     a, b = run_icp(b32, cfg), torch_run(b32, cfg)
     assert a.src_h.dtype == torch.float32
-    assert_same(a, b, 1e-4)
+    assert_same(a, b, 1e-4, rtol=1e-6 if alg == "g_icp" else 0.0)
 
 
 def test_compiled_p2p_degenerate_step_is_flagged_and_finite():

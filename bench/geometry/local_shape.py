@@ -69,3 +69,34 @@ def regularized_covariances(
     vals = torch.tensor([epsilon, 1.0, 1.0], dtype=torch.float64, device=x.device)
     out = evecs @ torch.diag_embed(vals.expand_as(evals)) @ evecs.transpose(-1, -2)
     return out.to(x.dtype)
+
+
+#: the compiled GICP covariances take LAPACK's eigenvectors where the two smallest eigenvalues
+#: of a covariance are within this fraction of its largest (the closed-form eigenvector is
+#: exact to ~1e-16 / gap there, but a repeated eigenvalue's is an arbitrary choice)
+GICP_EIGEN_GAP = 1e-6
+
+
+def regularized_covariances_closed_form(
+    x: Tensor, k: int = 20, mask: Tensor | None = None, epsilon: float = 1e-3
+) -> Tensor:
+    """:func:`regularized_covariances` to rounding (~1e-12 on random clouds), for CPU float64
+    ``x`` with numba: ``V diag(eps, 1, 1) V^T = I - (1 - eps) n n^T`` with ``n`` the smallest
+    eigenvector from the compiled closed-form 3x3 solver of :func:`normals` instead of LAPACK's
+    ``eigh`` (3x faster in all). Where the smallest eigenvalue is (nearly) repeated (within
+    :data:`GICP_EIGEN_GAP`; lines, identical points), ``n`` is an arbitrary choice: there the
+    ``eigh`` result is taken, so the fallbacks are :func:`regularized_covariances`'s. The
+    compiled teacher's (``bench.icp.compiled``); :func:`regularized_covariances` itself is
+    unchanged (it records the torch teacher's pinned trajectories, tests/test_probe_specs.py)."""
+    from .. import _kernels
+
+    C = local_covariances(x, k, mask)
+    flat = C.detach().reshape(-1, 3, 3).contiguous().numpy()
+    out, amb = _kernels.gicp_covariances_f64(flat, epsilon, GICP_EIGEN_GAP)
+    out = torch.from_numpy(out)
+    if amb.any():
+        sel = torch.from_numpy(amb)
+        evals, evecs = torch.linalg.eigh(C.reshape(-1, 3, 3)[sel])
+        vals = torch.tensor([epsilon, 1.0, 1.0], dtype=torch.float64)
+        out[sel] = evecs @ torch.diag_embed(vals.expand_as(evals)) @ evecs.transpose(-1, -2)
+    return out.reshape(C.shape)

@@ -1,11 +1,12 @@
-"""The compiled CPU path of a teacher run (``bench._kernels``): P2P and point-to-plane under the
-P2/P12 hints as one compiled loop per pair, equal to :mod:`bench.icp.batched` to rounding."""
+"""The compiled CPU path of a teacher run (``bench._kernels``): P2P, point-to-plane and GICP under
+the P2/P12 hints as one compiled loop per pair, equal to :mod:`bench.icp.batched` to rounding."""
 from __future__ import annotations
 
 import torch
 
 from ..api import PairBatch
 from ..geometry import normals
+from ..geometry.local_shape import regularized_covariances_closed_form
 from .batched import _gt_fields
 from .config import TeacherConfig
 from .hints import steps_per_iteration
@@ -15,13 +16,13 @@ from .trajectory import Trajectory
 
 def _compiled_ok(batch: PairBatch, cfg: TeacherConfig) -> bool:
     """The compiled CPU path (``bench._kernels``: whole runs per pair, no per-op overhead)
-    covers P2P and point-to-plane under the P2/P12 hints; everything else runs the batched torch code below,
+    covers the three teachers under the P2/P12 hints; everything else runs the batched torch code below,
     which is also its reference (tests/test_icp_compiled.py)."""
     from .. import _kernels
 
     from ..geometry import use_kdtree
 
-    return (cfg.algorithm in ("p2p_icp", "p2l_icp") and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
+    return (cfg.algorithm in ("p2p_icp", "p2l_icp", "g_icp") and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
             and not batch.src.requires_grad and _kernels.available()
             and not use_kdtree(batch.tgt, batch.src))  # scans: the torch loop, whose searches use a k-d tree
 
@@ -41,9 +42,13 @@ def _run_compiled(batch: PairBatch, cfg: TeacherConfig) -> Trajectory:
     n_ref0 = None
     if cfg.algorithm == "p2l_icp":  # the reference cloud's normals, once (as the batched teacher)
         n_ref0 = (normals(src0, cfg.k_normals, sm) if t2s else normals(tgt, cfg.k_normals, tm)).contiguous().numpy()
+    covs = None
+    if cfg.algorithm == "g_icp":  # both clouds' covariances, once (as the batched teacher; closed form)
+        covs = tuple(regularized_covariances_closed_form(x, cfg.k_normals, m, cfg.gicp_epsilon).contiguous().numpy()
+                     for x, m in ((src0, sm), (tgt, tm)))
     o = _kernels.run_p2p(src0.numpy(), tgt.numpy(), sm.contiguous().numpy(), tm.contiguous().numpy(), t2s,
                          int(cfg.max_iterations), float(cfg.tolerance), cut, cfg.hints == "P12", True, np_dtype,
-                         normals=n_ref0)
+                         normals=n_ref0, covariances=covs)
     o = {k: torch.from_numpy(v) for k, v in o.items()}
     iterations = o["iterations"]
     lengths = 1 + S * iterations

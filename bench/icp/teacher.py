@@ -5,7 +5,7 @@ trajectory of the paper's Algorithm 2 (step layout: ``bench.icp.hints``).
 iteration is one nearest-neighbour search (phase 1) and one transform estimate plus
 error (phase 2) for all pairs at once; a pair that has stopped is frozen (identity
 steps) while the others go on. Internally float64; outputs in the input's dtype, on
-its device. On CPU, P2P and point-to-plane under the P2/P12 hints run instead as one
+its device. On CPU, all three teachers under the P2/P12 hints run instead as one
 compiled loop per pair (``bench._numba_kernels.run``: the same steps, equal to this code
 to rounding, several times faster than torch's many tiny batched ops). Deterministic (no random numbers; ties in the nearest-neighbour search go
 to the lowest index).
