@@ -96,6 +96,17 @@ def test_compiled_masks_cutoff_and_float32(alg):
     assert_same(a, b, 1e-4, rtol=1e-6 if alg == "g_icp" else 0.0)
 
 
+@pytest.mark.parametrize("alg", ["p2p_icp", "p2l_icp", "g_icp"])
+def test_relative_tolerance_runs_the_torch_teacher(alg):
+    """The compiled loop has no relative stopping rule: a config with one is not taken there
+    (it used to be, and the rule was silently ignored)."""
+    batch = make(seed=3, M=40)
+    cfg = TeacherConfig(alg, 30, tolerance=-1.0, relative_tolerance=1e-3)
+    assert not _compiled_ok(batch, cfg)
+    tr = run_icp(batch, cfg)
+    assert (tr.iterations < 30).any()  # the rule stops some pairs early
+
+
 def test_compiled_p2p_degenerate_step_is_flagged_and_finite():
     # a target far from a tight source: every target point takes the same source point
     g = torch.Generator().manual_seed(3)

@@ -16,13 +16,15 @@ from .trajectory import Trajectory
 
 def _compiled_ok(batch: PairBatch, cfg: TeacherConfig) -> bool:
     """The compiled CPU path (``bench._kernels``: whole runs per pair, no per-op overhead)
-    covers the three teachers under the P2/P12 hints; everything else runs the batched torch code below,
+    covers the three teachers under the P2/P12 hints without Open3D's relative stopping rule (which
+    the compiled loop does not implement); everything else runs the batched torch code below,
     which is also its reference (tests/test_icp_compiled.py)."""
     from .. import _kernels
 
     from ..geometry import use_kdtree
 
-    return (cfg.algorithm in ("p2p_icp", "p2l_icp", "g_icp") and cfg.hints in ("P2", "P12") and batch.device.type == "cpu"
+    return (cfg.algorithm in ("p2p_icp", "p2l_icp", "g_icp") and cfg.hints in ("P2", "P12")
+            and cfg.relative_tolerance is None and batch.device.type == "cpu"
             and not batch.src.requires_grad and _kernels.available()
             and not use_kdtree(batch.tgt, batch.src))  # scans: the torch loop, whose searches use a k-d tree
 
