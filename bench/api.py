@@ -9,19 +9,31 @@ Frames and conventions
   ``j`` correspond), whatever direction the nearest-neighbour search ran in.
 * Masks are boolean, ``True`` for a real point, ``False`` for padding.
 
-Nothing here imports open3d, mlflow or any model: ``import bench`` stays light.
+Nothing here imports open3d, mlflow or any model: ``import bench`` stays light. Nor torch, until a batch or
+a registration is made: a method that works on numpy arrays (the Open3D peers through
+:meth:`Method.register_pair`, what ``bench register`` calls) runs without it.
 """
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Mapping, Sequence
-
-import torch
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from .errors import BenchError, InputError
 
-Tensor = torch.Tensor
+if TYPE_CHECKING:
+    import numpy as np
+    import torch
+
+    Tensor = torch.Tensor
+
+
+def __getattr__(name: str):
+    if name == "Tensor":  # ``bench.api.Tensor``, as before torch was imported lazily
+        import torch
+
+        return torch.Tensor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -87,24 +99,30 @@ class PairBatch:
 
     def masks(self) -> tuple[Tensor, Tensor]:
         """Both masks, filled with True where none was given: ``(B, N)``, ``(B, M)``."""
+        import torch
+
         B, N, M = self.src.shape[0], self.src.shape[1], self.tgt.shape[1]
         sm = self.src_mask if self.src_mask is not None else torch.ones(B, N, dtype=torch.bool, device=self.device)
         tm = self.tgt_mask if self.tgt_mask is not None else torch.ones(B, M, dtype=torch.bool, device=self.device)
         return sm, tm
 
     def to(self, device: torch.device | str) -> "PairBatch":
+        import torch
+
         moved = {
-            k: (v.to(device) if isinstance(v, Tensor) else v)
+            k: (v.to(device) if isinstance(v, torch.Tensor) else v)
             for k, v in self.__dict__.items()
         }
         return PairBatch(**moved)
 
     def select(self, index: Sequence[int] | Tensor) -> "PairBatch":
         """The pairs at ``index``, as a new batch."""
+        import torch
+
         idx = torch.as_tensor(index, dtype=torch.long)
         out = {}
         for k, v in self.__dict__.items():
-            if isinstance(v, Tensor):
+            if isinstance(v, torch.Tensor):
                 out[k] = v[idx.to(v.device)]
             elif k == "ids" and v:
                 out[k] = tuple(v[i] for i in idx.tolist())
@@ -162,12 +180,16 @@ class Registration:
 
     @property
     def ok_mask(self) -> Tensor:
+        import torch
+
         if self.ok is not None:
             return self.ok
         return torch.ones(self.T_tgt_src.shape[0], dtype=torch.bool, device=self.T_tgt_src.device)
 
     def trace_lengths(self) -> Tensor:
         """Valid steps of ``trace`` per pair: ``trace_steps``, else ``steps``, else all."""
+        import torch
+
         for t in (self.trace_steps, self.steps):
             if t is not None:
                 return t
@@ -175,7 +197,9 @@ class Registration:
 
     def detached(self, device: torch.device | str = "cpu") -> "Registration":
         """The tensors detached and moved to ``device`` (``info`` kept as is)."""
-        moved = {k: (v.detach().to(device) if isinstance(v, Tensor) else v) for k, v in self.__dict__.items()}
+        import torch
+
+        moved = {k: (v.detach().to(device) if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()}
         return Registration(**moved)
 
     @staticmethod
@@ -183,6 +207,8 @@ class Registration:
         """Batches one after another: optional fields kept where every part has them,
         traces padded to the longest (with zeros past each pair's valid length, -1 in ``corr_trace``),
         ``seconds`` summed, ``info`` lists joined key by key."""
+        import torch
+
         def cat(name: str) -> Tensor | None:
             values = [getattr(r, name) for r in parts]
             return None if any(v is None for v in values) else torch.cat(values)
@@ -233,6 +259,17 @@ class Method(ABC):
     @abstractmethod
     def register(self, batch: PairBatch) -> Registration:
         """Register every pair of ``batch``; never raise for one bad pair (set ``ok``)."""
+
+    def register_pair(self, src: np.ndarray, tgt: np.ndarray, name: str = "") -> tuple[np.ndarray, bool]:
+        """One pair as numpy arrays, ``(N, 3)`` and ``(M, 3)`` float64, as ``bench register`` gives it: its
+        ``T_tgt_src`` (4x4 float64 numpy) and whether it registered. By default one float64 batch of the pair
+        through :meth:`register`; a method that works on numpy arrays answers directly (no torch)."""
+        import torch
+
+        batch = PairBatch(src=torch.as_tensor(src, dtype=torch.float64)[None],
+                          tgt=torch.as_tensor(tgt, dtype=torch.float64)[None], ids=(name,) if name else ())
+        reg = self.register(batch)
+        return reg.T_tgt_src[0].double().cpu().numpy(), bool(reg.ok_mask[0])
 
     def num_parameters(self) -> int:
         return 0

@@ -9,12 +9,13 @@ from __future__ import annotations
 import difflib
 import importlib
 from functools import lru_cache
-from importlib import metadata
 from typing import TYPE_CHECKING, Any, Mapping
 
 from .errors import BenchError
 
 if TYPE_CHECKING:
+    from importlib import metadata
+
     from .api import Method
 
 ENTRY_POINT_GROUP = "bench.methods"
@@ -89,7 +90,8 @@ class Registry:
         return sorted(self.available())
 
     def resolve(self, name: str) -> Any:
-        table = self.available()
+        # a built-in name wins over plugins (available()): no need to read every installed entry point for it
+        table = self.builtin if name in self.builtin else self.available()
         if name not in table:
             close = difflib.get_close_matches(name, table, n=3, cutoff=0.5)
             hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
@@ -103,6 +105,8 @@ METHODS = Registry("method", BUILTIN, lambda: _entry_points(), UnknownMethodErro
 
 @lru_cache(maxsize=1)
 def _entry_point_objects() -> dict[str, metadata.EntryPoint]:
+    from importlib import metadata  # 60 ms: read only where a name is not built in, or for listings
+
     return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
@@ -124,6 +128,8 @@ def origin(name: str) -> dict[str, str]:
     if dist is not None:
         dist_name, version = str(dist.metadata["Name"] or ""), str(dist.version or "")
     else:
+        from importlib import metadata
+
         found = metadata.packages_distributions().get(module.split(".")[0]) or [""]
         dist_name = found[0]
         try:

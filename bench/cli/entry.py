@@ -7,9 +7,11 @@ runs (``bench --help`` and the other subcommands see its one help line): ``bench
 """
 from __future__ import annotations
 
-import argparse
-import importlib
-import sys
+from . import clock  # noqa: F401 - first: the clock of ``bench register``'s wall_seconds where /proc is not there
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
 from pathlib import Path
 from typing import Sequence
 
@@ -49,7 +51,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="a method setting on top of its config (repeatable), e.g. --set max_iterations=50")
     r.add_argument("--init", metavar="T.txt", help="initial guess: a 4x4 T_tgt_src text file (np.loadtxt)")
-    r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
+    r.add_argument("--json", action="store_true",
+                   help='print {"T_tgt_src": 4x4, "seconds": the registration, "startup_seconds": before it, '
+                        '"wall_seconds": the whole command, "method": M}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
     rep.add_argument("--suite", "--runs", dest="suite", default=None, metavar="IDS",
                      help="suite run id, 'last' (default), or sweep:<id> (the suites of one bench run -m), several joined by "

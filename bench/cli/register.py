@@ -2,8 +2,13 @@
 ``--set`` and ``--init`` parsers.
 
 The reported ``seconds`` are the registration's own: the method is first warmed up, untimed, on a subset of the
-pair (:func:`warm_up_batch`: imports, compiled kernels loaded from their cache, Open3D's first call), and what
-came before the timed call (reading the clouds, building the method, the warm-up) is ``startup_seconds``.
+pair (:func:`warm_up_pair`: imports, compiled kernels loaded from their cache, Open3D's first call), and what
+came before the timed call (reading the clouds, building the method, the warm-up) is ``startup_seconds``;
+``wall_seconds`` is the whole command, from the process's start (the interpreter and every import included).
+
+A classical method gets the pair as numpy arrays (:meth:`bench.api.Method.register_pair`): torch is imported only
+where the method needs it (our teachers do, the Open3D peers do not), and a learned model's batch is built with
+it. Nothing here imports hydra or mlflow.
 """
 from __future__ import annotations
 
@@ -14,9 +19,15 @@ import sys
 import time
 from typing import Sequence
 
+from typing import TYPE_CHECKING
+
 from .. import registry
-from ..api import BenchError, PairBatch, Trainable
+from ..api import BenchError, Trainable
 from ..config import method_config
+from .clock import wall_seconds
+
+if TYPE_CHECKING:
+    from ..api import PairBatch
 
 
 #: the warm-up subset's size (:func:`warm_up_batch`): a scan's is above the 5,000 points beyond which the classical
@@ -27,7 +38,6 @@ WARM_SCAN, WARM_SMALL, SCAN_POINTS = 6000, 256, 5000
 def cmd_register(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     import numpy as np
-    import torch
 
     from ..io import read_cloud
 
@@ -57,18 +67,52 @@ def cmd_register(args: argparse.Namespace) -> int:
         method.load_state_dict(state)
     names = (os.path.basename(args.source), os.path.basename(args.target))
     if issubclass(cls, Trainable):  # as its training clouds were: object centroids or as many points, said here
-        batch = _as_trained(args, trained_on, src, tgt, bool(cfg.get("use_features", False)), names)
+        T, seconds, startup = _register_learned(args, method, trained_on, src, tgt, cfg, names, T_init, t_start)
+    else:  # a pair of numpy arrays (Method.register_pair): no torch where the method needs none
+        if T_init is not None:  # start from the guess: register the moved source, then compose
+            src = src @ T_init[:3, :3].T + T_init[:3, 3]
+        w_src, w_tgt = warm_up_pair(src, tgt)
+        _say_registering(args.method, method, len(src), len(tgt), len(w_src), len(w_tgt), "points")
+        try:
+            method.register_pair(w_src, w_tgt, names[0])
+        except Exception:  # noqa: BLE001 - the timed call says what is wrong
+            pass
+        t0 = time.perf_counter()
+        startup = t0 - t_start
+        T, ok = method.register_pair(src, tgt, names[0])
+        seconds = time.perf_counter() - t0
+        if not ok:
+            raise BenchError(f"{args.method} could not register {args.source} to {args.target}")
+        T = np.asarray(T, dtype=np.float64)
+    if T_init is not None:
+        T = T @ T_init
+    if args.json:
+        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "startup_seconds": startup,
+                          "wall_seconds": wall_seconds(), "method": args.method}))
     else:
-        batch = PairBatch(src=torch.as_tensor(src, dtype=torch.float64)[None],
-                          tgt=torch.as_tensor(tgt, dtype=torch.float64)[None], ids=names[:1])
+        print(f"T_tgt_src ({args.method}, {seconds:.3f} s; start-up {startup:.1f} s: reading, building, warm-up; "
+              f"{wall_seconds():.1f} s in all):")
+        print(np.array2string(T, precision=6, suppress_small=True))
+    return 0
+
+
+def _say_registering(method_name: str, method, n_src: int, n_tgt: int, w_src: int, w_tgt: int, what: str) -> None:
+    print(f"bench: registering {n_src:,} onto {n_tgt:,} {what} with {method_name} "
+          f"(prepares: {method.prepares}), after an untimed warm-up on {w_src:,} and "
+          f"{w_tgt:,} of them...", file=sys.stderr, flush=True)
+
+
+def _register_learned(args, method, trained_on, src, tgt, cfg, names, T_init, t_start):
+    """A learned model's pair, as a batch of what it was trained on: ``(T_tgt_src, seconds, startup_seconds)``."""
+    import torch
+
+    batch = _as_trained(args, trained_on, src, tgt, bool(cfg.get("use_features", False)), names)
     if T_init is not None:  # start from the guess: register the moved source, then compose
         T = torch.as_tensor(T_init, dtype=batch.src.dtype)
         batch = batch.replace(src=batch.src @ T[:3, :3].T + T[:3, 3])
     warm = warm_up_batch(batch)
-    print(f"bench: registering {batch.src.shape[1]:,} onto {batch.tgt.shape[1]:,} "
-          f"{'nodes' if issubclass(cls, Trainable) else 'points'} with {args.method} "
-          f"(prepares: {method.prepares}), after an untimed warm-up on {warm.src.shape[1]:,} and "
-          f"{warm.tgt.shape[1]:,} of them...", file=sys.stderr, flush=True)
+    _say_registering(args.method, method, batch.src.shape[1], batch.tgt.shape[1], warm.src.shape[1],
+                     warm.tgt.shape[1], "nodes")
     try:
         method.register(warm)
     except Exception:  # noqa: BLE001 - the timed call says what is wrong
@@ -79,16 +123,21 @@ def cmd_register(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     if not bool(reg.ok_mask[0]):
         raise BenchError(f"{args.method} could not register {args.source} to {args.target}")
-    T = reg.T_tgt_src[0].double().cpu().numpy()
-    if T_init is not None:
-        T = T @ T_init
-    if args.json:
-        print(json.dumps({"T_tgt_src": T.tolist(), "seconds": seconds, "startup_seconds": startup,
-                          "method": args.method}))
-    else:
-        print(f"T_tgt_src ({args.method}, {seconds:.3f} s; start-up {startup:.1f} s: reading, building, warm-up):")
-        print(np.array2string(T, precision=6, suppress_small=True))
-    return 0
+    return reg.T_tgt_src[0].double().cpu().numpy(), seconds, startup
+
+
+def warm_up_pair(src, tgt, seed: int = 0):
+    """:func:`warm_up_batch`'s rule on a pair of numpy arrays: the pair itself where both clouds hold at most
+    :data:`WARM_SMALL` points, else a seeded random subset of each (in the cloud's order) of :data:`WARM_SCAN`
+    points where a cloud is a scan (over :data:`SCAN_POINTS`), else of :data:`WARM_SMALL`."""
+    import numpy as np
+
+    n = max(len(src), len(tgt))
+    if n <= WARM_SMALL:
+        return src, tgt
+    k = WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
+    rng = np.random.default_rng(seed)
+    return tuple(x[np.sort(rng.permutation(len(x))[:k])] for x in (src, tgt))
 
 
 def warm_up_batch(batch: PairBatch, seed: int = 0) -> PairBatch:
@@ -97,6 +146,8 @@ def warm_up_batch(batch: PairBatch, seed: int = 0) -> PairBatch:
     features with it) of :data:`WARM_SCAN` points where a cloud is a scan (over :data:`SCAN_POINTS`), else of
     :data:`WARM_SMALL`: the same code path as the pair's, at a fraction of its cost."""
     import torch
+
+    from ..api import PairBatch
 
     n = max(batch.src.shape[1], batch.tgt.shape[1])
     if n <= WARM_SMALL:
@@ -119,6 +170,7 @@ def _as_trained(args: argparse.Namespace, trained_on, src, tgt, features: bool, 
     import numpy as np
     import torch
 
+    from ..api import PairBatch
     from ..data.model_inputs import SCAN_ABOVE, describe, prepare
 
     def say(msg: str) -> None:

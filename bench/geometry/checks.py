@@ -20,13 +20,6 @@ def check_cloud(points: Tensor, name: str = "cloud", min_points: int = 3) -> Non
     if not torch.isfinite(points).all():
         bad = int((~torch.isfinite(points)).any(-1).sum())
         raise InputError(f"{name}: {bad} point(s) have NaN or infinite coordinates")
-    if points.shape[0] < min_points:
-        raise InputError(f"{name}: {points.shape[0]} point(s); registration needs at least {min_points}")
-    p = points.double()
-    c = p - p.mean(0)
-    s = torch.linalg.svdvals(c)
-    scale = max(float(s[0]), 1e-300)
-    if float(s[0]) <= 1e-9 * max(1.0, float(p.abs().max())):
-        raise InputError(f"{name}: all {points.shape[0]} points are identical")
-    if float(s[1]) <= 1e-9 * scale:
-        raise InputError(f"{name}: all points are collinear; the rotation about that line is undetermined")
+    from ..io.common import check_spread  # one rule for a tensor and for a file's numpy array
+
+    check_spread(points.detach().double().cpu().numpy(), name, min_points)

@@ -60,10 +60,15 @@ def _cloud_stats_fast(x: Tensor, m: Tensor) -> tuple[Tensor, Tensor, Tensor, Ten
     non-finite real points, ``max(1, max |x|)`` and singular values ``(B, 2)``. The singular
     values come from the 3x3 Gram matrix (accurate to ~1e-8 of the largest); every cloud
     whose estimate is within a factor 1e3 of a threshold is re-done by the exact SVD, so
-    the flags are those of the torch code. None where the fast path does not apply."""
+    the flags are those of the torch code. None where the fast path does not apply: off the CPU, without numba,
+    and for a single pair while the compiled kernels are not loaded yet (one pair's torch SVD takes milliseconds;
+    loading numba and its first kernel from the cache takes seconds: ``bench register`` on a scan pair)."""
+    import sys
+
     from .. import _kernels
 
-    if x.device.type != "cpu" or not _kernels.available():
+    if x.device.type != "cpu" or (x.shape[0] <= 1 and "bench._numba_kernels" not in sys.modules) \
+            or not _kernels.available():
         return None
     st = torch.from_numpy(_kernels.cloud_stats_f64(x.detach().contiguous().numpy(), m.contiguous().numpy()))
     count = st[:, 0].long()

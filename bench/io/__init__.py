@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..api import InputError
+from ..errors import InputError
 from .common import _checked
 from .kitti import parse_kitti_bin, parse_kitti_scan
 from .npy import parse_npy

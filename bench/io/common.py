@@ -1,23 +1,20 @@
 """What the point-cloud parsers share: their error, the header reader and counts, and the final
-check of a parsed cloud (:func:`bench.geometry.check_cloud`)."""
+check of a parsed cloud (:func:`check_spread`, the rule :func:`bench.geometry.check_cloud` applies too). No torch:
+reading a cloud is numpy alone."""
 from __future__ import annotations
 
 import re
 
 import numpy as np
 
-from ..api import InputError
+from ..errors import InputError
 
 #: most header bytes we look for ``end_header`` in before calling the file broken
 _MAX_HEADER = 1 << 16
 
 
 def _checked(points: np.ndarray, name: str) -> np.ndarray:
-    """``points`` as a contiguous ``(N, 3)`` float64 array, after check_cloud."""
-    import torch
-
-    from ..geometry import check_cloud
-
+    """``points`` as a contiguous ``(N, 3)`` float64 array, after the checks of check_cloud."""
     with np.errstate(over="ignore", invalid="ignore"):
         pts = np.ascontiguousarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
@@ -29,13 +26,29 @@ def _checked(points: np.ndarray, name: str) -> np.ndarray:
         raise InputError(
             f"{name}: {int((~finite).sum())} of {pts.shape[0]} point(s) have NaN or infinite coordinates"
         )
-    try:
-        check_cloud(torch.from_numpy(pts), name=name)
-    except InputError:
-        raise
-    except (RuntimeError, ValueError) as e:  # SVD failing on extreme magnitudes
-        raise InputError(f"{name}: the coordinates cannot be used ({e})") from None
+    check_spread(pts, name)
     return pts
+
+
+def check_spread(p: np.ndarray, name: str, min_points: int = 3) -> None:
+    """The checks of :func:`bench.geometry.check_cloud` after shape and finiteness, on a finite ``(N, 3)`` float64
+    array: at least ``min_points`` points, not all identical, not all collinear (singular values of the centred
+    cloud against ``1e-9`` of its scale)."""
+    if p.shape[0] < min_points:
+        raise InputError(f"{name}: {p.shape[0]} point(s); registration needs at least {min_points}")
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            c = p - p.mean(0)
+            s = np.linalg.svd(c, compute_uv=False)
+    except (np.linalg.LinAlgError, ValueError) as e:  # SVD failing on extreme magnitudes
+        raise InputError(f"{name}: the coordinates cannot be used ({e})") from None
+    if not np.isfinite(s).all():
+        raise InputError(f"{name}: the coordinates cannot be used (their spread overflows)")
+    scale = max(float(s[0]), 1e-300)
+    if float(s[0]) <= 1e-9 * max(1.0, float(np.abs(p).max())):
+        raise InputError(f"{name}: all {p.shape[0]} points are identical")
+    if float(s[1]) <= 1e-9 * scale:
+        raise InputError(f"{name}: all points are collinear; the rotation about that line is undetermined")
 
 
 def _fail(name: str, what: str) -> InputError:

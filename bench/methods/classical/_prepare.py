@@ -6,9 +6,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from ...api import Method, PairBatch, Registration
+from ...api import Method, PairBatch, Registration  # no torch: a pair of numpy arrays runs without it
 
 
 @dataclass(frozen=True)
@@ -50,7 +49,18 @@ class PairwiseMethod(Method):
         """``(N, 3)``, ``(M, 3)`` real points -> ``T_tgt_src (4, 4)``."""
         raise NotImplementedError
 
+    def register_pair(self, src: np.ndarray, tgt: np.ndarray, name: str = "") -> tuple[np.ndarray, bool]:
+        """One pair of numpy arrays straight to :meth:`register_one` (as :meth:`register` runs each pair)."""
+        try:
+            T = np.asarray(self.register_one(np.ascontiguousarray(src, dtype=np.float64),
+                                             np.ascontiguousarray(tgt, dtype=np.float64)), dtype=np.float64)
+        except Exception:  # noqa: BLE001 - as register: the pair is not registered
+            return np.eye(4), False
+        return T, bool(np.isfinite(T).all())
+
     def register(self, batch: PairBatch) -> Registration:
+        import torch
+
         sm, tm = batch.masks()
         B = batch.batch_size
         T = np.tile(np.eye(4), (B, 1, 1))

@@ -17,9 +17,9 @@ class _Open3DICP(PairwiseMethod):
                  normal_neighbours: int = 20, voxel_size: float = 0.5, downsample_above: int = 5000,
                  max_correspondence_distance: float | None = None, large_max_correspondence_distance: float = 2.0,
                  gicp_epsilon: float = 1e-3):
-        import open3d as o3d  # imported only when the method is used
+        from ..._open3d import load  # imported only when the method is used (without Open3D's web viewer)
 
-        self._o3d = o3d
+        self._o3d = load()
         self.max_iterations = int(max_iterations)
         self.relative_fitness = float(relative_fitness)
         self.relative_rmse = float(relative_rmse)

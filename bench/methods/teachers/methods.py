@@ -54,8 +54,9 @@ class TeacherMethod(Method):
 
     def _register_large(self, batch: PairBatch, b: int) -> tuple[torch.Tensor, bool, int]:
         """One scan pair: downsampled by Open3D as the peers do, matched within the large cut-off."""
-        import open3d as o3d
+        from ..._open3d import load
 
+        o3d = load()
         sm, tm = batch.masks()
 
         def down(x, m):
