@@ -73,7 +73,7 @@ def test_register_times_the_registration_apart_from_its_start_up(shared_data):
     r = run_cli("register", str(d / "source.ply"), str(d / "target.ply"), "--method", "g_icp", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert 0 < out["seconds"] < out["startup_seconds"], out
+    assert 0 < out["seconds"] < out["startup_seconds"] < out["wall_seconds"], out
     assert "untimed warm-up on 6,000 and 6,000" in r.stderr
     t_err, r_err = _err_T(out["T_tgt_src"], np.loadtxt(d / "T_target_source.txt"))
     assert t_err < 0.05 and r_err < 0.6
@@ -194,3 +194,55 @@ def test_run_help_puts_the_projects_own_page_before_hydras(tmp_path):
     assert "preset: paper, quick" in text[hydra:] and "methods:" in text[hydra:]  # hydra's groups and config
     assert "${" not in text[:hydra] and "$APP_CONFIG_GROUPS" not in text  # every placeholder filled in
     assert not (tmp_path / "mlflow.db").exists()
+
+
+_IMPORTS_OF_REGISTER = """
+import sys
+from bench.cli import main
+main(sys.argv[1:])
+print("MODULES", " ".join(sorted(m for m in sys.modules if m.split(".")[0] in
+      ("torch", "mlflow", "hydra", "omegaconf", "numba", "open3d", "dash", "plotly", "pandas", "matplotlib"))))
+"""
+
+
+def _register_imports(*args: str) -> set[str]:
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", _IMPORTS_OF_REGISTER, "register", *args], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    line = [x for x in r.stdout.splitlines() if x.startswith("MODULES")][-1]
+    return {m.split(".")[0] for m in line.split()[1:]}
+
+
+def test_register_with_a_classical_method_imports_no_torch_mlflow_or_hydra(shared_data):
+    """Issue 28 item 4 (a fast CLI): an Open3D peer runs on numpy arrays (Method.register_pair), so neither torch nor
+    the suite's machinery (mlflow, hydra) is imported, nor Open3D's web viewer (plotly, dash); our teachers need
+    torch, and still no mlflow or hydra. What is imported, not how long it takes."""
+    d = shared_data / "pairs" / "small_gicp_outdoor"
+    peer = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", "o3d_gicp", "--json")
+    assert "open3d" in peer and not peer & {"torch", "mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, peer
+    teacher = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", "g_icp", "--json")
+    assert not teacher & {"mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, teacher
+
+
+def test_register_json_reports_wall_seconds_from_the_process_start(shared_data):
+    d = shared_data / "pairs" / "small_gicp_outdoor"
+    r = run_cli("register", str(d / "source.ply"), str(d / "target.ply"), "--method", "o3d_p2p", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert 0 < out["seconds"] and out["wall_seconds"] >= out["startup_seconds"] + out["seconds"] - 0.02, out
+
+
+def test_open3d_without_its_viewer_still_gives_the_viewer_on_first_use():
+    import subprocess
+    import sys
+
+    code = ("import sys; from bench._open3d import load; o3d = load(); assert 'dash' not in sys.modules\n"
+            "pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector([[0, 0, 0], [1, 0, 0], [0, 1, 0.]]))\n"
+            "fig = o3d.visualization.get_plotly_fig([pc]); assert 'dash' in sys.modules and fig.data\n"
+            "real = sys.modules['open3d.visualization.draw_plotly']\n"
+            "assert o3d.visualization.get_plotly_fig is real.get_plotly_fig")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr

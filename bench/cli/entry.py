@@ -95,7 +95,22 @@ def _handler(command: str):
     return getattr(importlib.import_module(module), attr)
 
 
+#: subcommands whose process ends at once when run from the command line (:func:`_exit_now`): they write nothing
+#: but what they print, and tearing down torch and Open3D at interpreter exit takes 1-2 s (``bench register``)
+EXIT_NOW = frozenset({"register"})
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` now: output flushed, no interpreter teardown (module finalisers, atexit)."""
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from_command_line = argv is None  # the console script or python -m bench.cli: the process is ours to end
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] == "run":
@@ -105,7 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser(argv[0] if argv else None).parse_args(argv)
         if args.command in _HOOKS:
             return int(importlib.import_module(_HOOKS[args.command][0]).run(args))
-        return _handler(args.command)(args)
+        code = _handler(args.command)(args)
+        if from_command_line and args.command in EXIT_NOW:
+            _exit_now(int(code or 0))
+        return code
     except BenchError as e:
         return _err(str(e))
     except FileNotFoundError as e:
