@@ -7,9 +7,11 @@ runs (``bench --help`` and the other subcommands see its one help line): ``bench
 """
 from __future__ import annotations
 
-import argparse
-import importlib
-import sys
+from . import clock  # noqa: F401 - first: the clock of ``bench register``'s wall_seconds where /proc is not there
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
 from pathlib import Path
 from typing import Sequence
 
@@ -49,7 +51,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="a method setting on top of its config (repeatable), e.g. --set max_iterations=50")
     r.add_argument("--init", metavar="T.txt", help="initial guess: a 4x4 T_tgt_src text file (np.loadtxt)")
-    r.add_argument("--json", action="store_true", help='print {"T_tgt_src": 4x4, "seconds": s}')
+    r.add_argument("--json", action="store_true",
+                   help='print {"T_tgt_src": 4x4, "seconds": the registration, "startup_seconds": before it, '
+                        '"wall_seconds": the whole command, "method": M}')
     rep = sub.add_parser("report", help="render tables and figures from the logged runs")
     rep.add_argument("--suite", "--runs", dest="suite", default=None, metavar="IDS",
                      help="suite run id, 'last' (default), or sweep:<id> (the suites of one bench run -m), several joined by "
@@ -91,7 +95,22 @@ def _handler(command: str):
     return getattr(importlib.import_module(module), attr)
 
 
+#: subcommands whose process ends at once when run from the command line (:func:`_exit_now`): they write nothing
+#: but what they print, and tearing down torch and Open3D at interpreter exit takes 1-2 s (``bench register``)
+EXIT_NOW = frozenset({"register"})
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` now: output flushed, no interpreter teardown (module finalisers, atexit)."""
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from_command_line = argv is None  # the console script or python -m bench.cli: the process is ours to end
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] == "run":
@@ -101,7 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser(argv[0] if argv else None).parse_args(argv)
         if args.command in _HOOKS:
             return int(importlib.import_module(_HOOKS[args.command][0]).run(args))
-        return _handler(args.command)(args)
+        code = _handler(args.command)(args)
+        if from_command_line and args.command in EXIT_NOW:
+            _exit_now(int(code or 0))
+        return code
     except BenchError as e:
         return _err(str(e))
     except FileNotFoundError as e:
