@@ -120,3 +120,66 @@ def test_differences_name_each_key_and_split():
     assert "device 'cpu' (shipped: 'cuda')" in diff
     assert "hidden=32 (shipped: 64)" in diff and "lr=0.001 (shipped: '<unset>')" in diff
     assert any(d.startswith("the train split (8 pairs, hash a; shipped: 8 pairs, hash z)") for d in diff)
+
+
+def _test_pair(tmp_path):
+    import numpy as np
+
+    from bench.config import data_config
+    from bench.data import synthetic
+
+    over = {"sizes": {"train": 8, "val": 4, "test": 6}, "num_points": 12}
+    test = synthetic.build(data_config("synthetic", "quick", over), 0, tmp_path / "cache", progress=False)["synthetic"].test
+    np.save(tmp_path / "s.npy", test.src[0].double().numpy())
+    np.save(tmp_path / "t.npy", test.tgt[0].double().numpy())
+    return str(tmp_path / "s.npy"), str(tmp_path / "t.npy")
+
+
+def test_register_takes_a_shipped_model_by_name_as_the_suite_scored_it(shipped, tmp_path, capsys):
+    import numpy as np
+    from mlflow.tracking import MlflowClient
+
+    from bench.cli import main
+
+    src, _ = shipped
+    s, t = _test_pair(tmp_path)
+    folder = str(src / "weights")
+    assert main(["register", s, t, "--model", "difficp@synthetic", "--weights-dir", folder, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["method"] == "difficp"  # --method left out: the model's own
+    # the same pair's result as the shipping suite logged it (the test split's first pair)
+    c = MlflowClient(f"sqlite:///{src / 'a' / 'mlflow.db'}")
+    exp = c.get_experiment_by_name("bench").experiment_id
+    (cell,) = c.search_runs([exp], filter_string="tags.`bench.cell` = 'difficp|synthetic'")
+    import pandas as pd
+
+    pairs = pd.read_csv(c.download_artifacts(cell.info.run_id, "pairs.csv", str(tmp_path / "dl")))
+    from bench.config import data_config
+    from bench.data import synthetic
+
+    test = synthetic.build(data_config("synthetic", "quick", {"sizes": {"train": 8, "val": 4, "test": 6},
+                                                               "num_points": 12}), 0, tmp_path / "cache",
+                           progress=False)["synthetic"].test
+    T, G = np.asarray(out["T_tgt_src"]), test.T_gt[0].double().numpy()
+    assert np.linalg.norm(T[:3, 3] - G[:3, 3]) == pytest.approx(pairs["gt/rte_m"].iloc[0], abs=1e-3)
+
+
+def test_register_refuses_an_unknown_name_another_method_and_a_training_setting(shipped, tmp_path, capsys):
+    from bench.cli import main
+
+    src, _ = shipped
+    s, t = _test_pair(tmp_path)
+    folder = str(src / "weights")
+    assert main(["register", s, t, "--model", "dcp@synthetic", "--weights-dir", folder]) == 2
+    assert "no such shipped model" in capsys.readouterr().err
+    assert main(["register", s, t, "--model", "difficp@synthetic", "--method", "dcp", "--weights-dir", folder]) == 2
+    assert "is a 'difficp' model, not --method 'dcp'" in capsys.readouterr().err
+    assert main(["register", s, t, "--model", "naricp_p2pv1@synthetic", "--weights-dir", folder,
+                 "--set", "hidden=64"]) == 2
+    err = capsys.readouterr().err
+    assert "--set hidden=64 (trained with 8)" in err and "readout" in err  # the keys that may change are named
+    # an inference key may change: the same model read out another way
+    assert main(["register", s, t, "--model", "naricp_p2pv1@synthetic", "--weights-dir", folder,
+                 "--set", "readout=correspondences"]) == 0
+    assert main(["register", s, t, "--model", "difficp@synthetic", "--weights-dir", folder, "--preset", "paper"]) == 2
+    assert "trained at preset 'quick'" in capsys.readouterr().err

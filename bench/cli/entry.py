@@ -44,8 +44,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     r = sub.add_parser("register", help="register SOURCE onto TARGET and print T_tgt_src")
     r.add_argument("source")
     r.add_argument("target")
-    r.add_argument("--method", required=True)
+    r.add_argument("--method", help="a registered method (bench list); with --model: its method, or left out")
     r.add_argument("--checkpoint", help="model.pt of a trained cell (an artifact of `bench run`), loaded with weights_only=True")
+    r.add_argument("--model", metavar="METHOD@DATASET",
+                   help="a shipped model (weights/manifest.json, e.g. naricp_p2pv2_plus@synthetic), checksum checked")
+    r.add_argument("--weights-dir", default=None, help="the shipped weights' folder (default: $BENCH_WEIGHTS, else the "
+                   "repository's weights/)")
     r.add_argument("--preset", default="quick", choices=sorted(p.stem for p in (Path(__file__).resolve().parent.parent / "conf" / "preset").glob("*.yaml")),
                    help="which presets: entry of the method's config to apply (default: quick)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -43,25 +43,37 @@ def cmd_register(args: argparse.Namespace) -> int:
 
     src = read_cloud(args.source)
     tgt = read_cloud(args.target)
+    shipped = shipped_model(args) if getattr(args, "model", None) else None
+    if shipped is not None and args.checkpoint:
+        raise BenchError("--model and --checkpoint both name a model: pass one")
+    if not args.method:
+        if shipped is None:
+            raise BenchError("bench register: --method is required (bench list), or --model METHOD@DATASET")
+        args.method = shipped["bench_method"]
     cls = registry.resolve(args.method)
     T_init = read_init(args.init) if args.init else None
-    cfg = method_config(args.method, args.preset, parse_settings(args.set or []))
+    settings = parse_settings(args.set or [])
+    cfg = method_config(args.method, args.preset, settings)
     state = trained_on = None
-    if args.checkpoint:
+    if args.checkpoint or shipped is not None:
         if not issubclass(cls, Trainable):
-            raise BenchError(f"--checkpoint: method {args.method!r} is not trainable")
-        from ..checkpoint import load_checkpoint
+            raise BenchError(f"{'--model' if shipped else '--checkpoint'}: method {args.method!r} is not trainable")
+        where = f"--model {args.model}" if shipped is not None else f"--checkpoint {args.checkpoint}"
+        if shipped is None:
+            from ..checkpoint import load_checkpoint
 
-        state = load_checkpoint(args.checkpoint)
+            state = load_checkpoint(args.checkpoint)
+        else:
+            state = shipped
         if "state" in state and "method_cfg" in state:  # model.pt of a `bench run` cell: self-describing
             if state.get("bench_method") != args.method:
-                raise BenchError(f"--checkpoint {args.checkpoint} holds a {state.get('bench_method')!r} model, "
-                                 f"not {args.method!r}")
+                raise BenchError(f"{where} holds a {state.get('bench_method')!r} model, not {args.method!r}")
             trained_on = state.get("trained_on")
-            cfg, state = {**dict(state["method_cfg"]), **parse_settings(args.set or [])}, state["state"]
+            check_settings(where, cls, dict(state["method_cfg"]), settings)
+            cfg, state = {**dict(state["method_cfg"]), **settings}, state["state"]
     elif issubclass(cls, Trainable):
         raise BenchError(f"method {args.method!r} is learned: pass --checkpoint model.pt "
-                         "(the artifact of its cell in a `bench run`)")
+                         "(the artifact of its cell in a `bench run`) or --model METHOD@DATASET (a shipped one)")
     method = registry.build(args.method, cfg)
     if state is not None:
         method.load_state_dict(state)
@@ -124,6 +136,35 @@ def _register_learned(args, method, trained_on, src, tgt, cfg, names, T_init, t_
     if not bool(reg.ok_mask[0]):
         raise BenchError(f"{args.method} could not register {args.source} to {args.target}")
     return reg.T_tgt_src[0].double().cpu().numpy(), seconds, startup
+
+
+def shipped_model(args: argparse.Namespace) -> dict:
+    """The payload of shipped model ``--model METHOD@DATASET`` (its checksum checked against the manifest)."""
+    from ..runner import weights
+
+    folder = weights.weights_dir({"weights_dir": getattr(args, "weights_dir", None)})
+    models = weights.read_manifest(folder)
+    entry = models.get(args.model)
+    if entry is None:
+        have = ", ".join(sorted(models)) or f"none: {folder / weights.MANIFEST} does not exist"
+        raise BenchError(f"--model {args.model}: no such shipped model in {folder} (shipped: {have})")
+    if args.method and entry.get("base") != args.method:
+        raise BenchError(f"--model {args.model} is a {entry.get('base')!r} model, not --method {args.method!r}")
+    if entry.get("preset") != args.preset:
+        raise BenchError(f"--model {args.model} was trained at preset {entry.get('preset')!r}, not --preset "
+                         f"{args.preset!r}: its weights are the {entry.get('preset')} sizes (leave --preset out)")
+    return weights.load(folder, entry)
+
+
+def check_settings(where: str, cls: type, trained: dict, settings: dict) -> None:
+    """``--set`` on a trained model may change only how it is used (the method's ``inference_keys``); a key that
+    changes the model itself is refused, naming what it was trained with."""
+    allowed = set(getattr(cls, "inference_keys", ()) or ())
+    bad = [k for k, v in settings.items() if k not in allowed and trained.get(k, "<unset>") != v]
+    if bad:
+        said = "; ".join(f"--set {k}={settings[k]!r} (trained with {trained.get(k, '<unset>')!r})" for k in bad)
+        raise BenchError(f"{where}: {said}: the model was trained with another setting; only its inference keys "
+                         f"({', '.join(sorted(allowed)) or 'none'}) can be set on a trained model")
 
 
 def warm_up_pair(src, tgt, seed: int = 0):
