@@ -58,6 +58,37 @@ def test_a_shipping_run_writes_each_learned_model_with_its_manifest_entry(shippe
     assert models["naricp_p2pv1@synthetic"]["config"]["hidden"] == 8
 
 
+def test_each_entry_evaluates_again_to_its_recorded_metrics(shipped, tmp_path):
+    """What tests/test_shipped_weights.py does for the repository's own weights, on the fixture's."""
+    from bench.runner import weights
+
+    src, _ = shipped
+    folder = src / "weights"
+    over = {"data_overrides": {"synthetic": {"sizes": {"train": 8, "val": 4, "test": 6}, "num_points": 12}}}
+    for name, entry in weights.read_manifest(folder).items():
+        entry = {**entry}
+        # the fixture's data are not the preset's: rebuild them with the run's overrides
+        got = _evaluate_with_overrides(folder, entry, tmp_path, over["data_overrides"]["synthetic"])
+        assert got.keys() == entry["metrics"].keys(), name
+        for k, v in entry["metrics"].items():
+            assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-9), (name, k)
+
+
+def _evaluate_with_overrides(folder, entry, tmp_path, data_over):
+    from unittest import mock
+
+    from bench import config
+    from bench.runner import weights
+
+    real = config.data_config
+
+    def data_config(name, preset, overrides=None):
+        return real(name, preset, {**data_over, **dict(overrides or {})})
+
+    with mock.patch.object(config, "data_config", data_config):
+        return weights.evaluate_entry(folder, entry, tmp_path / "cache")
+
+
 def test_a_matching_run_loads_the_shipped_models_and_gets_their_metrics(shipped, capfd):
     tmp, first = shipped
     out = _run(tmp, workdir="b")

@@ -121,7 +121,8 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
         if learned and spec.cls.kind == "learned" and cfg.get("ship_weights") and fitted["source"] != "shipped":
             entry = weights.ship(weights.weights_dir(cfg), fitted["name"], fitted["identity"], fitted["payload"],
                                  method=spec.name, dataset=train_name, commit=fitted["commit"],
-                                 train_seconds=fitted["fit_s"], metrics=shipped_metrics(finite(metrics)))
+                                 train_seconds=fitted["fit_s"], metrics=shipped_metrics(finite(metrics)),
+                                 test=splits.test, data_seed=int(cfg["seed"]))
             tracker.set_tags(run_id, {"bench.weights_shipped": entry["file"]})
             log(f"{key}: shipped as {weights.weights_dir(cfg) / entry['file']}")
         tracker.log_table(run_id, pd.DataFrame(cols), "pairs.csv")

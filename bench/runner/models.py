@@ -21,15 +21,19 @@ from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..data import PairSet
 
 #: bump when what a stored model means changes
-FORMAT = 1
+FORMAT = 2  # 2: a split's digest names its split and band
 #: the ``share_models`` settings
 SHARE = ("auto", "always", "never")
 
 
 def data_digest(ps: PairSet) -> str:
+    """One split's identity: its dataset build's hash with the split and band it is (a build's ``hash`` is the
+    same for every split and band of it: street_sim's three bands share one)."""
     meta = ps.meta
     digest = str(meta.get("hash") or meta.get("config_hash") or "")
-    return digest or config_hash({k: v for k, v in meta.items() if k != "cache_path"})
+    if not digest:
+        return config_hash({k: v for k, v in meta.items() if k != "cache_path"})
+    return config_hash({"build": digest, "split": meta.get("split"), "band": meta.get("band")})
 
 
 def training_config(method: Any, cfg: Mapping[str, Any]) -> dict[str, Any]:

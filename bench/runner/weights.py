@@ -145,15 +145,18 @@ def load(folder: Path, entry: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def ship(folder: Path, name: str, want: Mapping[str, Any], state: Mapping[str, Any], *, method: str, dataset: str,
-         commit: str, train_seconds: float, metrics: Mapping[str, float]) -> dict[str, Any]:
-    """Write model ``name`` (its ``state``: what ``model.pt`` holds) and its manifest entry (replacing the old one)."""
+         commit: str, train_seconds: float, metrics: Mapping[str, float], test: PairSet,
+         data_seed: int) -> dict[str, Any]:
+    """Write model ``name`` (its ``state``: what ``model.pt`` holds) and its manifest entry (replacing the old one);
+    ``metrics`` are what it reached on ``test`` (recorded with the split, so that they can be checked again)."""
     folder = Path(folder)
     key = config_hash(want, length=24)
     with _locked(folder):
         path = save_checkpoint(folder / file_name(name), dict(state), key=key)
         entry = {**want, "name": name, "method": method, "dataset": dataset, "config_hash": key, "commit": commit,
                  "train_seconds": round(float(train_seconds), 3), "file": path.name, "sha256": sha256(path),
-                 "bytes": path.stat().st_size,
+                 "bytes": path.stat().st_size, "data_name": str(test.meta.get("dataset", dataset.partition("@")[0])),
+                 "data_seed": int(data_seed), "test": {"digest": data_digest(test), "pairs": len(test)},
                  "metrics": {k: float(v) for k, v in sorted(metrics.items())}}
         models = read_manifest(folder)
         models[name] = entry
@@ -161,3 +164,42 @@ def ship(folder: Path, name: str, want: Mapping[str, Any], state: Mapping[str, A
                "bench run experiment=weights", "models": dict(sorted(models.items()))}
         atomic_write_bytes(folder / MANIFEST, (json.dumps(doc, indent=1, sort_keys=True) + "\n").encode())
     return entry
+
+
+def evaluate_entry(folder: Path, entry: Mapping[str, Any], cache_dir: Path, seed_cfg: Mapping[str, Any] | None = None
+                   ) -> dict[str, float]:
+    """Evaluate shipped model ``entry`` again on its test split, as its cell scored it (inference only): the
+    dataset rebuilt from its config at the entry's preset and seed (its test split's digest checked), the model
+    loaded (checksum checked), the runner's own evaluation and metrics. Returns the :data:`cell.SHIPPED_METRICS`."""
+    from .. import registry
+    from ..config import data_config
+    from ..data import registry as data_registry
+    from .cell import Suite, shipped_metrics
+    from .evaluate import cell_metrics, evaluate, pair_table
+    from .log import seed_everything
+    from .suite import rr_thresholds
+
+    preset = str(entry["preset"])
+    built = data_registry.build(str(entry["data_name"]), data_config(str(entry["data_name"]), preset),
+                                int(entry["data_seed"]), Path(cache_dir), progress=False)
+    if entry["dataset"] not in built:
+        raise CheckpointError(f"shipped {entry['name']}: its dataset {entry['dataset']} is not a variant of "
+                              f"{entry['data_name']} any more ({', '.join(built)})")
+    test = built[str(entry["dataset"])].test
+    if data_digest(test) != entry["test"]["digest"] or len(test) != entry["test"]["pairs"]:
+        raise CheckpointError(f"shipped {entry['name']}: the test split is not the one it was scored on "
+                              f"({len(test)} pairs, digest {data_digest(test)}; recorded {entry['test']})")
+    payload = load(folder, entry)
+    method = registry.build(str(payload["bench_method"]), dict(payload["method_cfg"]))
+    method.load_state_dict(payload["state"])
+    seed_everything(int(entry["seed"]))
+    cfg = {"preset": {"name": preset, "eval_batch_size": 64}, "method_overrides": {}, "rr_protocol": "paper",
+           **dict(seed_cfg or {})}
+    suite = Suite(None, "", cfg, {}, rr_thresholds(cfg), False)
+    ev = evaluate(method, test, suite.eval_batch_size, "cpu", False, desc=str(entry["name"]))
+    teacher_name = getattr(method, "teacher", None)
+    teacher = (suite.teacher_eval(teacher_name, str(entry["dataset"]), test, getattr(method, "teacher_cfg", None))
+               if teacher_name else None)
+    cols = pair_table(test, ev, teacher, test.meta.get("direction", "tgt_to_src"))
+    metrics, _, _ = cell_metrics(cols, ev, teacher, test, method, suite.thresholds)
+    return shipped_metrics(metrics)
