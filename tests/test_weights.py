@@ -78,7 +78,7 @@ def _evaluate_with_overrides(folder, entry, tmp_path, data_over):
     from unittest import mock
 
     from bench import config
-    from bench.runner import weights
+    from bench.runner import rescore
 
     real = config.data_config
 
@@ -86,7 +86,7 @@ def _evaluate_with_overrides(folder, entry, tmp_path, data_over):
         return real(name, preset, {**data_over, **dict(overrides or {})})
 
     with mock.patch.object(config, "data_config", data_config):
-        return weights.evaluate_entry(folder, entry, tmp_path / "cache")
+        return rescore.evaluate_entry(folder, entry, tmp_path / "cache")
 
 
 def test_a_matching_run_loads_the_shipped_models_and_gets_their_metrics(shipped, capfd):

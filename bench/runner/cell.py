@@ -118,7 +118,9 @@ def run_cell(suite: Suite, spec: MethodSpec, vname: str, splits: Splits,
         cols = pair_table(splits.test, ev, teacher, splits.test.meta.get("direction", "tgt_to_src"))
         metrics, step_values, curve = cell_metrics(cols, ev, teacher, splits.test, method, suite.thresholds)
         tracker.log_metrics(run_id, finite(metrics))
-        if learned and spec.cls.kind == "learned" and cfg.get("ship_weights") and fitted["source"] != "shipped":
+        # a registered method's own model (a variant's config is not the method's: never shipped under its name)
+        if (learned and spec.cls.kind == "learned" and spec.name == spec.base and cfg.get("ship_weights")
+                and fitted["source"] != "shipped"):
             entry = weights.ship(weights.weights_dir(cfg), fitted["name"], fitted["identity"], fitted["payload"],
                                  method=spec.name, dataset=train_name, commit=fitted["commit"],
                                  train_seconds=fitted["fit_s"], metrics=shipped_metrics(finite(metrics)),
@@ -185,48 +187,16 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     identity = weights.identity(spec.base, cfg["preset"]["name"], train_cfg, splits.train, splits.val, seed,
                                 suite.device)
     ships = spec.cls.kind == "learned"  # the floors that fit (the mean motion) train in no time: never shipped
-    entry, why = (None, "train=true") if not ships or cfg.get("train") or cfg.get("ship_weights") else \
+    entry, why = (None, "") if not ships or cfg.get("train") or cfg.get("ship_weights") else \
         weights.find(weights.weights_dir(cfg), name, identity)
-    source = "trained"
     if entry is not None:
-        folder = weights.weights_dir(cfg)
-        stored = weights.load(folder, entry)  # a checksum that is not the manifest's: refused, the cell fails
-        method.to(suite.device)
-        method.load_state_dict(stored["state"])
-        method.to(suite.device)
-        summary, fit_s, source = {}, float(entry.get("train_seconds", float("nan"))), "shipped"
-        tracker.set_tags(run_id, {"bench.weights": f"shipped {entry['file']} (trained at {entry.get('commit', '?')})"})
-        log(f"{key}: shipped weights {folder / entry['file']} (trained at {entry.get('commit', '?')[:12]} in "
-            f"{fit_s:.0f} s; train=true trains instead)")
+        summary, fit_s, source = {}, _load_shipped(suite, run_id, key, method, entry), "shipped"
     else:
-        if ships and not cfg.get("train") and not cfg.get("ship_weights"):
+        if why:
             log(f"{key}: trains ({why})")
             tracker.set_tags(run_id, {"bench.weights": f"trained: {why}"[:4000]})
-        shared = models.model_key(spec.base, train_cfg, splits.train, splits.val, seed, suite.device, suite.tags,
-                                  str(cfg.get("share_models", "auto")))
-        with (models.locked(suite.workdir, shared) if shared else contextlib.nullcontext()):
-            stored = models.load_shared(suite.workdir, shared) if shared else None
-            method.to(suite.device)
-            if stored is not None:
-                method.load_state_dict(stored["state"])
-                method.to(suite.device)
-                summary, fit_s = dict(stored.get("summary") or {}), float(stored.get("fit_s", float("nan")))
-                tracker.set_tags(run_id, {"bench.model_reused_from": str(stored.get("run_id", "")),
-                                          "bench.model_key": shared})
-                log(f"{key}: the model trained by run {stored.get('run_id', '?')} (same config, data, seed and commit)")
-            else:
-                ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
-                                 cache_dir=str(suite.workdir / ".bench" / "cache"),
-                                 log=lambda m, step: tracker.log_metrics(
-                                     run_id, finite({f"train/{k}": v for k, v in m.items()}), step))
-                t0 = time.perf_counter()
-                summary = method.fit(splits.train, splits.val, ctx) or {}
-                fit_s = time.perf_counter() - t0
-                if shared:
-                    models.store_shared(suite.workdir, shared, {"state": method.state_dict(), "summary": dict(summary),
-                                                                "fit_s": fit_s, "run_id": run_id,
-                                                                "suite_id": suite.suite_id})
-                    tracker.set_tags(run_id, {"bench.model_key": shared})
+        summary, fit_s = _train_or_reuse(suite, run_id, key, spec, method, splits, seed, train_cfg, ckpt)
+        source = "trained"
     tracker.log_metrics(run_id, finite({**{f"fit/{k}": v for k, v in summary.items()}, "time/fit_s": fit_s}))
     trained_on = training_record(train_name, splits.train)
     payload = {"bench_method": spec.base, "method_cfg": spec.cfg, "state": method.state_dict(),
@@ -243,6 +213,53 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     commit = suite.tags.get("bench.git_commit", "") + (" (dirty)" if suite.tags.get("bench.git_dirty") == "true" else "")
     return {"source": source, "name": name, "identity": identity, "payload": payload, "fit_s": fit_s,
             "commit": commit}
+
+
+def _load_shipped(suite: Suite, run_id: str, key: str, method: Trainable, entry: Mapping[str, Any]) -> float:
+    """Load shipped model ``entry`` into ``method`` (its checksum checked: a mismatch fails the cell); its
+    training seconds."""
+    folder = weights.weights_dir(suite.cfg)
+    stored = weights.load(folder, entry)
+    method.to(suite.device)
+    method.load_state_dict(stored["state"])
+    method.to(suite.device)
+    fit_s = float(entry.get("train_seconds", float("nan")))
+    commit = str(entry.get("commit", "?"))
+    suite.tracker.set_tags(run_id, {"bench.weights": f"shipped {entry['file']} (trained at {commit})"})
+    log(f"{key}: shipped weights {folder / entry['file']} (trained at {commit[:12]} in {fit_s:.0f} s; "
+        "train=true trains instead)")
+    return fit_s
+
+
+def _train_or_reuse(suite: Suite, run_id: str, key: str, spec: MethodSpec, method: Trainable, splits: Splits,
+                    seed: int, train_cfg: Mapping[str, Any], ckpt: Path) -> tuple[dict[str, float], float]:
+    """Train ``method``, or load the model another suite trained from the same config, data, seed and commit;
+    ``(the training's summary, its seconds)``."""
+    tracker = suite.tracker
+    shared = models.model_key(spec.base, train_cfg, splits.train, splits.val, seed, suite.device, suite.tags,
+                              str(suite.cfg.get("share_models", "auto")))
+    with (models.locked(suite.workdir, shared) if shared else contextlib.nullcontext()):
+        stored = models.load_shared(suite.workdir, shared) if shared else None
+        method.to(suite.device)
+        if stored is not None:
+            method.load_state_dict(stored["state"])
+            method.to(suite.device)
+            tracker.set_tags(run_id, {"bench.model_reused_from": str(stored.get("run_id", "")),
+                                      "bench.model_key": shared})
+            log(f"{key}: the model trained by run {stored.get('run_id', '?')} (same config, data, seed and commit)")
+            return dict(stored.get("summary") or {}), float(stored.get("fit_s", float("nan")))
+        ctx = FitContext(seed=seed, device=suite.device, progress=suite.progress, checkpoint_dir=str(ckpt),
+                         cache_dir=str(suite.workdir / ".bench" / "cache"),
+                         log=lambda m, step: tracker.log_metrics(
+                             run_id, finite({f"train/{k}": v for k, v in m.items()}), step))
+        t0 = time.perf_counter()
+        summary = method.fit(splits.train, splits.val, ctx) or {}
+        fit_s = time.perf_counter() - t0
+        if shared:
+            models.store_shared(suite.workdir, shared, {"state": method.state_dict(), "summary": dict(summary),
+                                                        "fit_s": fit_s, "run_id": run_id, "suite_id": suite.suite_id})
+            tracker.set_tags(run_id, {"bench.model_key": shared})
+        return summary, fit_s
 
 
 def plugin_tags(spec: MethodSpec) -> dict[str, str]:

@@ -1,0 +1,49 @@
+"""A shipped model scored again on its test split, as its cell scored it (tests/test_shipped_weights.py): its own
+module, above the runner's cell and suite, which the weights module sits under."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..checkpoint import CheckpointError
+from . import weights
+from .cell import Suite, shipped_metrics
+from .models import data_digest
+from .suite import rr_thresholds
+
+
+def evaluate_entry(folder: Path, entry: Mapping[str, Any], cache_dir: Path, seed_cfg: Mapping[str, Any] | None = None
+                   ) -> dict[str, float]:
+    """Evaluate shipped model ``entry`` again on its test split, as its cell scored it (inference only): the
+    dataset rebuilt from its config at the entry's preset and seed (its test split's digest checked), the model
+    loaded (checksum checked), the runner's own evaluation and metrics. Returns the :data:`cell.SHIPPED_METRICS`."""
+    from .. import registry
+    from ..config import data_config
+    from ..data import registry as data_registry
+    from .evaluate import cell_metrics, evaluate, pair_table
+    from .log import seed_everything
+
+    preset = str(entry["preset"])
+    built = data_registry.build(str(entry["data_name"]), data_config(str(entry["data_name"]), preset),
+                                int(entry["data_seed"]), Path(cache_dir), progress=False)
+    if entry["dataset"] not in built:
+        raise CheckpointError(f"shipped {entry['name']}: its dataset {entry['dataset']} is not a variant of "
+                              f"{entry['data_name']} any more ({', '.join(built)})")
+    test = built[str(entry["dataset"])].test
+    if data_digest(test) != entry["test"]["digest"] or len(test) != entry["test"]["pairs"]:
+        raise CheckpointError(f"shipped {entry['name']}: the test split is not the one it was scored on "
+                              f"({len(test)} pairs, digest {data_digest(test)}; recorded {entry['test']})")
+    payload = weights.load(folder, entry)
+    method = registry.build(str(payload["bench_method"]), dict(payload["method_cfg"]))
+    method.load_state_dict(payload["state"])
+    seed_everything(int(entry["seed"]))
+    cfg = {"preset": {"name": preset, "eval_batch_size": 64}, "method_overrides": {}, "rr_protocol": "paper",
+           **dict(seed_cfg or {})}
+    suite = Suite(None, "", cfg, {}, rr_thresholds(cfg), False)
+    ev = evaluate(method, test, suite.eval_batch_size, "cpu", False, desc=str(entry["name"]))
+    teacher_name = getattr(method, "teacher", None)
+    teacher = (suite.teacher_eval(teacher_name, str(entry["dataset"]), test, getattr(method, "teacher_cfg", None))
+               if teacher_name else None)
+    cols = pair_table(test, ev, teacher, test.meta.get("direction", "tgt_to_src"))
+    metrics, _, _ = cell_metrics(cols, ev, teacher, test, method, suite.thresholds)
+    return shipped_metrics(metrics)
