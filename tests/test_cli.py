@@ -218,13 +218,17 @@ def _register_imports(*args: str) -> set[str]:
 
 def test_register_with_a_classical_method_imports_no_torch_mlflow_or_hydra(shared_data):
     """Issue 28 item 4 (a fast CLI): an Open3D peer runs on numpy arrays (Method.register_pair), so neither torch nor
-    the suite's machinery (mlflow, hydra) is imported, nor Open3D's web viewer (plotly, dash); our teachers need
-    torch, and still no mlflow or hydra. What is imported, not how long it takes."""
+    the suite's machinery (mlflow, hydra) is imported, nor Open3D's web viewer (plotly, dash); nor do our teachers on
+    a scan pair (their numpy scan path, bench.icp.scan; nor numba, whose first load costs more than their whole run).
+    What is imported, not how long it takes."""
     d = shared_data / "pairs" / "small_gicp_outdoor"
     peer = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", "o3d_gicp", "--json")
     assert "open3d" in peer and not peer & {"torch", "mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, peer
-    teacher = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", "g_icp", "--json")
-    assert not teacher & {"mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, teacher
+    for name in ("p2p_icp", "p2l_icp", "g_icp"):
+        teacher = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", name, "--json")
+        assert "open3d" in teacher, (name, teacher)
+        assert not teacher & {"torch", "numba", "mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, \
+            (name, teacher)
 
 
 def test_register_json_reports_wall_seconds_from_the_process_start(shared_data):

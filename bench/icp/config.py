@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from .hints import HINT_CONFIGS
-from .trajectory import DIRECTIONS
+from .hints import HINT_CONFIGS  # torch-free: a teacher's config is built without torch (bench register)
 
 ALGORITHMS = ("p2p_icp", "p2l_icp", "g_icp")
+#: the correspondence directions (re-exported by :mod:`bench.icp.trajectory`)
+DIRECTIONS = ("tgt_to_src", "src_to_tgt")
 
 
 @dataclass(frozen=True)

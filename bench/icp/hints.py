@@ -48,9 +48,12 @@ one isotropic scale (per-axis offset, one span) so rigid motions stay rigid up t
 """
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
 
-Tensor = torch.Tensor
+if TYPE_CHECKING:  # torch is imported where a tensor is made: TeacherConfig (via HINT_CONFIGS) stays torch-free
+    import torch
+
+    Tensor = torch.Tensor
 
 HINT_CONFIGS = ("P2", "P12", "P1I", "P1I2")
 ERROR_C = 5.0
@@ -64,4 +67,6 @@ def steps_per_iteration(hints: str, p1i_chunks: int) -> int:
 def error_sigmoid(e: Tensor, c: float = ERROR_C) -> Tensor:
     """``f(e) = 1 / (1 + exp(-log(e) + c)) = e / (e + exp(c))``, elementwise; ``f(0) = 0``,
     ``f(inf) = 1``. Computed as ``sigmoid(log e - c)``, exact at both ends."""
+    import torch
+
     return torch.sigmoid(torch.log(e.clamp_min(0)) - c)

@@ -28,7 +28,7 @@ from .specs import INDEX_FIELDS, SPECS, STEP_FIELDS  # noqa: F401  (re-exported)
 
 Tensor = torch.Tensor
 
-DIRECTIONS = ("tgt_to_src", "src_to_tgt")
+from .config import DIRECTIONS  # noqa: E402,F401  (re-exported; defined where TeacherConfig checks it, torch-free)
 
 #: the fields that are not probes: (name, type, default or ``...`` for required), after the probes' own
 _EXTRA_REQUIRED = (("lengths", Tensor), ("T_final", Tensor), ("iterations", Tensor), ("degenerate", Tensor))

@@ -10,18 +10,25 @@ prepared as the Open3D peers prepare them (:class:`bench.methods.classical._prep
 voxel-downsampled by Open3D at ``voxel_size`` and matched within
 ``large_max_correspondence_distance``; their nearest-neighbour searches then run on a k-d
 tree (:data:`bench.geometry.KDTREE_ABOVE`). Object-level pairs run exactly as before.
+
+One scan pair as numpy arrays (:meth:`TeacherMethod.register_pair`, what ``bench register`` calls) runs the same
+algorithm in numpy (:func:`bench.icp.scan.register_scan`), without torch; a batch (``bench run``) runs the torch
+code. Nothing here imports torch at module level.
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from ...api import Method, PairBatch, Registration
-from ...geometry import apply_transform
-from ...icp import TeacherConfig, batch_problems, run_icp
+from ...icp.config import TeacherConfig
 from ..classical._prepare import Prepare, real_points
+
+if TYPE_CHECKING:
+    import torch
 
 
 class TeacherMethod(Method):
@@ -52,25 +59,60 @@ class TeacherMethod(Method):
         self.device = str(device)
         return self
 
-    def _register_large(self, batch: PairBatch, b: int) -> tuple[torch.Tensor, bool, int]:
-        """One scan pair: downsampled by Open3D as the peers do, matched within the large cut-off."""
+    def _downsample(self, x: np.ndarray) -> np.ndarray:
+        """A scan's real points ``(N, 3)`` float64, voxel-downsampled by Open3D as the peers do."""
         from ..._open3d import load
 
         o3d = load()
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(x, dtype=np.float64)))
+        return np.asarray(pc.voxel_down_sample(self.prep.voxel_size).points, dtype=np.float64)
+
+    def scan_config(self) -> TeacherConfig:
+        """The settings a scan pair runs under: as the peers run scans, Open3D's direction (each source point to
+        its nearest target point, so the k-d tree is built once, on the target), the large cut-off and Open3D's
+        relative stopping rule."""
+        return replace(self.cfg, max_correspondence_distance=self.prep.distance(True), direction="src_to_tgt",
+                       relative_tolerance=1e-6)
+
+    def _register_large(self, batch: PairBatch, b: int) -> tuple[torch.Tensor, bool, int]:
+        """One scan pair of a batch: downsampled by Open3D as the peers do, run by the torch teacher."""
+        import torch
+
+        from ...icp import run_icp
+
         sm, tm = batch.masks()
 
         def down(x, m):
-            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(real_points(x, m)))
-            return torch.as_tensor(np.asarray(pc.voxel_down_sample(self.prep.voxel_size).points), dtype=torch.float64)[None]
+            return torch.as_tensor(self._downsample(real_points(x, m)), dtype=torch.float64)[None]
 
         sub = PairBatch(src=down(batch.src[b], sm[b]), tgt=down(batch.tgt[b], tm[b]))
-        # as the peers run scans: Open3D's direction (each source point to its nearest target point, so the
-        # k-d tree is built once, on the target) and its relative stopping rule
-        tr = run_icp(sub, replace(self.cfg, max_correspondence_distance=self.prep.distance(True),
-                                  direction="src_to_tgt", relative_tolerance=1e-6))
+        tr = run_icp(sub, self.scan_config())
         return tr.T_final[0], not bool(tr.degenerate[0]), int(tr.iterations[0])
 
+    def register_pair(self, src: np.ndarray, tgt: np.ndarray, name: str = "") -> tuple[np.ndarray, bool]:
+        """One pair as numpy arrays (``bench register``). A scan pair (over ``downsample_above`` points) runs the
+        scan path in numpy (:func:`bench.icp.scan.register_scan`: the same downsampling, settings and steps as
+        :meth:`_register_large`, no torch); an object-level pair runs :meth:`register` (torch), as before."""
+        from ...errors import InputError
+        from ...icp.scan import register_scan
+
+        src = np.ascontiguousarray(src, dtype=np.float64)
+        tgt = np.ascontiguousarray(tgt, dtype=np.float64)
+        if not self.prep.is_large(len(src), len(tgt)):
+            return super().register_pair(src, tgt, name)
+        if not (np.isfinite(src).all() and np.isfinite(tgt).all()):  # as _register_scans: not registered
+            return np.eye(4), False
+        try:
+            T, ok, _ = register_scan(self._downsample(src), self._downsample(tgt), self.scan_config())
+        except InputError:
+            return np.eye(4), False
+        return T, bool(ok)
+
     def register(self, batch: PairBatch) -> Registration:
+        import torch
+
+        from ...icp import batch_problems, run_icp
+
         out_dev, dtype = batch.device, batch.src.dtype
         B, N, M = batch.batch_size, batch.src.shape[1], batch.tgt.shape[1]
         sm_all, tm_all = batch.masks()
@@ -117,7 +159,10 @@ class TeacherMethod(Method):
     def _register_scans(self, batch: PairBatch, large: list[int]) -> Registration:
         """A batch holding scans: pair by pair (large pairs prepared, the others as given), with
         no dense correspondences or per-point trace (a scan's would not fit in memory)."""
+        import torch
+
         from ...api import InputError
+        from ...geometry import apply_transform
 
         B, dtype = batch.batch_size, batch.src.dtype
         T = torch.eye(4, dtype=dtype).repeat(B, 1, 1)
