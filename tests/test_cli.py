@@ -201,7 +201,8 @@ import sys
 from bench.cli import main
 main(sys.argv[1:])
 print("MODULES", " ".join(sorted(m for m in sys.modules if m.split(".")[0] in
-      ("torch", "mlflow", "hydra", "omegaconf", "numba", "open3d", "dash", "plotly", "pandas", "matplotlib"))))
+      ("torch", "mlflow", "hydra", "omegaconf", "numba", "scipy", "open3d", "dash", "plotly", "pandas",
+       "matplotlib"))))
 """
 
 
@@ -219,7 +220,8 @@ def _register_imports(*args: str) -> set[str]:
 def test_register_with_a_classical_method_imports_no_torch_mlflow_or_hydra(shared_data):
     """Issue 28 item 4 (a fast CLI): an Open3D peer runs on numpy arrays (Method.register_pair), so neither torch nor
     the suite's machinery (mlflow, hydra) is imported, nor Open3D's web viewer (plotly, dash); nor do our teachers on
-    a scan pair (their numpy scan path, bench.icp.scan; nor numba, whose first load costs more than their whole run).
+    a scan pair (their numpy scan path, bench.icp.scan; nor numba, whose first load costs more than their whole run,
+    nor scipy: the searches use Open3D's k-d tree, already loaded to downsample).
     What is imported, not how long it takes."""
     d = shared_data / "pairs" / "small_gicp_outdoor"
     peer = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", "o3d_gicp", "--json")
@@ -227,8 +229,8 @@ def test_register_with_a_classical_method_imports_no_torch_mlflow_or_hydra(share
     for name in ("p2p_icp", "p2l_icp", "g_icp"):
         teacher = _register_imports(str(d / "source.ply"), str(d / "target.ply"), "--method", name, "--json")
         assert "open3d" in teacher, (name, teacher)
-        assert not teacher & {"torch", "numba", "mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}, \
-            (name, teacher)
+        heavy = {"torch", "numba", "scipy", "mlflow", "hydra", "dash", "plotly", "pandas", "matplotlib"}
+        assert not teacher & heavy, (name, teacher)
 
 
 def test_register_json_reports_wall_seconds_from_the_process_start(shared_data):

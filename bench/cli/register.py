@@ -7,8 +7,8 @@ came before the timed call (reading the clouds, building the method, the warm-up
 ``wall_seconds`` is the whole command, from the process's start (the interpreter and every import included).
 
 A classical method gets the pair as numpy arrays (:meth:`bench.api.Method.register_pair`): torch is imported only
-where the method needs it (our teachers do, the Open3D peers do not), and a learned model's batch is built with
-it. Nothing here imports hydra or mlflow.
+where the method needs it (neither the Open3D peers nor our teachers on a scan pair do; our teachers on an
+object-level pair do), and a learned model's batch is built with it. Nothing here imports hydra or mlflow.
 """
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ The same algorithm as the torch run the teachers' scan path makes (:meth:`bench.
 _register_large`: :func:`bench.icp.run_icp` on the prepared clouds, ``direction="src_to_tgt"``, the large
 cut-off, ``relative_tolerance``), step for step, on one pair: the input checks of
 :func:`bench.icp.batch_problems`, the point-to-plane stability fallback (:mod:`bench.icp.stability`), each
-source point's nearest target point by a k-d tree (scipy's ``cKDTree``, as the torch run's searches on scans),
+source point's nearest target point by a k-d tree (:class:`Neighbours`: Open3D's, which this path has loaded to
+downsample; the same neighbours as the torch run's scipy ``cKDTree``, whose import alone costs 0.3-1.2 s here),
 the ``k_normals``-neighbour normals (:func:`bench.geometry.normals`) and GICP covariances
 (:func:`bench.geometry.regularized_covariances`), the three estimators and errors of :mod:`bench.icp.steps`
 (Procrustes, Open3D's linearised point-to-plane and GICP Gauss-Newton steps, solved by Cholesky with the same
@@ -44,12 +45,30 @@ def check_cloud(x: np.ndarray, name: str, min_points: int = 3) -> None:
         raise InputError(f"{name}: all points are collinear; the rotation about that line is undetermined")
 
 
-def local_covariances(x: np.ndarray, tree, k: int) -> np.ndarray:
+class Neighbours:
+    """Nearest neighbours in a fixed cloud ``ref (R, 3)`` float64 by Open3D's k-d tree (``open3d.core.nns``,
+    nanoflann; multi-threaded): :meth:`query` gives the indices of the ``k`` nearest, nearest first, as scipy's
+    ``cKDTree.query`` does (ties, which real clouds do not have, may go either way in either)."""
+
+    def __init__(self, ref: np.ndarray):
+        from .._open3d import load
+
+        self._core = load().core
+        self._nns = self._core.nns.NearestNeighborSearch(self._core.Tensor(np.ascontiguousarray(ref, np.float64)))
+        if not self._nns.knn_index():
+            raise RuntimeError("Open3D could not build a k-d tree")
+
+    def query(self, x: np.ndarray, k: int) -> np.ndarray:
+        """``(N, k)`` int64 indices into ``ref`` of each point of ``x (N, 3)``'s ``k`` nearest points."""
+        idx, _ = self._nns.knn_search(self._core.Tensor(np.ascontiguousarray(x, np.float64)), int(k))
+        return idx.numpy().astype(np.int64, copy=False).reshape(len(x), int(k))
+
+
+def local_covariances(x: np.ndarray, tree: Neighbours, k: int) -> np.ndarray:
     """Each point's ``k``-nearest-neighbour covariance (itself included, normalised by ``k``) from the k-d tree
     ``tree`` of ``x``; fewer than ``k`` points repeat the nearest (:func:`bench.geometry.knn`). ``(N, 3, 3)``."""
     kk = min(k, len(x))
-    _, j = tree.query(x, k=kk, workers=-1)
-    j = np.asarray(j).reshape(len(x), kk)
+    j = tree.query(x, kk)
     if kk < k:
         j = np.concatenate([j, np.repeat(j[:, :1], k - kk, 1)], 1)
     nb = x[j]  # (N, k, 3)
@@ -191,8 +210,6 @@ def register_scan(src: np.ndarray, tgt: np.ndarray, cfg: TeacherConfig) -> tuple
     no step was degenerate, and the iterations run, as :func:`bench.icp.run_icp` gives them for this pair under
     ``cfg`` (whose direction must be ``src_to_tgt``). Raises :class:`InputError` for a cloud a teacher cannot
     take (as ``run_icp``)."""
-    from scipy.spatial import cKDTree
-
     if cfg.direction != "src_to_tgt":
         raise ValueError("register_scan runs the scan path's direction, src_to_tgt, only")
     src = np.ascontiguousarray(src, dtype=np.float64)
@@ -200,14 +217,14 @@ def register_scan(src: np.ndarray, tgt: np.ndarray, cfg: TeacherConfig) -> tuple
     check_cloud(src, "pair 0: src")
     check_cloud(tgt, "pair 0: tgt")
     alg, k = cfg.algorithm, int(cfg.k_normals)
-    tree = cKDTree(tgt)
+    tree = Neighbours(tgt)
     n_tgt = C_src0 = C_tgt = None
     if alg == "p2l_icp":
         n_tgt = normals_from_covariances(local_covariances(tgt, tree, k))
         if cfg.p2l_stability is not None and p2l_condition(tgt, n_tgt) > float(cfg.p2l_stability):
             alg = "p2p_icp"  # run_icp's fallback: an unstable reference cloud runs as point-to-point
     elif alg == "g_icp":
-        C_src0 = regularized_covariances(local_covariances(src, cKDTree(src), k), cfg.gicp_epsilon)
+        C_src0 = regularized_covariances(local_covariances(src, Neighbours(src), k), cfg.gicp_epsilon)
         C_tgt = regularized_covariances(local_covariances(tgt, tree, k), cfg.gicp_epsilon)
     cut = cfg.max_correspondence_distance
     tol, rel = float(cfg.tolerance), cfg.relative_tolerance
@@ -215,9 +232,10 @@ def register_scan(src: np.ndarray, tgt: np.ndarray, cfg: TeacherConfig) -> tuple
     src_h, C_src_h = src, C_src0
     error, degenerate, iterations = float("inf"), False, 0
     for it in range(int(cfg.max_iterations)):
-        d, idx = tree.query(src_h, k=1, workers=-1)
-        w = np.ones(len(src_h)) if cut is None else (np.sqrt(np.square(d)) <= cut).astype(np.float64)
+        idx = tree.query(src_h, 1)[:, 0]
         r = tgt[idx]
+        # the cut-off on the distance from the coordinates (as the torch run's, to rounding)
+        w = np.ones(len(src_h)) if cut is None else (np.sqrt(np.square(src_h - r).sum(-1)) <= cut).astype(np.float64)
         if alg == "p2p_icp":
             T_step, ok = procrustes(src_h, r, w)
         elif alg == "p2l_icp":

@@ -18,7 +18,6 @@ code. Nothing here imports torch at module level.
 from __future__ import annotations
 
 from dataclasses import replace
-
 from typing import TYPE_CHECKING
 
 import numpy as np
