@@ -76,7 +76,8 @@ def test_numpy_scan_path_equals_the_torch_scan_path_on_real_pairs(shared_data, w
 
 
 def test_numpy_scan_path_takes_the_same_iterations_and_fallback_as_run_icp(shared_data):
-    """Step for step: the iterations run and the degeneracy flag of ``run_icp`` on the same prepared clouds; and
+    """Step for step: the iterations run and the degeneracy flag of ``run_icp`` on the same prepared clouds (the
+    teachers and the icp_one_step floor, a TeacherMethod too); and
     point-to-plane's stability fallback (a flat reference cloud runs as point-to-point) taken alike."""
     import torch
 
@@ -86,7 +87,7 @@ def test_numpy_scan_path_takes_the_same_iterations_and_fallback_as_run_icp(share
 
     src, tgt, _ = _pair(shared_data, "small_gicp_outdoor")
     early = []
-    for name in TEACHERS:
+    for name in (*TEACHERS, "icp_one_step"):  # the floor is p2p_icp with one iteration: the same path
         m = create(name, **method_config(name))
         s, t = m._downsample(src), m._downsample(tgt)
         T, ok, it = register_scan(s, t, m.scan_config())

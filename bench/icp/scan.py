@@ -12,7 +12,7 @@ the ``k_normals``-neighbour normals (:func:`bench.geometry.normals`) and GICP co
 (Procrustes, Open3D's linearised point-to-plane and GICP Gauss-Newton steps, solved by Cholesky with the same
 degeneracy guard), and the stopping rules of :mod:`bench.icp.batched` (``error <= tolerance``, the
 ``max_iterations``-th iteration, ``|e_prev - e| <= relative_tolerance * |e|``). Equal to the torch run to
-rounding (tests/test_teacher_scan_numpy.py: 1e-6 on the real pairs; in practice ~1e-12), vectorised over points.
+rounding (tests/test_teacher_scan_numpy.py: 1e-6 on the real pairs; in practice ~1e-14), vectorised over points.
 
 Only this case: one pair, every point real, ``src_to_tgt``; no hint trajectory is recorded (a scan's would not
 fit in memory anyway). Everything else runs :func:`bench.icp.run_icp`.
