@@ -87,8 +87,10 @@ def test_numpy_scan_path_takes_the_same_iterations_and_fallback_as_run_icp(share
 
     src, tgt, _ = _pair(shared_data, "small_gicp_outdoor")
     early = []
-    for name in (*TEACHERS, "icp_one_step"):  # the floor is p2p_icp with one iteration: the same path
-        m = create(name, **method_config(name))
+    runs = [(name, "quick") for name in (*TEACHERS, "icp_one_step")]  # the floor: p2p_icp with one iteration
+    runs.append(("g_icp", "paper"))  # 30 iterations at most, not bench register's quick 10
+    for name, preset in runs:
+        m = create(name, **method_config(name, preset))
         s, t = m._downsample(src), m._downsample(tgt)
         T, ok, it = register_scan(s, t, m.scan_config())
         tr = run_icp(PairBatch(src=torch.as_tensor(s)[None], tgt=torch.as_tensor(t)[None]), m.scan_config())
