@@ -62,7 +62,7 @@ class SuiteSchema:
     cell_seeds: str = "per_cell"
     #: train every learned method even where shipped weights match (bench.runner.weights)
     train: bool = False
-    #: write every trained learned cell's model into ``weights_dir`` with its manifest entry (experiment=weights)
+    #: write every learned model the suite trains into ``weights_dir`` with its manifest entry (experiment=weights)
     ship_weights: bool = False
     #: the shipped weights' folder (null: $BENCH_WEIGHTS, else the repository's weights/)
     weights_dir: Optional[str] = None

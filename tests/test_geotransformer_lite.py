@@ -134,7 +134,7 @@ def test_same_seed_same_weights_other_seed_other_weights():
     def fit(seed):
         m = _method(steps=3, batch_size=4, dropout=0.1)
         out = m.fit(pairs, None, FitContext(seed=seed, progress=False))
-        return m.state_dict()["model"], out
+        return m.state_dict()["model"], {k: v for k, v in out.items() if not k.startswith("seconds_")}  # the loop's times
 
     (w0, f0), (w1, f1), (w2, f2) = fit(0), fit(0), fit(1)
     assert all(torch.equal(w0[k], w1[k]) for k in w0) and f0 == f1

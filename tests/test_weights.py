@@ -36,6 +36,26 @@ def shipped(tmp_path_factory):
     return tmp, out
 
 
+def test_shipping_only_the_missing_ones_loads_the_rest(shipped, tmp_path, capfd):
+    import shutil
+
+    src, _ = shipped
+    shutil.copytree(src / "weights", tmp_path / "weights")
+    (tmp_path / "weights" / "naricp_p2pv1_at_synthetic.pt").unlink()
+    before = json.loads((tmp_path / "weights" / "manifest.json").read_text())["models"]
+    del before["naricp_p2pv1@synthetic"]
+    (tmp_path / "weights" / "manifest.json").write_text(json.dumps({"format": 1, "models": before}))
+    _run(tmp_path, "ship_weights=true", "train=false")
+    said = capfd.readouterr().err
+    after = json.loads((tmp_path / "weights" / "manifest.json").read_text())["models"]
+    assert after["difficp@synthetic"] == before["difficp@synthetic"]  # loaded, not trained or written again
+    assert "difficp|synthetic: shipped weights" in said and "naricp_p2pv1|synthetic: shipped as" in said
+    from bench.runner import weights
+
+    new = after["naricp_p2pv1@synthetic"]
+    assert new["sha256"] == weights.sha256(tmp_path / "weights" / new["file"])
+
+
 def test_a_shipping_run_writes_each_learned_model_with_its_manifest_entry(shipped):
     from bench.checkpoint import load_checkpoint
     from bench.runner import weights

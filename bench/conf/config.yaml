@@ -50,7 +50,7 @@ share_models: ${oc.env:BENCH_SHARE_MODELS,auto}
 cell_seeds: per_cell
 # shipped weights (weights/manifest.json, bench.runner.weights): a learned cell whose method, config, data, seed and
 # device match a shipped model loads it instead of training (and says so; where none matches it says why it trains).
-# train=true trains anyway; ship_weights=true writes each trained model and its entry (experiment=weights);
+# train=true trains anyway; ship_weights=true writes each model the suite trains, with its entry (experiment=weights);
 # weights_dir: the folder (null: $BENCH_WEIGHTS, else the repository's weights/)
 train: false
 ship_weights: false

@@ -176,7 +176,7 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     them) and store the trained method as ``model.pt`` (``bench register --checkpoint``), with what its
     training clouds were (``trained_on``, :func:`bench.data.model_inputs.training_record`: register gives a
     user's clouds the same object extraction or node count). Shipped weights whose whole training identity
-    matches (:mod:`bench.runner.weights`; not with ``train=true`` or ``ship_weights=true``) are loaded instead,
+    matches (:mod:`bench.runner.weights`; not with ``train=true``) are loaded instead,
     and where none match the cell says why it trains. A model another suite already trained from the same
     config, data, seed and commit is loaded instead of training it again (:mod:`bench.runner.models`; tag
     ``bench.model_reused_from`` names the run that trained it). Returns what :func:`weights.ship` needs."""
@@ -187,7 +187,7 @@ def _fit(suite: Suite, run_id: str, key: str, spec: MethodSpec, vname: str, meth
     identity = weights.identity(spec.base, cfg["preset"]["name"], train_cfg, splits.train, splits.val, seed,
                                 suite.device)
     ships = spec.cls.kind == "learned"  # the floors that fit (the mean motion) train in no time: never shipped
-    entry, why = (None, "") if not ships or cfg.get("train") or cfg.get("ship_weights") else \
+    entry, why = (None, "") if not ships or cfg.get("train") else \
         weights.find(weights.weights_dir(cfg), name, identity)
     if entry is not None:
         summary, fit_s, source = {}, _load_shipped(suite, run_id, key, method, entry), "shipped"

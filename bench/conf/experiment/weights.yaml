@@ -5,7 +5,8 @@
 # writes each model with its manifest entry (config, data, seed, commit, training seconds, checksum, test metrics)
 # into weights/ (weights_dir=, $BENCH_WEIGHTS: another folder). Run it from a clean tree so each entry names a commit:
 #   bench run experiment=weights
-# A later `bench run` (make bench) whose cell matches an entry loads it instead of training.
+# A later `bench run` (make bench) whose cell matches an entry loads it instead of training. `train=false` trains and
+# ships only the models that have no matching entry yet (a run cut short, a method added).
 name: weights
 methods: [naricp_p2pv1, naricp_p2pv2, naricp_p2l, naricp_gicp,
           naricp_p2pv1_plus, naricp_p2pv2_plus, naricp_p2l_plus, naricp_gicp_plus,
@@ -13,4 +14,5 @@ methods: [naricp_p2pv1, naricp_p2pv2, naricp_p2l, naricp_gicp,
           naricp_p2pv1_plus_contrastive, naricp_p2pv2_plus_contrastive, naricp_p2l_plus_contrastive,
           naricp_gicp_plus_contrastive,
           nar_clrs, dcp, difficp, dgr, geotransformer_lite, predator_lite]
+train: true          # every model trained again; train=false: only those without a matching entry (the rest loaded)
 ship_weights: true
