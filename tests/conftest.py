@@ -18,6 +18,76 @@ os.environ.setdefault("BENCH_SHARE_MODELS", "never")
 os.environ.setdefault("BENCH_ATTACH_REPORT", "false")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _copy_initialised_mlflow_stores() -> None:
+    """Each new ``sqlite:///.../mlflow.db`` of a test's in-process run gets its tables from a template made once
+    per test process by MLflow's own migrations, instead of running those migrations again (2-3 s a store; a run
+    of the tests makes hundreds of stores). Patched on first import of ``mlflow.store.db.utils``, so a test that
+    imports no MLflow still does not load it; stores that already have tables go through MLflow's check as before."""
+    import importlib.abc
+    import importlib.util
+
+    def patch(utils) -> None:
+        import sqlite3
+        import tempfile
+
+        real = utils._initialize_tables
+        template = Path(tempfile.mkdtemp(prefix="bench-mlflow-template-")) / "mlflow.db"
+
+        def initialise(engine):
+            path = engine.url.database if engine.url.get_backend_name() == "sqlite" else None
+            if not path or path == ":memory:":
+                return real(engine)
+            with sqlite3.connect(path) as con:
+                empty = not con.execute("select name from sqlite_master where type='table'").fetchall()
+            if not empty or not template.exists():
+                real(engine)
+                if empty:
+                    with sqlite3.connect(path) as src, sqlite3.connect(template) as dst:
+                        src.backup(dst)
+                return None
+            engine.dispose()
+            with sqlite3.connect(template) as src, sqlite3.connect(path) as dst:
+                src.backup(dst)
+            return None
+
+        utils._initialize_tables = initialise
+        registry = sys.modules.get("mlflow.store.model_registry.sqlalchemy_store")
+        if registry is not None:  # it imported the function by name
+            registry._initialize_tables = initialise
+
+    class Hook(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name not in ("mlflow.store.db.utils", "mlflow.store.model_registry.sqlalchemy_store"):
+                return None
+            sys.meta_path.remove(self)
+            try:
+                spec = importlib.util.find_spec(name)
+            finally:
+                sys.meta_path.insert(0, self)
+            if spec is None or spec.loader is None:
+                return spec
+            run = spec.loader.exec_module
+
+            def exec_module(module):
+                run(module)
+                if name == "mlflow.store.db.utils":
+                    patch(module)
+                else:
+                    utils = sys.modules["mlflow.store.db.utils"]
+                    module._initialize_tables = utils._initialize_tables
+
+            spec.loader.exec_module = exec_module
+            return spec
+
+    if "mlflow.store.db.utils" in sys.modules:
+        patch(sys.modules["mlflow.store.db.utils"])
+    else:
+        sys.meta_path.insert(0, Hook())
+
+
+_copy_initialised_mlflow_stores()
 SHARED_DATA = ROOT.parent / "shared" / "data"
 BIN = Path(sys.executable).parent
 
