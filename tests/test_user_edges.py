@@ -53,12 +53,22 @@ def test_3_run_help_and_cfg_behave_like_hydra(tmp_path):
     (["device=cuda"], "device=cuda"),
     (["-m", "seed=1,2", "methods=[foo]"], "unknown method 'foo'"),
 ])
-def test_4_6_8_bad_values_are_one_line_and_rc_2_before_anything_runs(tmp_path, args, message):
+def test_4_6_8_bad_values_are_one_line_and_rc_2_before_anything_runs(tmp_path, args, message, capfd, monkeypatch):
     if args == ["device=cuda"] and torch.cuda.is_available():
         pytest.skip("a GPU is here")
-    r = run_cli("run", *args, f"workdir={tmp_path}", cwd=tmp_path)
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    assert message in r.stderr and "Traceback" not in r.stderr
+    if args == ["seed=abc"]:  # one through the console script, as a user runs it (its exit status included)
+        r = run_cli("run", *args, f"workdir={tmp_path}", cwd=tmp_path)
+        rc, out, err = r.returncode, r.stdout, r.stderr
+    else:  # the rest through the same door in this process (bench.cli.main), without paying a start-up each
+        from bench.cli import main
+
+        monkeypatch.chdir(tmp_path)
+        monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+        capfd.readouterr()
+        rc = main(["run", *args, f"workdir={tmp_path}"])
+        out, err = capfd.readouterr()
+    assert rc == 2, (out, err)
+    assert message in err and "Traceback" not in err
     assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / ".bench" / "multirun").exists()
 
 
