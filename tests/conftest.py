@@ -25,9 +25,6 @@ def _copy_initialised_mlflow_stores() -> None:
     per test process by MLflow's own migrations, instead of running those migrations again (2-3 s a store; a run
     of the tests makes hundreds of stores). Patched on first import of ``mlflow.store.db.utils``, so a test that
     imports no MLflow still does not load it; stores that already have tables go through MLflow's check as before."""
-    import importlib.abc
-    import importlib.util
-
     def patch(utils) -> None:
         import sqlite3
         import tempfile
@@ -53,41 +50,76 @@ def _copy_initialised_mlflow_stores() -> None:
             return None
 
         utils._initialize_tables = initialise
-        registry = sys.modules.get("mlflow.store.model_registry.sqlalchemy_store")
-        if registry is not None:  # it imported the function by name
-            registry._initialize_tables = initialise
+
+    def registry_loaded(module) -> None:  # it imported the function by name
+        module._initialize_tables = sys.modules["mlflow.store.db.utils"]._initialize_tables
+
+    after_import("mlflow.store.db.utils", patch)
+    after_import("mlflow.store.model_registry.sqlalchemy_store", registry_loaded)
+
+
+def after_import(name: str, then) -> None:
+    """``then(module)`` once module ``name`` has been imported (now, when it already is)."""
+    import importlib.abc
+    import importlib.util
+
+    if name in sys.modules:
+        then(sys.modules[name])
+        return
 
     class Hook(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path, target=None):
-            if name not in ("mlflow.store.db.utils", "mlflow.store.model_registry.sqlalchemy_store"):
+        def find_spec(self, fullname, path, target=None):
+            if fullname != name:
                 return None
             sys.meta_path.remove(self)
-            try:
-                spec = importlib.util.find_spec(name)
-            finally:
-                sys.meta_path.insert(0, self)
+            spec = importlib.util.find_spec(fullname)
             if spec is None or spec.loader is None:
                 return spec
             run = spec.loader.exec_module
 
             def exec_module(module):
                 run(module)
-                if name == "mlflow.store.db.utils":
-                    patch(module)
-                else:
-                    utils = sys.modules["mlflow.store.db.utils"]
-                    module._initialize_tables = utils._initialize_tables
+                then(module)
 
             spec.loader.exec_module = exec_module
             return spec
 
-    if "mlflow.store.db.utils" in sys.modules:
-        patch(sys.modules["mlflow.store.db.utils"])
-    else:
-        sys.meta_path.insert(0, Hook())
+    sys.meta_path.insert(0, Hook())
+
+
+def _one_process_compiles_each_kernel() -> None:
+    """The test processes (pytest-xdist's workers) take a file lock per kernel of ``bench._numba_kernels`` while
+    numba compiles it: a fresh checkout has no numba cache yet, and two workers reaching one kernel together would
+    each spend a minute compiling it; with the lock the second waits and loads what the first wrote to the cache
+    (``cache=True``: ``bench/__pycache__``). Callers lock before their callees, so the locks cannot deadlock."""
+    import fcntl
+    import hashlib
+    import tempfile
+
+    locks = Path(tempfile.gettempdir()) / f"bench-numba-locks-{hashlib.md5(str(ROOT).encode()).hexdigest()[:12]}"
+
+    def patch(dispatcher) -> None:
+        real = dispatcher.Dispatcher.compile
+
+        def compile(self, sig):
+            if getattr(self.py_func, "__module__", None) != "bench._numba_kernels":
+                return real(self, sig)
+            locks.mkdir(exist_ok=True)
+            with open(locks / f"{self.py_func.__qualname__}.lock", "a") as f:
+                fcntl.flock(f, fcntl.LOCK_EX)
+                try:
+                    return real(self, sig)
+                finally:
+                    fcntl.flock(f, fcntl.LOCK_UN)
+
+        dispatcher.Dispatcher.compile = compile
+
+    after_import("numba.core.dispatcher", patch)
 
 
 _copy_initialised_mlflow_stores()
+_one_process_compiles_each_kernel()
+
 SHARED_DATA = ROOT.parent / "shared" / "data"
 BIN = Path(sys.executable).parent
 
