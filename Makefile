@@ -5,10 +5,11 @@
 VENV ?= $(if $(VIRTUAL_ENV),$(VIRTUAL_ENV),$(CURDIR)/.venv)
 BIN := $(VENV)/bin
 PYTEST_ARGS ?=
-# test processes (pytest-xdist): one per core; each test file stays in one process, so its module fixtures are
-# built once. TEST_WORKERS=0 runs in this process
+# test processes (pytest-xdist): one per core. worksteal: each process takes a contiguous share of the tests and
+# an idle one takes half of what another has left, so one heavy file no longer sets the wall time (with loadfile
+# it did); a file split between two processes builds its module fixtures in each. TEST_WORKERS=0 runs in this process
 TEST_WORKERS ?= auto
-XDIST = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+XDIST = $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist worksteal)
 
 .PHONY: bench test test-slow install install-test
 
