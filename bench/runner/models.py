@@ -61,10 +61,15 @@ def model_path(workdir: Path, key: str) -> Path:
     return Path(workdir) / ".bench" / "models" / key / "model.pt"
 
 
-@contextlib.contextmanager
-def locked(workdir: Path, key: str) -> Iterator[None]:
+def locked(workdir: Path, key: str) -> contextlib.AbstractContextManager[None]:
     """Hold the key's file lock (waits while another process trains that model)."""
-    path = Path(workdir) / ".bench" / "models" / f"{key}.lock"
+    return file_lock(Path(workdir) / ".bench" / "models" / f"{key}.lock")
+
+
+@contextlib.contextmanager
+def file_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on file ``path`` (created with its folder), waiting while another process holds it."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as f:
         try:

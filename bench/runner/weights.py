@@ -22,12 +22,12 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 from ..cache import atomic_write_bytes, config_hash
 from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..data import PairSet
-from .models import data_digest
+from .models import data_digest, file_lock
 
 #: bump when what an entry means changes (an entry of another format is not matched)
 FORMAT = 1
@@ -64,20 +64,8 @@ def read_manifest(folder: Path) -> dict[str, dict[str, Any]]:
     return models
 
 
-@contextlib.contextmanager
-def _locked(folder: Path) -> Iterator[None]:
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / f".{MANIFEST}.lock", "a+") as f:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX
-            yield
-            return
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+def _locked(folder: Path) -> contextlib.AbstractContextManager[None]:
+    return file_lock(Path(folder) / f".{MANIFEST}.lock")
 
 
 def identity(base: str, preset: str, cfg: Mapping[str, Any], train: PairSet, val: PairSet, seed: int,
