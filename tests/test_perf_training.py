@@ -43,3 +43,12 @@ def test_the_default_methods_are_every_learned_method_that_can_run_here():
     assert {"dcp", "difficp", "dgr", "geotransformer_lite", "predator_lite", "naricp_p2pv1", "nar_clrs"} <= set(names)
     assert all(registry.resolve(n).kind == "learned" for n in names)
     assert not {"identity", "p2p_icp", "o3d_gicp"} & set(names)
+
+
+def test_a_method_that_reads_object_points_gets_datasets_that_keep_them(tmp_path):
+    out = training.main(["--methods", "naricp_p2pv1_contrastive", "--datasets", "synthetic", "--probe", "1",
+                         "--workdir", str(tmp_path), "--object-points", "4", *TINY,
+                         "+method_overrides.naricp_p2pv1_contrastive={hidden: 8, contrastive_steps: 2}"])
+    (c,) = out["cells"]
+    assert "error" not in c, c
+    assert c["timed_steps"] == 1

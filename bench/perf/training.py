@@ -91,6 +91,19 @@ def time_cell(spec, vname: str, splits, seed: int, probe: int, device: str = "cp
     return row
 
 
+def _timed(the_plan, spec, vname: str, suite_seed: int, probe: int) -> dict:
+    """One (method, dataset) timed with the cell's own seed; an error is its row, never the end of the run."""
+    from bench.runner.log import cell_seed, seed_everything
+
+    tname, tsplits = the_plan.training_for(vname, spec)
+    seed = cell_seed(suite_seed, f"{spec.model_of or spec.name}|{vname}")
+    seed_everything(seed)
+    try:
+        return time_cell(spec, tname, tsplits, seed, probe)
+    except Exception as e:  # noqa: BLE001 - one method that cannot train never hides the others' figures
+        return {"method": spec.name, "dataset": tname, "error": f"{type(e).__name__}: {e}"}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="*", default=None, help="default: every learned method that can run here")
@@ -101,6 +114,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", default=".", help="where the datasets' cache lives (bench run's workdir)")
+    ap.add_argument("--object-points", type=int, default=32,
+                    help="points per object of the datasets given to the methods that read them (_contrastive)")
     ap.add_argument("--budget", type=float, default=180.0, help="seconds a quick preset should take (the verdict)")
     ap.add_argument("overrides", nargs="*", help="hydra overrides of the suite, as bench run takes them "
                     "(+data_overrides.synthetic.num_points=32)")
@@ -110,7 +125,6 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from bench.config import compose
-    from bench.runner.log import cell_seed, seed_everything
     from bench.runner.plan import plan
     from bench.schema import validate
 
@@ -118,27 +132,34 @@ def main(argv: list[str] | None = None) -> dict:
         torch.set_num_threads(a.threads)
     methods = a.methods or learned_methods()
     datasets = a.datasets or default_datasets()
-    cfg = validate(compose([f"methods=[{','.join(methods)}]", f"datasets=[{','.join(datasets)}]",
-                            f"preset={a.preset}", f"seed={a.seed}", f"workdir={a.workdir}", "progress=false", *a.overrides]))
-    the_plan = plan(cfg)
+    from bench import registry
+
+    # methods that read each object's points (the _contrastive models) get datasets that keep them, as
+    # experiment=contrastive gives them (the same pairs: the centroids do not change with object_points)
+    needs = [m for m in methods if getattr(registry.resolve(m), "needs_object_points", False)]
+    groups = [(g, extra) for g, extra in (([m for m in methods if m not in needs], []),
+                                          (needs, [f"+data_overrides.{d}.object_points={a.object_points}"
+                                                   for d in datasets])) if g]
+    plans = []
+    for group, extra in groups:
+        cfg = validate(compose([f"methods=[{','.join(group)}]", f"datasets=[{','.join(datasets)}]",
+                                f"preset={a.preset}", f"seed={a.seed}", f"workdir={a.workdir}", "progress=false",
+                                *extra, *a.overrides]))
+        plans.append((cfg, plan(cfg)))
     rows = []
     print(f"training seconds at preset {a.preset}, {torch.get_num_threads()} thread(s), "
           f"{'the whole preset' if a.probe <= 0 else f'{a.probe} steps timed, the rest extrapolated'}", flush=True)
     print(f"{'method':34s} {'dataset':18s} {'steps':>6s} {'seconds':>8s}  how", flush=True)
-    for vname in the_plan.variants:
-        for spec in the_plan.methods:
-            tname, tsplits = the_plan.training_for(vname, spec)
-            seed = cell_seed(int(cfg["seed"]), f"{spec.model_of or spec.name}|{vname}")
-            seed_everything(seed)
-            try:
-                row = time_cell(spec, tname, tsplits, seed, a.probe)
-            except Exception as e:  # noqa: BLE001 - one method that cannot train never hides the others' figures
-                row = {"method": spec.name, "dataset": tname, "error": f"{type(e).__name__}: {e}"}
-            rows.append(row)
-            if "error" in row:
-                print(f"{spec.name:34s} {tname:18s} error: {row['error']}", flush=True)
-            else:
-                print(f"{spec.name:34s} {tname:18s} {row['steps']:6d} {row['seconds']:8.1f}  {row['how']}", flush=True)
+    for cfg, the_plan in plans:
+        for vname in the_plan.variants:
+            for spec in the_plan.methods:
+                row = _timed(the_plan, spec, vname, int(cfg["seed"]), a.probe)
+                rows.append(row)
+                if "error" in row:
+                    print(f"{spec.name:34s} {row['dataset']:18s} error: {row['error']}", flush=True)
+                else:
+                    print(f"{spec.name:34s} {row['dataset']:18s} {row['steps']:6d} {row['seconds']:8.1f}  {row['how']}",
+                          flush=True)
     timed = [r for r in rows if "seconds" in r]
     over = sorted({r["method"] for r in timed if r["seconds"] > a.budget})
     summary = {"benchmark": "training", "preset": a.preset, "threads": torch.get_num_threads(), "probe": a.probe,
