@@ -7,8 +7,10 @@ defaults:
 
 # registry names (bench list); each has bench/conf/method/<name>.yaml. The default quick suite:
 # the floors (identity, the training split's mean motion, a descriptor matcher that learns nothing), the trusted
-# peers and our teachers (the NAR-*ICP models and the learned baselines train in experiment=...)
-methods: [identity, constant_motion, descriptor_match, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp]
+# peers, our teachers, and the five learned baselines, which load their shipped weights (weights/manifest.json;
+# train=true trains them). The NAR-*ICP models have no shipped weights yet and train in experiment=...
+methods: [identity, constant_motion, descriptor_match, o3d_p2p, o3d_p2l, o3d_gicp, kiss_icp, p2p_icp, p2l_icp, g_icp,
+          dcp, difficp, dgr, geotransformer_lite, predator_lite]
 # dataset names; each has bench/conf/data/<name>.yaml (street_sim: simulated KITTI-like centroid pairs)
 datasets: [synthetic, street_sim]
 # train on one dataset, test on another: learned methods fit on train_data's train/val splits (the variant of the
