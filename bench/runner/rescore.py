@@ -7,7 +7,7 @@ from typing import Any, Mapping
 
 from ..checkpoint import CheckpointError
 from . import weights
-from .cell import Suite, shipped_metrics
+from .cell import Suite
 from .models import data_digest
 from .suite import rr_thresholds
 
@@ -32,7 +32,7 @@ def test_split(entry: Mapping[str, Any], cache_dir: Path):
 
 def score(method, test, name: str, preset: str, seed: int) -> dict[str, float]:
     """``method`` (built, trained) on ``test`` as a cell scores it: the runner's evaluation, the teacher's output
-    where the method has one, the cell's metrics; the :data:`cell.SHIPPED_METRICS` of them."""
+    where the method has one, the cell's metrics; the :data:`weights.SHIPPED_METRICS` of them."""
     from .evaluate import cell_metrics, evaluate, pair_table
     from .log import seed_everything
 
@@ -45,7 +45,7 @@ def score(method, test, name: str, preset: str, seed: int) -> dict[str, float]:
                if teacher_name else None)
     cols = pair_table(test, ev, teacher, test.meta.get("direction", "tgt_to_src"))
     metrics, _, _ = cell_metrics(cols, ev, teacher, test, method, suite.thresholds)
-    return shipped_metrics(metrics)
+    return weights.shipped_metrics(metrics)
 
 
 def evaluate_entry(folder: Path, entry: Mapping[str, Any], cache_dir: Path) -> dict[str, float]:

@@ -33,6 +33,14 @@ from .models import data_digest, file_lock
 FORMAT = 1
 MANIFEST = "manifest.json"
 
+#: the test metrics a shipped model's manifest entry records (tests/test_shipped_weights.py scores them again)
+SHIPPED_METRICS = ("gt/rte_m", "gt/rre_deg", "gt/rr", "gt/corr_acc", "teacher/rte_m", "teacher/rre_deg",
+                   "teacher/corr_acc", "steps/mean")
+
+
+def shipped_metrics(metrics: Mapping[str, float]) -> dict[str, float]:
+    return {k: float(metrics[k]) for k in SHIPPED_METRICS if k in metrics}
+
 
 def weights_dir(cfg: Mapping[str, Any] | None = None) -> Path:
     """The shipped weights' folder: ``cfg["weights_dir"]``, else ``$BENCH_WEIGHTS``, else ``weights/`` beside the
