@@ -12,8 +12,8 @@ A cell loads a shipped model only where the whole training identity matches: the
 config (less the keys that only change inference), the same train and validation data, the same seed and
 device. Anything else trains, and the run says which key differed. A file whose checksum is not the
 manifest's is refused, naming the file: a model is never loaded silently. ``bench run experiment=weights``
-retrains them all and rewrites the manifest (``ship_weights=true``: each trained cell's model is written
-into the folder with its entry).
+retrains them all and rewrites the manifest (``train=true ship_weights=true``: each model the suite trains is
+written into the folder with its entry; with ``train=false`` only those without a matching entry train).
 """
 from __future__ import annotations
 
