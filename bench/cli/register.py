@@ -17,9 +17,7 @@ import json
 import os
 import sys
 import time
-from typing import Sequence
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
 from .. import registry
 from ..api import BenchError, Trainable
@@ -167,16 +165,23 @@ def check_settings(where: str, cls: type, trained: dict, settings: dict) -> None
                          f"({', '.join(sorted(allowed)) or 'none'}) can be set on a trained model")
 
 
+def warm_up_size(n: int) -> int | None:
+    """How many points of each cloud the warm-up takes when the larger cloud has ``n``: None (the pair itself)
+    up to :data:`WARM_SMALL`, :data:`WARM_SCAN` for a scan (over :data:`SCAN_POINTS`), else :data:`WARM_SMALL`."""
+    if n <= WARM_SMALL:
+        return None
+    return WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
+
+
 def warm_up_pair(src, tgt, seed: int = 0):
     """:func:`warm_up_batch`'s rule on a pair of numpy arrays: the pair itself where both clouds hold at most
     :data:`WARM_SMALL` points, else a seeded random subset of each (in the cloud's order) of :data:`WARM_SCAN`
     points where a cloud is a scan (over :data:`SCAN_POINTS`), else of :data:`WARM_SMALL`."""
     import numpy as np
 
-    n = max(len(src), len(tgt))
-    if n <= WARM_SMALL:
+    k = warm_up_size(max(len(src), len(tgt)))
+    if k is None:
         return src, tgt
-    k = WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
     rng = np.random.default_rng(seed)
     return tuple(x[np.sort(rng.permutation(len(x))[:k])] for x in (src, tgt))
 
@@ -190,10 +195,9 @@ def warm_up_batch(batch: PairBatch, seed: int = 0) -> PairBatch:
 
     from ..api import PairBatch
 
-    n = max(batch.src.shape[1], batch.tgt.shape[1])
-    if n <= WARM_SMALL:
+    k = warm_up_size(max(batch.src.shape[1], batch.tgt.shape[1]))
+    if k is None:
         return batch
-    k = WARM_SCAN if n > SCAN_POINTS else WARM_SMALL
     g = torch.Generator().manual_seed(seed)
     fields = {}
     for side in ("src", "tgt"):

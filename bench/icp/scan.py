@@ -31,18 +31,15 @@ DEGENERATE_RATIO = 1e-6
 
 
 def check_cloud(x: np.ndarray, name: str, min_points: int = 3) -> None:
-    """:func:`bench.icp.batch_problems`' rules on one cloud of real points: raises :class:`InputError`."""
-    n = len(x)
+    """:func:`bench.icp.batch_problems`' rules on one cloud of real points: raises :class:`InputError`
+    (the spread by :func:`bench.io.common.check_spread`, the readers' rule)."""
+    from ..io.common import check_spread
+
     if not np.isfinite(x).all():
         raise InputError(f"{name}: {int((~np.isfinite(x).all(-1)).sum())} point(s) have NaN or infinite coordinates")
-    if n < min_points:
-        raise InputError(f"{name}: " + ("the cloud is empty" if n == 0 else
-                                        f"{n} point(s); registration needs at least {min_points}"))
-    s = np.linalg.svd(x - x.mean(0), compute_uv=False)
-    if s[0] <= 1e-9 * max(float(np.abs(x).max()), 1.0):
-        raise InputError(f"{name}: all {n} points are identical")
-    if s[1] <= 1e-9 * max(float(s[0]), 1e-300):
-        raise InputError(f"{name}: all points are collinear; the rotation about that line is undetermined")
+    if len(x) == 0:
+        raise InputError(f"{name}: the cloud is empty")
+    check_spread(x, name, min_points)
 
 
 class Neighbours:

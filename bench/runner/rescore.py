@@ -36,8 +36,12 @@ def score(method, test, name: str, preset: str, seed: int) -> dict[str, float]:
     from .evaluate import cell_metrics, evaluate, pair_table
     from .log import seed_everything
 
+    from ..config import _yaml, conf_dir
+
     seed_everything(int(seed))
-    cfg = {"preset": {"name": preset, "eval_batch_size": 64}, "method_overrides": {}, "rr_protocol": "paper"}
+    batch = int(_yaml(conf_dir() / "preset" / f"{preset}.yaml").get("eval_batch_size", 64))  # the preset's own
+    # the default suite's RR protocol: what experiment=weights logs (its entries' gt/rr)
+    cfg = {"preset": {"name": preset, "eval_batch_size": batch}, "method_overrides": {}, "rr_protocol": "paper"}
     suite = Suite(None, "", cfg, {}, rr_thresholds(cfg), False)
     ev = evaluate(method, test, suite.eval_batch_size, "cpu", False, desc=name)
     teacher_name = getattr(method, "teacher", None)
